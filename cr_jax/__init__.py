@@ -1,0 +1,43 @@
+"""cr_jax: a differentiable JAX simulator of cable-driven continuum robots.
+
+The model is Rone & Ben-Tzvi, "Continuum Robot Dynamics Utilizing the Principle of Virtual Power"
+(IEEE T-RO 2014), with the corrections listed in the docstrings of each module.
+
+Importing cr_jax turns on `jax_enable_x64`: the model mixes stiffnesses of 1e-2 N m² with
+displacements of 1e-6 m, and float32 loses the equilibria and the energy balance.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from ._cables import cable_lengths as cable_lengths  # noqa: E402
+from ._cables import cable_segments as cable_segments  # noqa: E402
+from ._cables import contact_angles as contact_angles  # noqa: E402
+from ._cables import hole_positions as hole_positions  # noqa: E402
+from ._cables import segment_tensions as segment_tensions  # noqa: E402
+from ._cables import segment_tensions_exact as segment_tensions_exact  # noqa: E402
+from ._cables import segment_tensions_iterated as segment_tensions_iterated  # noqa: E402
+from ._forces import ExternalLoad as ExternalLoad  # noqa: E402
+from ._forces import ForceTerms as ForceTerms  # noqa: E402
+from ._forces import cable_forces as cable_forces  # noqa: E402
+from ._forces import elastic_energy as elastic_energy  # noqa: E402
+from ._forces import elastic_forces as elastic_forces  # noqa: E402
+from ._forces import external_forces as external_forces  # noqa: E402
+from ._forces import force_terms as force_terms  # noqa: E402
+from ._forces import generalized_forces as generalized_forces  # noqa: E402
+from ._forces import gravity_energy as gravity_energy  # noqa: E402
+from ._forces import gravity_forces as gravity_forces  # noqa: E402
+from ._kinematics import Kinematics as Kinematics  # noqa: E402
+from ._kinematics import forward_kinematics as forward_kinematics  # noqa: E402
+from ._kinematics import local_transform as local_transform  # noqa: E402
+from ._kinematics import partial_velocities as partial_velocities  # noqa: E402
+from ._robot import Robot as Robot  # noqa: E402
+from ._robot import load_robot as load_robot  # noqa: E402
+from ._robot import paper_robot as paper_robot  # noqa: E402
+from ._robot import save_robot as save_robot  # noqa: E402
+from ._statics import NonConvergenceError as NonConvergenceError  # noqa: E402
+from ._statics import StaticsSolution as StaticsSolution  # noqa: E402
+from ._statics import solve_statics as solve_statics  # noqa: E402
+
+__version__ = "0.1.0"

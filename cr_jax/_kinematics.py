@@ -1,0 +1,197 @@
+"""Kinematics of the chain of constant-curvature subsegments (paper eqs. 5-20, as corrected in
+MODEL_NOTES §2).
+
+Generalized coordinates `q` have shape (N, 3): per subsegment (β, γ, ε) — two curvatures in 1/m
+and the twist in rad. Subsegment i maps frame i-1 to frame i by
+
+    R_lcl = exp(hat(L0 (-γ, β, 0))) · Rz(ε),      p_lcl = (L0² a β, L0² a γ, L0 s),
+
+with s = sin θ/θ, a = (1 - cos θ)/θ², θ² = L0² (β² + γ²). This equals the paper's
+Rz(φ) Ry(θ) Rz(ε - φ) with a right-handed Ry (eq. 9 has the sign of Ry misprinted), and it is an
+entire function of q: no k = |κ| or φ = atan2(γ, β) is ever computed.
+
+The partial angular velocities are the true ones, ω_k = vee(∂R/∂q_k Rᵀ) (not eq. 12, which is
+exact only in the plane). For the serial chain they take the form of a geometric Jacobian: the
+coordinate (k, c) rotates every disk i >= k about the axis `joint_angular[k, :, c]` (base frame)
+through the pivot p_k, and translates them by `joint_linear[k, :, c]`.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+# Below this θ² the Taylor series are used; their truncation error there is < 1e-17 and their
+# first and second derivatives are accurate to ~1e-13, while the closed forms above it lose at most
+# ~1e-12 to cancellation in second derivatives.
+_SMALL_THETA2 = 1e-2
+
+
+def arc_coefficients(theta2: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """s = sin θ/θ, a = (1 - cos θ)/θ², b = (θ - sin θ)/θ³ as smooth functions of θ² >= 0.
+
+    Uses the "double where": the closed forms never see θ² = 0, so all derivatives stay finite.
+    """
+    small = theta2 < _SMALL_THETA2
+    t2 = jnp.where(small, 1.0, theta2)
+    th = jnp.sqrt(t2)
+    sin_th = jnp.sin(th)
+    half = jnp.sin(0.5 * th)
+    s_big = sin_th / th
+    a_big = 2.0 * half * half / t2  # 1 - cos θ = 2 sin²(θ/2), no cancellation
+    b_big = (th - sin_th) / (t2 * th)
+    x = jnp.where(small, theta2, 0.0)
+    s_small = 1 - x / 6 * (1 - x / 20 * (1 - x / 42 * (1 - x / 72 * (1 - x / 110))))
+    a_small = 0.5 * (1 - x / 12 * (1 - x / 30 * (1 - x / 56 * (1 - x / 90 * (1 - x / 132)))))
+    b_small = (1 - x / 20 * (1 - x / 42 * (1 - x / 72 * (1 - x / 110 * (1 - x / 156))))) / 6
+    return (
+        jnp.where(small, s_small, s_big),
+        jnp.where(small, a_small, a_big),
+        jnp.where(small, b_small, b_big),
+    )
+
+
+def hat(w: jax.Array) -> jax.Array:
+    """Skew matrix of a vector, (..., 3) -> (..., 3, 3), with hat(w) x = w × x."""
+    z = jnp.zeros_like(w[..., 0])
+    return jnp.stack(
+        [
+            jnp.stack([z, -w[..., 2], w[..., 1]], -1),
+            jnp.stack([w[..., 2], z, -w[..., 0]], -1),
+            jnp.stack([-w[..., 1], w[..., 0], z], -1),
+        ],
+        -2,
+    )
+
+
+def vee(m: jax.Array) -> jax.Array:
+    """Inverse of `hat` for the skew part of a (..., 3, 3) matrix."""
+    return 0.5 * jnp.stack(
+        [m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1
+    )
+
+
+def _rot_z(eps: jax.Array) -> jax.Array:
+    c, s = jnp.cos(eps), jnp.sin(eps)
+    z, o = jnp.zeros_like(eps), jnp.ones_like(eps)
+    return jnp.stack(
+        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
+    )
+
+
+def local_position(q: jax.Array, length: jax.Array) -> jax.Array:
+    """Arc end point in the proximal frame, (..., 3) m, for q (..., 3) and L0 (...)."""
+    beta, gamma = q[..., 0], q[..., 1]
+    theta2 = length**2 * (beta**2 + gamma**2)
+    s, a, _ = arc_coefficients(theta2)
+    l2a = length**2 * a
+    return jnp.stack([l2a * beta, l2a * gamma, length * s], -1)
+
+
+def local_transform(q: jax.Array, length: jax.Array):
+    """Local pose of each subsegment and its derivatives with respect to its own coordinates.
+
+    **Arguments:** `q` (N, 3) [(β, γ, ε)], `length` (N,) m.
+
+    **Returns:** `(R, p, w, dp)`: rotations R_lcl (N, 3, 3); positions p_lcl (N, 3) m; local
+    partial angular velocities `w` (N, 3, 3) with `w[i, :, c]` = vee(∂R_lcl/∂q_c R_lclᵀ) in frame
+    i-1 (rad per unit of q_c); local partial linear velocities `dp` (N, 3, 3) = ∂p_lcl/∂q_c.
+    """
+    beta, gamma, eps = q[..., 0], q[..., 1], q[..., 2]
+    zero = jnp.zeros_like(beta)
+    w = jnp.stack([-length * gamma, length * beta, zero], -1)
+    theta2 = length**2 * (beta**2 + gamma**2)
+    s, a, b = arc_coefficients(theta2)
+    wh = hat(w)
+    wh2 = wh @ wh
+    eye = jnp.eye(3)
+    expw = eye + s[..., None, None] * wh + a[..., None, None] * wh2
+    rot = expw @ _rot_z(eps)
+    l2a = length**2 * a
+    pos = jnp.stack([l2a * beta, l2a * gamma, length * s], -1)
+    # Left Jacobian of SO(3): ∂exp(hat(w))/∂w_m · expᵀ = hat(J_l e_m).
+    jl = eye + a[..., None, None] * wh + b[..., None, None] * wh2
+    omega_beta = length[..., None] * jl[..., :, 1]
+    omega_gamma = -length[..., None] * jl[..., :, 0]
+    omega_eps = expw[..., :, 2]
+    w_partial = jnp.stack([omega_beta, omega_gamma, omega_eps], -1)
+    # ∂p/∂(β, γ) by forward mode on the 2-vector; the twist does not move the arc end.
+    dpos = jax.vmap(jax.jacfwd(local_position), in_axes=(0, 0))(q, length)
+    dp = dpos.at[..., 2].set(0.0)
+    return rot, pos, w_partial, dp
+
+
+class Kinematics(eqx.Module):
+    """Poses of all disks and the chain's partial velocities, all in the base frame.
+
+    - `rotations` (N+1, 3, 3): R_i, with R_0 = I (the base).
+    - `positions` (N+1, 3) m: disk centres p_i, with p_0 = 0.
+    - `joint_angular` (N, 3, 3): Ω[k-1, :, c], the partial angular velocity of every disk i >= k
+      with respect to coordinate (k, c); zero for i < k.
+    - `joint_linear` (N, 3, 3): A[k-1, :, c] = R_{k-1} ∂p_lcl,k/∂q_{k,c}. A point x fixed to disk
+      i >= k has partial linear velocity A + Ω × (x - p_k).
+    """
+
+    rotations: jax.Array
+    positions: jax.Array
+    joint_angular: jax.Array
+    joint_linear: jax.Array
+
+    @property
+    def n_disks(self) -> int:
+        return self.joint_angular.shape[0]
+
+
+def forward_kinematics(q: jax.Array, length: jax.Array) -> Kinematics:
+    """Disk poses and partial velocities for coordinates q (N, 3) and lengths (N,) m (eqs. 13-14)."""
+    rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(q, length)
+    n = q.shape[0]
+    # The serial product is unrolled: N is static and small, and XLA fuses the 3x3 products
+    # far better than it runs a scan's loop.
+    rots = [jnp.eye(3, dtype=q.dtype)]
+    for i in range(n):
+        rots.append(rots[-1] @ rot_lcl[i])
+    rotations = jnp.stack(rots)
+    prox = rotations[:-1]
+    steps = jnp.einsum("nab,nb->na", prox, pos_lcl)
+    positions = jnp.concatenate([jnp.zeros((1, 3), q.dtype), jnp.cumsum(steps, axis=0)])
+    joint_angular = prox @ w_lcl
+    joint_linear = prox @ dp_lcl
+    return Kinematics(rotations, positions, joint_angular, joint_linear)
+
+
+def partial_velocities(kin: Kinematics) -> tuple[jax.Array, jax.Array]:
+    """Partial linear and angular velocities of every disk centre (eq. 2).
+
+    **Returns:** `(v, w)`, each (N, N, 3, 3): `v[i-1, k-1, c, :]` = ∂ṗ_i/∂q̇_{k,c} (m per unit of
+    q̇) and `w[i-1, k-1, c, :]` = ∂ω_i/∂q̇_{k,c}, zero where k > i.
+    """
+    n = kin.n_disks
+    p = kin.positions[1:]
+    lower = jnp.tril(jnp.ones((n, n), dtype=p.dtype))[:, :, None, None]  # [i, k]: k <= i
+    omega = jnp.swapaxes(kin.joint_angular, -1, -2)  # (k, c, xyz)
+    lin = jnp.swapaxes(kin.joint_linear, -1, -2)
+    rel = p[:, None, :] - p[None, :, :]  # p_i - p_k, (i, k, 3)
+    v = lin[None] + jnp.cross(omega[None], rel[:, :, None, :])
+    w = jnp.broadcast_to(omega[None], (n, n, 3, 3))
+    return v * lower, w * lower
+
+
+def generalized_forces_from_wrenches(
+    kin: Kinematics, forces: jax.Array, moments: jax.Array
+) -> jax.Array:
+    """Generalized forces Q (N, 3) of forces (N, 3) N at the disk centres and moments (N, 3) N m.
+
+    Q_{k,c} = Σ_i v_{i,(k,c)}·F_i + ω_{i,(k,c)}·M_i (eq. 51), evaluated in O(N) by summing the
+    wrench on the distal part of the chain about each pivot p_k. Units: N m² for the curvature
+    coordinates, N m for the twist.
+    """
+    p = kin.positions[1:]
+    # Reverse cumulative sums: the total wrench on disks k..N.
+    f_dist = jnp.cumsum(forces[::-1], axis=0)[::-1]
+    m_origin = jnp.cumsum((moments + jnp.cross(p, forces))[::-1], axis=0)[::-1]
+    m_pivot = m_origin - jnp.cross(p, f_dist)
+    return jnp.einsum("kac,ka->kc", kin.joint_linear, f_dist) + jnp.einsum(
+        "kac,ka->kc", kin.joint_angular, m_pivot
+    )
