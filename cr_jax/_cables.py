@@ -16,6 +16,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from . import _vec3 as v3
 from ._kinematics import Kinematics
 from ._robot import Robot
 
@@ -24,7 +25,7 @@ FRICTION_MODES = {"none": 0.0, "loading": -1.0, "unloading": 1.0}
 
 def safe_norm(x: jax.Array, axis: int = -1) -> jax.Array:
     """Euclidean norm whose gradient is 0 (not NaN) at x = 0."""
-    sq = jnp.sum(x * x, axis=axis)
+    sq = jnp.sum(x * x, axis=axis) if axis != -1 else v3.dot(x, x)
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
 
@@ -32,7 +33,7 @@ def safe_norm(x: jax.Array, axis: int = -1) -> jax.Array:
 def hole_positions(robot: Robot, kin: Kinematics) -> jax.Array:
     """Hole positions in the base frame, (N+1, C, 3) m, including the base disk 0."""
     r = robot.hole_vectors  # (C, 3)
-    return kin.positions[:, None, :] + jnp.einsum("nab,cb->nca", kin.rotations, r)
+    return kin.positions[:, None, :] + v3.matvec(kin.rotations[:, None], r[None])
 
 
 def cable_segments(robot: Robot, kin: Kinematics) -> tuple[jax.Array, jax.Array]:
@@ -169,7 +170,7 @@ def cable_wrenches(
     pull = tensions[..., None] * f  # (N, C, 3), force of segment i on disk i is -pull
     distal = jnp.concatenate([pull[1:], jnp.zeros_like(pull[:1])], axis=0)
     per_cable = distal - pull  # (N, C, 3)
-    arms = jnp.einsum("nab,cb->nca", kin.rotations[1:], robot.hole_vectors)
+    arms = v3.matvec(kin.rotations[1:, None], robot.hole_vectors[None])
     forces = jnp.sum(per_cable, axis=1)
-    moments = jnp.sum(jnp.cross(arms, per_cable), axis=1)
+    moments = jnp.sum(v3.cross(arms, per_cable), axis=1)
     return forces, moments

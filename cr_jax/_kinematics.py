@@ -22,16 +22,20 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from . import _vec3 as v3
+
 # Below this θ² the Taylor series are used; their truncation error there is < 1e-17 and their
 # first and second derivatives are accurate to ~1e-13, while the closed forms above it lose at most
 # ~1e-12 to cancellation in second derivatives.
 _SMALL_THETA2 = 1e-2
 
 
-def arc_coefficients(theta2: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """s = sin θ/θ, a = (1 - cos θ)/θ², b = (θ - sin θ)/θ³ as smooth functions of θ² >= 0.
+def arc_coefficients(theta2: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """Entire functions of θ² >= 0 used by the arc kinematics.
 
-    Uses the "double where": the closed forms never see θ² = 0, so all derivatives stay finite.
+    **Returns:** s = sin θ/θ, a = (1 - cos θ)/θ², b = (θ - sin θ)/θ³ and a' = da/d(θ²).
+    (ds/d(θ²) = (b - a)/2.) Uses the "double where": the closed forms never see θ² < 1e-2 and the
+    series never see large θ², so every derivative stays finite, including at θ = 0.
     """
     small = theta2 < _SMALL_THETA2
     t2 = jnp.where(small, 1.0, theta2)
@@ -40,15 +44,18 @@ def arc_coefficients(theta2: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array
     half = jnp.sin(0.5 * th)
     s_big = sin_th / th
     a_big = 2.0 * half * half / t2  # 1 - cos θ = 2 sin²(θ/2), no cancellation
-    b_big = (th - sin_th) / (t2 * th)
+    b_big = (1.0 - s_big) / t2
+    da_big = (s_big - 2.0 * a_big) / (2.0 * t2)
     x = jnp.where(small, theta2, 0.0)
     s_small = 1 - x / 6 * (1 - x / 20 * (1 - x / 42 * (1 - x / 72 * (1 - x / 110))))
     a_small = 0.5 * (1 - x / 12 * (1 - x / 30 * (1 - x / 56 * (1 - x / 90 * (1 - x / 132)))))
     b_small = (1 - x / 20 * (1 - x / 42 * (1 - x / 72 * (1 - x / 110 * (1 - x / 156))))) / 6
+    da_small = -(1 - x / 15 * (1 - 3 * x / 112 * (1 - 2 * x / 135 * (1 - 5 * x / 528)))) / 24
     return (
         jnp.where(small, s_small, s_big),
         jnp.where(small, a_small, a_big),
         jnp.where(small, b_small, b_big),
+        jnp.where(small, da_small, da_big),
     )
 
 
@@ -72,19 +79,15 @@ def vee(m: jax.Array) -> jax.Array:
     )
 
 
-def _rot_z(eps: jax.Array) -> jax.Array:
-    c, s = jnp.cos(eps), jnp.sin(eps)
-    z, o = jnp.zeros_like(eps), jnp.ones_like(eps)
-    return jnp.stack(
-        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
-    )
+def _columns(*cols: jax.Array) -> jax.Array:
+    """Matrix (..., 3, 3) from three column vectors (..., 3)."""
+    return jnp.stack(cols, -1)
 
 
 def local_position(q: jax.Array, length: jax.Array) -> jax.Array:
     """Arc end point in the proximal frame, (..., 3) m, for q (..., 3) and L0 (...)."""
     beta, gamma = q[..., 0], q[..., 1]
-    theta2 = length**2 * (beta**2 + gamma**2)
-    s, a, _ = arc_coefficients(theta2)
+    s, a, _, _ = arc_coefficients(length**2 * (beta**2 + gamma**2))
     l2a = length**2 * a
     return jnp.stack([l2a * beta, l2a * gamma, length * s], -1)
 
@@ -99,26 +102,33 @@ def local_transform(q: jax.Array, length: jax.Array):
     i-1 (rad per unit of q_c); local partial linear velocities `dp` (N, 3, 3) = ∂p_lcl/∂q_c.
     """
     beta, gamma, eps = q[..., 0], q[..., 1], q[..., 2]
+    L = length
+    # Rotation vector w = L (-γ, β, 0); everything below is written out in its components.
+    wx, wy = -L * gamma, L * beta
+    theta2 = wx * wx + wy * wy
+    s, a, b, da = arc_coefficients(theta2)
     zero = jnp.zeros_like(beta)
-    w = jnp.stack([-length * gamma, length * beta, zero], -1)
-    theta2 = length**2 * (beta**2 + gamma**2)
-    s, a, b = arc_coefficients(theta2)
-    wh = hat(w)
-    wh2 = wh @ wh
-    eye = jnp.eye(3)
-    expw = eye + s[..., None, None] * wh + a[..., None, None] * wh2
-    rot = expw @ _rot_z(eps)
-    l2a = length**2 * a
-    pos = jnp.stack([l2a * beta, l2a * gamma, length * s], -1)
-    # Left Jacobian of SO(3): ∂exp(hat(w))/∂w_m · expᵀ = hat(J_l e_m).
-    jl = eye + a[..., None, None] * wh + b[..., None, None] * wh2
-    omega_beta = length[..., None] * jl[..., :, 1]
-    omega_gamma = -length[..., None] * jl[..., :, 0]
-    omega_eps = expw[..., :, 2]
-    w_partial = jnp.stack([omega_beta, omega_gamma, omega_eps], -1)
-    # ∂p/∂(β, γ) by forward mode on the 2-vector; the twist does not move the arc end.
-    dpos = jax.vmap(jax.jacfwd(local_position), in_axes=(0, 0))(q, length)
-    dp = dpos.at[..., 2].set(0.0)
+    # exp(hat(w)) = I + s W + a W², with W² = w wᵀ - θ² I.
+    e0 = jnp.stack([1 - a * wy * wy, a * wx * wy, -s * wy], -1)
+    e1 = jnp.stack([a * wx * wy, 1 - a * wx * wx, s * wx], -1)
+    e2 = jnp.stack([s * wy, -s * wx, 1 - a * theta2], -1)
+    ce, se = jnp.cos(eps)[..., None], jnp.sin(eps)[..., None]
+    rot = _columns(ce * e0 + se * e1, ce * e1 - se * e0, e2)
+    pos = jnp.stack([L * a * wy, -L * a * wx, L * s], -1)
+    # Left Jacobian J_l = I + a W + b W²: ∂exp/∂w_m · expᵀ = hat(J_l e_m).
+    omega_beta = L[..., None] * jnp.stack([b * wx * wy, 1 - b * wx * wx, a * wx], -1)
+    omega_gamma = -L[..., None] * jnp.stack([1 - b * wy * wy, b * wx * wy, -a * wy], -1)
+    w_partial = _columns(omega_beta, omega_gamma, e2)
+    # ∂p/∂(β, γ) with ds/dθ² = (b - a)/2 and da/dθ²; the twist does not move the arc end.
+    L2 = L * L
+    ds = 0.5 * (b - a)
+    dxb = L2 * (a + 2 * L2 * beta * beta * da)
+    dxg = 2 * L2 * L2 * da * beta * gamma
+    dyg = L2 * (a + 2 * L2 * gamma * gamma * da)
+    dzb = 2 * L2 * L * ds * beta
+    dzg = 2 * L2 * L * ds * gamma
+    dp = _columns(jnp.stack([dxb, dxg, dzb], -1), jnp.stack([dxg, dyg, dzg], -1),
+                  jnp.stack([zero, zero, zero], -1))
     return rot, pos, w_partial, dp
 
 
@@ -149,15 +159,15 @@ def forward_kinematics(q: jax.Array, length: jax.Array) -> Kinematics:
     n = q.shape[0]
     # The serial product is unrolled: N is static and small, and XLA fuses the 3x3 products
     # far better than it runs a scan's loop.
-    rots = [jnp.eye(3, dtype=q.dtype)]
-    for i in range(n):
-        rots.append(rots[-1] @ rot_lcl[i])
-    rotations = jnp.stack(rots)
+    rots = [rot_lcl[0]]
+    for i in range(1, n):
+        rots.append(v3.matmul(rots[-1], rot_lcl[i]))
+    rotations = jnp.stack([jnp.eye(3, dtype=q.dtype)] + rots)
     prox = rotations[:-1]
-    steps = jnp.einsum("nab,nb->na", prox, pos_lcl)
+    steps = v3.matvec(prox, pos_lcl)
     positions = jnp.concatenate([jnp.zeros((1, 3), q.dtype), jnp.cumsum(steps, axis=0)])
-    joint_angular = prox @ w_lcl
-    joint_linear = prox @ dp_lcl
+    joint_angular = v3.matmul(prox, w_lcl)
+    joint_linear = v3.matmul(prox, dp_lcl)
     return Kinematics(rotations, positions, joint_angular, joint_linear)
 
 
@@ -173,7 +183,7 @@ def partial_velocities(kin: Kinematics) -> tuple[jax.Array, jax.Array]:
     omega = jnp.swapaxes(kin.joint_angular, -1, -2)  # (k, c, xyz)
     lin = jnp.swapaxes(kin.joint_linear, -1, -2)
     rel = p[:, None, :] - p[None, :, :]  # p_i - p_k, (i, k, 3)
-    v = lin[None] + jnp.cross(omega[None], rel[:, :, None, :])
+    v = lin[None] + v3.cross(omega[None], rel[:, :, None, :])
     w = jnp.broadcast_to(omega[None], (n, n, 3, 3))
     return v * lower, w * lower
 
@@ -190,8 +200,6 @@ def generalized_forces_from_wrenches(
     p = kin.positions[1:]
     # Reverse cumulative sums: the total wrench on disks k..N.
     f_dist = jnp.cumsum(forces[::-1], axis=0)[::-1]
-    m_origin = jnp.cumsum((moments + jnp.cross(p, forces))[::-1], axis=0)[::-1]
-    m_pivot = m_origin - jnp.cross(p, f_dist)
-    return jnp.einsum("kac,ka->kc", kin.joint_linear, f_dist) + jnp.einsum(
-        "kac,ka->kc", kin.joint_angular, m_pivot
-    )
+    m_origin = jnp.cumsum((moments + v3.cross(p, forces))[::-1], axis=0)[::-1]
+    m_pivot = m_origin - v3.cross(p, f_dist)
+    return v3.tmatvec(kin.joint_linear, f_dist) + v3.tmatvec(kin.joint_angular, m_pivot)

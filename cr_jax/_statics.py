@@ -1,8 +1,12 @@
-"""Static equilibria Q(q) = 0 (paper eqs. 50-51) by globalised Newton, differentiable implicitly.
+"""Static equilibria Q(q) = 0 (paper eqs. 50-51) by a globalised quasi-Newton method,
+differentiable implicitly.
 
-Newton uses the forward-mode Jacobian of the O(N) generalized-force evaluation, a step limit of
-`max_step` rad of bend or twist per subsegment, and an Armijo backtracking line search on
-½‖Q‖² (Q scaled to N m per radian). Derivatives of the equilibrium with respect to the robot,
+The paper uses MATLAB's fsolve. Here Broyden's method starts from the exact autodiff Jacobian
+(at the straight pose it is affine in the tensions, so a batch shares it), takes steps of at most
+`max_step` rad of bend or twist per subsegment with an Armijo backtracking line search on
+½‖Q‖² (Q scaled to N m per radian), and re-linearises exactly whenever the line search fails.
+A step costs one O(N) residual evaluation instead of a dense Jacobian, which is what makes batched
+sweeps fast. Derivatives of the equilibrium with respect to the robot,
 the tensions and the loads come from the implicit function theorem (dq = -J⁻¹ ∂Q/∂θ dθ), never
 from unrolling Newton, so `jacfwd`, `jacrev`, `grad` and `vmap` all work through `solve_statics`.
 """
@@ -23,7 +27,7 @@ from ._robot import Robot
 
 STATUS_MESSAGES = {
     0: "converged",
-    1: "maximum number of Newton steps reached",
+    1: "step limit reached without meeting the tolerance",
     2: "non-finite residual (the robot folded onto itself or the input is non-physical)",
 }
 
@@ -90,11 +94,44 @@ def _residual_and_jacobian(q, params, iterations):
     return r, jac.reshape(n, n)
 
 
-def _newton(q0, params, iterations, atol, rtol, max_steps, max_step):
+def _straight_jacobian(params, iterations):
+    """Exact ∂Q/∂q at q = 0, built from tension-independent pieces.
+
+    At the straight pose every contact angle is 0, where the friction terms have zero derivative, so
+    ∂Q/∂q(0) is affine in the applied tensions: J(0; T) = J(0; 0) + Σ_j T_j [J(0; e_j) - J(0; 0)].
+    The C + 1 Jacobians do not depend on T, so under `vmap` over tensions they are computed once
+    for the whole batch.
+    """
+    robot, tensions, s, load = params
+    q0 = jnp.zeros((robot.n_disks, 3))
+    unit = jnp.concatenate([jnp.zeros((1, robot.n_cables)), jnp.eye(robot.n_cables)])
+    frozen = (robot, s, load)
+
+    def jac_at(t):
+        r, s_, l_ = frozen
+        return _residual_and_jacobian(q0, (r, t, s_, l_), iterations)[1]
+
+    jacs = jax.vmap(jac_at)(unit)
+    return jacs[0] + jnp.sum(tensions[:, None, None] * (jacs[1:] - jacs[0]), axis=0)
+
+
+def _matvec(m, v):
+    # Written as multiply-and-sum: fused by XLA:CPU, unlike a batched tiny `dot`.
+    return jnp.sum(m * v[None, :], axis=-1)
+
+
+def _quasi_newton(q0, params, iterations, atol, rtol, max_steps, max_step, straight_start):
+    """Broyden's method ("good" update of the inverse Jacobian, Sherman–Morrison) with an Armijo
+    backtracking line search and a step limit; it restarts from the exact autodiff Jacobian
+    whenever the line search fails. Each step costs one residual, not a Jacobian.
+    """
     robot = params[0]
-    scale = 1.0 / _angle_scale(robot)  # Q per coordinate -> N m per radian
-    angle = _angle_scale(robot)
-    stiff = robot.stiffness
+    n, shape = q0.size, q0.shape
+    scale = (1.0 / _angle_scale(robot)).reshape(n)  # Q per coordinate -> N m per radian
+    stiff = robot.stiffness.reshape(n)
+
+    def residual(q):
+        return _residual(q.reshape(shape), params, iterations).reshape(n)
 
     def measure(q, r):
         rs = r * scale
@@ -102,47 +139,81 @@ def _newton(q0, params, iterations, atol, rtol, max_steps, max_step):
         ref = jnp.max(jnp.abs(stiff * q * scale))
         return res, res <= atol + rtol * ref, 0.5 * jnp.sum(rs * rs)
 
-    r0, j0 = _residual_and_jacobian(q0, params, iterations)
-    res0, ok0, _ = measure(q0, r0)
+    def inverse_jacobian(q):
+        _, jac = _residual_and_jacobian(q.reshape(shape), params, iterations)
+        inv = jnp.linalg.inv(jac)
+        # A singular Jacobian (exact bifurcation points) falls back to the elastic part, -K⁻¹.
+        return jnp.where(jnp.all(jnp.isfinite(inv)), inv, -jnp.diag(1.0 / stiff))
 
-    def cond(state):
-        _, r, _, k, ok = state
-        finite = jnp.all(jnp.isfinite(r))
-        return (~ok) & (k < max_steps) & finite
+    def active(state):
+        q, r, _, k, ok, stalled = state
+        return (~ok) & (~stalled) & (k < max_steps) & jnp.all(jnp.isfinite(r))
 
-    def body(state):
-        q, r, jac, k, _ = state
-        dq = -jnp.linalg.solve(jac, r.reshape(-1)).reshape(q.shape)
-        # A singular Jacobian (rare: exact buckling points) falls back to a Picard step K⁻¹Q.
-        dq = jnp.where(jnp.all(jnp.isfinite(dq)), dq, r / stiff)
-        biggest = jnp.max(jnp.abs(dq * angle))
+    def step(state):
+        q, r, inv, k, _, _ = state
+        dq = -_matvec(inv, r)
+        biggest = jnp.max(jnp.abs(dq / scale))
         dq = dq * jnp.minimum(1.0, max_step / jnp.maximum(biggest, 1e-300))
         _, _, merit = measure(q, r)
 
         def ls_cond(ls):
-            alpha, _, r_t, _, tries = ls
-            _, _, merit_t = measure(q + alpha * dq, r_t)
-            good = jnp.isfinite(merit_t) & (merit_t <= (1.0 - 2e-4 * alpha) * merit)
-            return (~good) & (tries < 12)
+            alpha, _, tries, good = ls
+            return (~good) & (tries < 9)
 
         def ls_body(ls):
-            alpha, _, _, _, tries = ls
-            alpha = 0.5 * alpha
-            q_t = q + alpha * dq
-            r_t, j_t = _residual_and_jacobian(q_t, params, iterations)
-            return alpha, q_t, r_t, j_t, tries + 1
+            # Do-while form: one residual evaluation in the graph; α = 1, 1/2, 1/4, ...
+            alpha, _, tries, _ = ls
+            alpha = jnp.where(tries == 0, 1.0, 0.5 * alpha)
+            r_t = residual(q + alpha * dq)
+            _, _, merit_t = measure(q + alpha * dq, r_t)
+            good = jnp.isfinite(merit_t) & (merit_t <= (1.0 - 2e-4 * alpha) * merit)
+            return alpha, r_t, tries + 1, good
 
-        q1 = q + dq
-        r1, j1 = _residual_and_jacobian(q1, params, iterations)
-        _, q_new, r_new, j_new, _ = jax.lax.while_loop(ls_cond, ls_body, (1.0, q1, r1, j1, 0))
+        alpha, r_new, _, good = jax.lax.while_loop(ls_cond, ls_body, (1.0, r, 0, False))
+        stalled = ~good
+        ds = alpha * dq
+        dr = r_new - r
+        inv_dr = _matvec(inv, dr)
+        denom = jnp.sum(ds * inv_dr)
+        usable = jnp.abs(denom) > 1e-14 * jnp.sqrt(jnp.sum(ds * ds) * jnp.sum(inv_dr * inv_dr))
+        ds_inv = jnp.sum(ds[:, None] * inv, axis=0)  # dsᵀ H
+        update = (ds - inv_dr)[:, None] * ds_inv[None, :] / jnp.where(usable, denom, 1.0)
+        inv_new = jnp.where(usable, inv + update, inv)
+        # A failed line search keeps the old point; the outer loop then re-linearises exactly.
+        q_new = jnp.where(stalled, q, q + ds)
+        r_new = jnp.where(stalled, r, r_new)
+        inv_new = jnp.where(stalled, inv, inv_new)
         _, ok, _ = measure(q_new, r_new)
-        return q_new, r_new, j_new, k + 1, ok
+        return q_new, r_new, inv_new, k + 1, ok, stalled
 
-    q, r, _, k, ok = jax.lax.while_loop(cond, body, (q0, r0, j0, 0, ok0))
+    def run(state):
+        return jax.lax.while_loop(active, step, state)
+
+    q0 = q0.reshape(n)
+    r0 = residual(q0)
+    if straight_start:
+        inv0 = jnp.linalg.inv(_straight_jacobian(params, iterations))
+        inv0 = jnp.where(jnp.all(jnp.isfinite(inv0)), inv0, -jnp.diag(1.0 / stiff))
+    else:
+        inv0 = inverse_jacobian(q0)
+    _, ok0, _ = measure(q0, r0)
+    state = run((q0, r0, inv0, 0, ok0, False))
+
+    def restart_cond(outer):
+        state, restarts = outer
+        q, r, _, k, ok, stalled = state
+        return stalled & (~ok) & (k < max_steps) & (restarts < 20) & jnp.all(jnp.isfinite(r))
+
+    def restart(outer):
+        (q, r, _, k, ok, _), restarts = outer
+        return run((q, r, inverse_jacobian(q), k, ok, False)), restarts + 1
+
+    state, _ = jax.lax.while_loop(restart_cond, restart, (state, 0))
+    q, r, _, k, ok, _ = state
     res, _, _ = measure(q, r)
     finite = jnp.all(jnp.isfinite(r))
     status = jnp.where(ok, 0, jnp.where(finite, 1, 2))
-    return q, res, k, status
+    return q.reshape(shape), res, k, status
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(2,))
@@ -163,8 +234,13 @@ def _implicit_solution_jvp(iterations, primals, tangents):
 
 def _solve(robot, tensions, s, load, q0, iterations, atol, rtol, max_steps, max_step):
     params = (robot, tensions, s, load)
+    straight = q0 is None
+    if straight:
+        q0 = jnp.zeros((robot.n_disks, 3))
     frozen = jax.lax.stop_gradient((q0, params))
-    q_raw, res, k, status = _newton(*frozen, iterations, atol, rtol, max_steps, max_step)
+    q_raw, res, k, status = _quasi_newton(
+        *frozen, iterations, atol, rtol, max_steps, max_step, straight
+    )
     q = _implicit_solution(q_raw, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
     _, _, seg = active_wrenches(robot, kin, tensions, s, iterations, None)
@@ -200,9 +276,9 @@ def check_tensions(robot: Robot, tensions) -> jax.Array:
     return t
 
 
-def _initial_guess(robot: Robot, q0) -> jax.Array:
+def _initial_guess(robot: Robot, q0) -> jax.Array | None:
     if q0 is None:
-        return jnp.zeros((robot.n_disks, 3))
+        return None
     if isinstance(q0, StaticsSolution):
         q0 = q0.q
     q0 = jnp.asarray(q0, dtype=jnp.float64)
@@ -221,7 +297,7 @@ def solve_statics(
     q0=None,
     atol: float = 1e-12,
     rtol: float = 1e-10,
-    max_steps: int = 50,
+    max_steps: int = 200,
     max_step: float = 0.5,
     throw: bool = True,
 ) -> StaticsSolution:
@@ -234,7 +310,7 @@ def solve_statics(
     - `load`: optional `ExternalLoad` (base-frame forces/moments on the disks).
     - `q0`: initial guess (N, 3) or a previous `StaticsSolution` (warm start); default straight.
     - `atol`, `rtol`: stop when max|Q| (N m per rad) <= atol + rtol · max|K q| (same units).
-    - `max_steps`: Newton step limit; `max_step`: largest bend/twist change per step, rad.
+    - `max_steps`: quasi-Newton step limit; `max_step`: largest bend/twist change per step, rad.
     - `throw`: raise `NonConvergenceError` if not converged (use False under `vmap` and read
       `status`).
 
@@ -249,7 +325,7 @@ def solve_statics(
     sol = _solve_jit(robot, tensions, s, load, q0, iters, atol, rtol, max_steps, max_step)
     if throw:
         if isinstance(sol.status, jax.core.Tracer):
-            sol = eqx.error_if(sol, sol.status != 0, "statics: Newton did not converge")
+            sol = eqx.error_if(sol, sol.status != 0, "statics: the equilibrium solver did not converge")
         elif int(np.max(np.asarray(sol.status))) != 0:
             raise NonConvergenceError(
                 f"statics did not converge: {sol.message} after {int(np.max(sol.iterations))} "
