@@ -14,6 +14,7 @@ _jax.config.update("jax_enable_x64", True)
 from ._cables import cable_lengths as cable_lengths  # noqa: E402
 from ._cables import cable_segments as cable_segments  # noqa: E402
 from ._cables import contact_angles as contact_angles  # noqa: E402
+from ._cables import friction_sign as friction_sign  # noqa: E402
 from ._cables import hole_positions as hole_positions  # noqa: E402
 from ._cables import segment_tensions as segment_tensions  # noqa: E402
 from ._cables import segment_tensions_exact as segment_tensions_exact  # noqa: E402
@@ -32,6 +33,9 @@ from ._kinematics import Kinematics as Kinematics  # noqa: E402
 from ._kinematics import forward_kinematics as forward_kinematics  # noqa: E402
 from ._kinematics import local_transform as local_transform  # noqa: E402
 from ._kinematics import partial_velocities as partial_velocities  # noqa: E402
+from ._paper_statics import PAPER_TABLE2 as PAPER_TABLE2  # noqa: E402
+from ._paper_statics import reproduce_statics as reproduce_statics  # noqa: E402
+from ._paper_statics import table2_errors as table2_errors  # noqa: E402
 from ._robot import Robot as Robot  # noqa: E402
 from ._robot import load_robot as load_robot  # noqa: E402
 from ._robot import paper_robot as paper_robot  # noqa: E402
@@ -39,5 +43,7 @@ from ._robot import save_robot as save_robot  # noqa: E402
 from ._statics import NonConvergenceError as NonConvergenceError  # noqa: E402
 from ._statics import StaticsSolution as StaticsSolution  # noqa: E402
 from ._statics import solve_statics as solve_statics  # noqa: E402
+
+from . import _plotting as plotting  # noqa: E402
 
 __version__ = "0.1.0"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import _vec3 as v3
 from ._kinematics import Kinematics
@@ -80,7 +81,7 @@ def friction_sign(robot: Robot, friction) -> jax.Array:
                 f"friction must be one of {sorted(FRICTION_MODES)} or a number in [-1, 1], "
                 f"got {friction!r}"
             )
-        return jnp.full(shape, FRICTION_MODES[friction])
+        return np.full(shape, FRICTION_MODES[friction])  # numpy: no device op per call
     s = jnp.asarray(friction, dtype=jnp.float64)
     if s.ndim == 1 and s.shape == (robot.n_cables,):
         s = s[None, :]

@@ -61,7 +61,10 @@ def _as_array(name: str, value, shape: tuple[int, ...]) -> jax.Array:
     if isinstance(value, jax.core.Tracer):
         arr = value
     else:
-        arr = jnp.asarray(np.asarray(value, dtype=np.float64))
+        try:
+            arr = jnp.asarray(np.asarray(value, dtype=np.float64))
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"Robot.{name}: expected numbers, got {value!r}") from err
     if arr.ndim == 0:
         arr = jnp.broadcast_to(arr, shape)
     if arr.shape != shape:
@@ -279,17 +282,20 @@ def load_robot(path: str | pathlib.Path) -> Robot:
     path = pathlib.Path(path)
     if not path.exists():
         raise ValueError(f"robot file not found: {path}")
+    suffix = path.suffix.lower()
+    if suffix not in (".json", ".toml"):
+        raise ValueError(f"robot file {path}: expected a .json or .toml file")
     text = path.read_text()
     try:
-        if path.suffix.lower() == ".toml":
-            data = tomllib.loads(text)
-        else:
-            data = json.loads(text)
+        data = tomllib.loads(text) if suffix == ".toml" else json.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ValueError(f"robot file {path} is not valid {path.suffix[1:].upper()}: {err}") from err
+        raise ValueError(f"robot file {path} is not valid {suffix[1:].upper()}: {err}") from err
     if not isinstance(data, dict):
         raise ValueError(f"robot file {path}: expected a table/object at the top level")
-    return Robot.from_dict(data)
+    try:
+        return Robot.from_dict(data)
+    except TypeError as err:  # e.g. a table where a number belongs
+        raise ValueError(f"robot file {path}: a value has the wrong type ({err})") from err
 
 
 def _toml_value(v) -> str:

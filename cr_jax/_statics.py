@@ -260,7 +260,10 @@ _solve_jit = eqx.filter_jit(_solve)
 
 def check_tensions(robot: Robot, tensions) -> jax.Array:
     """Validate applied tensions: shape (C,), finite, >= 0 (newtons)."""
-    t = jnp.asarray(tensions, dtype=jnp.float64)
+    if isinstance(tensions, jax.core.Tracer):
+        t = jnp.asarray(tensions, dtype=jnp.float64)
+    else:
+        t = np.asarray(tensions, dtype=np.float64)
     if t.shape != (robot.n_cables,):
         raise ValueError(
             f"tensions: expected shape ({robot.n_cables},) (one per cable), got {t.shape}"
@@ -268,7 +271,7 @@ def check_tensions(robot: Robot, tensions) -> jax.Array:
     if isinstance(t, jax.core.Tracer):
         return eqx.error_if(t, jnp.any(~jnp.isfinite(t) | (t < 0)),
                             "tensions must be finite and >= 0 (cables cannot push)")
-    v = np.asarray(t)
+    v = t
     if not np.all(np.isfinite(v)):
         raise ValueError(f"tensions must be finite, got {v}")
     if np.any(v < 0):

@@ -1,0 +1,156 @@
+"""Benchmark of the statics solver on the paper robot (8 disks, 3 cables, loading friction).
+
+Reports, in one run: compile time; median warm single-solve time; batched throughput with vmap for
+1,000 and 10,000 tension vectors; the same for the tip Jacobian with respect to the tensions
+(implicit differentiation); and, as the baseline, a plain Newton method that forms the dense
+autodiff Jacobian at every step (8 fixed steps, the same residual).
+
+    python scripts/bench_statics.py [--quick] [--json FILE]
+
+Median times are after compilation. Compile time is the first call minus one warm call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import cr_jax as cr
+from cr_jax import _statics
+from cr_jax._cables import friction_sign
+
+
+def median_time(fn, *args, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def first_call(fn, *args) -> float:
+    t = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t
+
+
+def dense_newton_baseline(robot, s):
+    """Newton with a dense jacfwd Jacobian at every one of 8 fixed steps (no line search)."""
+
+    def solve(tensions):
+        params = (robot, tensions, s, None)
+
+        def step(_, q):
+            r, jac = _statics._residual_and_jacobian(q, params, None)
+            return q - jnp.linalg.solve(jac, r.reshape(-1)).reshape(q.shape)
+
+        return jax.lax.fori_loop(0, 8, step, jnp.zeros((robot.n_disks, 3)))
+
+    return solve
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats, batch 1000 only")
+    parser.add_argument("--json", help="also write the results to this JSON file")
+    args = parser.parse_args(argv)
+    repeats = 20 if args.quick else 100
+    sizes = (1000,) if args.quick else (1000, 10000)
+
+    robot = cr.paper_robot()
+    rng = np.random.default_rng(0)
+    results: dict = {"machine": {"cpus": os.cpu_count(), "jax": jax.__version__,
+                                 "device": str(jax.devices()[0])}}
+
+    # -- single solve through the public API ------------------------------------------------
+    tensions = [jnp.asarray(rng.uniform(0, 10, 3)) for _ in range(repeats)]
+    t_first = first_call(lambda t: cr.solve_statics(robot, t).q, tensions[0])
+    it = iter(tensions * 2)
+    t_single = median_time(lambda: cr.solve_statics(robot, next(it)).q, repeats=repeats)
+    results["single_solve"] = {"compile_s": t_first - t_single, "median_ms": 1e3 * t_single}
+
+    # -- tip Jacobian d(tip)/dT by implicit differentiation --------------------------------
+    def tip(t):
+        return cr.solve_statics(robot, t, throw=False).tip_position
+
+    jac_tip = jax.jit(jax.jacfwd(tip))
+    t_first = first_call(jac_tip, tensions[0])
+    it = iter(tensions * 2)
+    t_jac = median_time(lambda: jac_tip(next(it)), repeats=repeats)
+    solve_jit = jax.jit(tip)
+    solve_jit(tensions[0]).block_until_ready()
+    it = iter(tensions * 2)
+    t_solve_jit = median_time(lambda: solve_jit(next(it)), repeats=repeats)
+    results["tip_jacobian"] = {
+        "compile_s": t_first - t_jac, "median_ms": 1e3 * t_jac,
+        "solve_same_jit_ms": 1e3 * t_solve_jit, "ratio_to_solve": t_jac / t_solve_jit,
+    }
+
+    # -- batched -------------------------------------------------------------------------
+    def solve_batch(t):
+        sol = cr.solve_statics(robot, t, throw=False)
+        return sol.tip_position, sol.status
+
+    batched = jax.jit(jax.vmap(solve_batch))
+    batched_jac = jax.jit(jax.vmap(jax.jacfwd(tip)))
+    s = friction_sign(robot, "loading")
+    baseline = jax.jit(jax.vmap(dense_newton_baseline(robot, s)))
+    baseline_single = jax.jit(dense_newton_baseline(robot, s))
+    t_first = first_call(baseline_single, tensions[0])
+    it = iter(tensions * 2)
+    t_base_single = median_time(lambda: baseline_single(next(it)), repeats=repeats)
+    results["baseline_dense_newton_single"] = {
+        "compile_s": t_first - t_base_single, "median_ms": 1e3 * t_base_single,
+        "ratio_to_solve_jit": t_base_single / t_solve_jit,
+    }
+    for n in sizes:
+        batch = jnp.asarray(rng.uniform(0, 10, (n, 3)))
+        row = {}
+        for name, fn in (("solve", batched), ("tip_jacobian", batched_jac),
+                         ("baseline_dense_newton", baseline)):
+            t_first = first_call(fn, batch)
+            t_med = median_time(fn, batch, repeats=3 if n >= 10000 else 5)
+            row[name] = {"compile_s": t_first - t_med, "median_s": t_med, "per_second": n / t_med}
+        _, status = batched(batch)
+        row["all_converged"] = bool(np.all(np.asarray(status) == 0))
+        row["speedup_vs_baseline"] = row["baseline_dense_newton"]["median_s"] / row["solve"][
+            "median_s"]
+        results[f"batch_{n}"] = row
+
+    print(f"cr_jax statics benchmark (paper robot, loading friction, exact friction limit); "
+          f"{os.cpu_count()} CPUs, jax {jax.__version__}")
+    single = results["single_solve"]
+    print(f"single solve (public API): median {single['median_ms']:.3f} ms, "
+          f"compile {single['compile_s']:.2f} s   [target <= 0.5 ms, compile <= 5 s]")
+    tj = results["tip_jacobian"]
+    print(f"tip Jacobian dtip/dT (jit): median {tj['median_ms']:.3f} ms = "
+          f"{tj['ratio_to_solve']:.2f} x one jitted solve ({tj['solve_same_jit_ms']:.3f} ms), "
+          f"compile {tj['compile_s']:.2f} s")
+    bs = results["baseline_dense_newton_single"]
+    print(f"baseline dense-Jacobian Newton, single: {bs['median_ms']:.3f} ms "
+          f"({bs['ratio_to_solve_jit']:.1f} x ours)")
+    for n in sizes:
+        row = results[f"batch_{n}"]
+        print(f"batch {n}: solve {row['solve']['per_second']:.0f} eq/s "
+              f"({row['solve']['median_s']:.3f} s), tip Jacobian "
+              f"{row['tip_jacobian']['per_second']:.0f} /s, baseline "
+              f"{row['baseline_dense_newton']['per_second']:.0f} eq/s "
+              f"-> {row['speedup_vs_baseline']:.1f} x; all converged: {row['all_converged']}"
+              f"   [target >= 20000 eq/s]")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

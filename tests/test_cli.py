@@ -1,0 +1,260 @@
+"""The `cr-jax` command line: JSON output, physics of what it prints, errors and exit codes.
+
+Most tests call `cr_jax._cli.main([...])` in-process, so they share the compiled statics solver;
+one test runs the installed `cr-jax` console script to check the entry point.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import cr_jax
+from cr_jax._cli import main
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def run_cli(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def run_json(capsys, *argv):
+    code, out, err = run_cli(capsys, "statics", *argv, "--json")
+    return code, json.loads(out), err
+
+
+@pytest.fixture(scope="module")
+def small_robot_files(tmp_path_factory):
+    """A 4-disk, 2-cable robot (cable 2 tied to disk 2), saved as JSON and as TOML."""
+    robot = cr_jax.paper_robot(n_disks=4, hole_angle=[0.0, math.pi], tie_disk=[4, 2])
+    folder = tmp_path_factory.mktemp("robots")
+    paths = {}
+    for ext in ("json", "toml"):
+        paths[ext] = folder / f"small.{ext}"
+        cr_jax.save_robot(robot, paths[ext])
+    return paths
+
+
+def test_statics_json_keys_shapes_and_physics(capsys):
+    code, data, err = run_json(capsys, "--tensions", 5, 0, 0)
+    assert code == 0, err
+    for key in ("q", "disk_positions", "disk_rotations", "tip_position", "tip_rotation",
+                "segment_tensions", "residual", "converged", "iterations", "friction",
+                "friction_iterations", "tensions", "status", "message", "units"):
+        assert key in data, key
+    q = np.array(data["q"])
+    pos = np.array(data["disk_positions"])
+    tip = np.array(data["tip_position"])
+    rot = np.array(data["tip_rotation"])
+    seg = np.array(data["segment_tensions"])
+    assert q.shape == (8, 3) and pos.shape == (8, 3) and rot.shape == (3, 3)
+    assert seg.shape == (8, 3) and np.array(data["disk_rotations"]).shape == (8, 3, 3)
+    assert data["converged"] is True and data["status"] == 0 and data["message"] == "converged"
+    assert data["residual"] < 1e-8 and data["iterations"] >= 1
+    assert data["friction"] == "loading" and data["friction_iterations"] is None
+    assert data["tensions"] == [5.0, 0.0, 0.0]
+    assert data["units"]["disk_positions"] == "m" and data["units"]["segment_tensions"] == "N"
+    # The tip is the last disk; cable 1 (hole at +x0) bends the robot toward +x0, in the x-z plane.
+    np.testing.assert_allclose(tip, pos[-1])
+    assert tip[0] > 0.05 and abs(tip[1]) < 1e-9 and 0 < tip[2] < 0.24
+    np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-12)
+    # Consecutive disks are one chord of a 30 mm arc apart (<= 30 mm, close to it).
+    steps = np.linalg.norm(np.diff(np.vstack([np.zeros(3), pos]), axis=0), axis=1)
+    assert np.all(steps <= 0.030 + 1e-12) and np.all(steps > 0.0295)
+    # Loading friction: tension starts at 5 N and falls toward the tip; idle cables carry nothing.
+    assert seg[0, 0] == pytest.approx(5.0)
+    assert np.all(np.diff(seg[:, 0]) < 0) and seg[-1, 0] > 0.5 * 5.0
+    assert np.all(seg[:, 1:] == 0.0)
+
+
+def test_gravity_only_sags_like_a_cantilever(capsys):
+    code, data, _ = run_json(capsys, "--tensions", 0, 0, 0)
+    assert code == 0 and data["converged"]
+    tip = np.array(data["tip_position"])
+    assert tip[0] < 0 and abs(tip[1]) < 1e-12
+    # Linear Euler-Bernoulli cantilever with the 8 disk weights as point loads (independent of
+    # the model): delta = sum m g a^2 (3L - a) / (6 E J); the model is geometrically exact and
+    # piecewise constant-curvature, so it agrees to a few percent.
+    ei, mg, length = 2.1e11 * 5.743e-14, 1.669e-3 * 9.81, 0.24
+    a = 0.03 * np.arange(1, 9)
+    delta = -mg * np.sum(a**2 * (3 * length - a)) / (6 * ei)
+    assert tip[0] == pytest.approx(delta, rel=0.03)
+
+
+def test_friction_modes_bracket_the_frictionless_shape(capsys):
+    tips, segs = {}, {}
+    for mode in ("none", "loading", "unloading"):
+        code, data, _ = run_json(capsys, "--tensions", 5, 0, 0, "--friction", mode)
+        assert code == 0 and data["converged"] and data["friction"] == mode
+        tips[mode] = np.array(data["tip_position"])
+        segs[mode] = np.array(data["segment_tensions"])[:, 0]
+    # Friction resists the tension transmission while loading (less bending, tip further along
+    # z0) and holds tension while unloading (more bending).
+    assert tips["loading"][2] > tips["none"][2] > tips["unloading"][2]
+    np.testing.assert_allclose(segs["none"], 5.0)
+    assert np.all(np.diff(segs["unloading"]) > 0)
+
+
+def test_friction_iterations_option(capsys):
+    _, exact, _ = run_json(capsys, "--tensions", 5, 0, 0)
+    code, three, _ = run_json(capsys, "--tensions", 5, 0, 0, "--friction-iterations", 3)
+    assert code == 0 and three["converged"] and three["friction_iterations"] == 3
+    # Three iterations are within 1 % of the exact friction limit (Table II), so the shape moves
+    # by micrometres, but it does move (the option reaches the solver).
+    shift = np.linalg.norm(np.array(three["tip_position"]) - np.array(exact["tip_position"]))
+    assert 1e-8 < shift < 1e-4
+    t3, te = np.array(three["segment_tensions"])[:, 0], np.array(exact["segment_tensions"])[:, 0]
+    assert np.max(np.abs(t3 - te) / te) < 0.01
+
+
+def test_human_readable_summary(capsys):
+    code, out, _ = run_cli(capsys, "statics", "--tensions", 5, 0, 0)
+    assert code == 0
+    assert "tip position: x = " in out and "mm" in out and "converged: yes" in out
+    assert "residual" in out and "loading" in out
+    with pytest.raises(json.JSONDecodeError):
+        json.loads(out)
+
+
+def test_plot_writes_png(capsys, tmp_path):
+    target = tmp_path / "shape.png"
+    code, out, _ = run_cli(capsys, "statics", "--tensions", 0, 5, 0, "--plot", target)
+    assert code == 0 and str(target) in out
+    data = target.read_bytes()
+    assert data[:8] == PNG_MAGIC and len(data) > 10_000
+
+
+@pytest.mark.parametrize("ext", ["json", "toml"])
+def test_robot_file(capsys, small_robot_files, ext):
+    code, data, err = run_json(capsys, "--tensions", 2, 1, "--robot", small_robot_files[ext])
+    assert code == 0, err
+    assert data["converged"] and data["robot"]["n_disks"] == 4 and data["robot"]["n_cables"] == 2
+    assert np.array(data["q"]).shape == (4, 3) and np.array(data["disk_positions"]).shape == (4, 3)
+    seg = np.array(data["segment_tensions"])
+    assert seg.shape == (4, 2)
+    # Cable 2 is tied to disk 2: no tension beyond it. Cable 1 (2 N at +x, to the tip) wins over
+    # cable 2 (1 N at -x) and gravity (-x) at the tip.
+    assert np.all(seg[2:, 1] == 0.0) and np.all(seg[:2, 1] > 0)
+    tip = np.array(data["tip_position"])
+    assert tip[0] > 0 and 0 < tip[2] < 0.12
+
+
+def test_robot_file_json_and_toml_agree(capsys, small_robot_files):
+    tips = [run_json(capsys, "--tensions", 2, 1, "--robot", small_robot_files[e])[1]["q"]
+            for e in ("json", "toml")]
+    np.testing.assert_allclose(tips[0], tips[1], rtol=0, atol=1e-12)
+
+
+def test_non_convergence_is_reported(capsys, monkeypatch):
+    """A solve that stops short is printed with converged false and exit code 3, never silently.
+
+    The failed solve is a real solution of the compiled solver with its status set to "step
+    limit" (a genuinely failing case would cost a compilation, or depend on solver details).
+    """
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    import cr_jax._statics as statics
+
+    real = statics.solve_statics
+    calls = []
+
+    def failing(*args, **kwargs):
+        calls.append(kwargs)
+        sol = real(*args, **kwargs)
+        return eqx.tree_at(lambda s: (s.status, s.residual), sol,
+                           (jnp.asarray(1), jnp.asarray(0.25)))
+
+    monkeypatch.setattr(statics, "solve_statics", failing)
+    code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0, "--json")
+    assert calls and calls[0]["throw"] is False
+    assert code == 3
+    data = json.loads(out)
+    assert data["converged"] is False and data["status"] == 1 and data["residual"] == 0.25
+    assert data["message"] == statics.STATUS_MESSAGES[1]
+    assert "did not converge" in err and "Traceback" not in err
+    code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0)
+    assert code == 3 and "converged: NO" in out and "did not converge" in err
+
+
+def _bad_files(tmp_path):
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text("{not json")
+    bad_toml = tmp_path / "bad.toml"
+    bad_toml.write_text("n_disks = [")
+    wrong_keys = tmp_path / "wrong.json"
+    wrong_keys.write_text(json.dumps({"n_disks": 3, "colour": "red"}))
+    not_a_table = tmp_path / "list.json"
+    not_a_table.write_text("[1, 2, 3]")
+    return {"json": bad_json, "toml": bad_toml, "keys": wrong_keys, "list": not_a_table}
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["statics", "--tensions", "5", "0"], "expected 3 tensions"),
+        (["statics", "--tensions", "5", "0", "0", "0"], "expected 3 tensions"),
+        (["statics", "--tensions", "-1", "0", "0"], ">= 0"),
+        (["statics", "--tensions", "nan", "0", "0"], "finite"),
+        (["statics", "--tensions", "abc", "0", "0"], "invalid float"),
+        (["statics", "--tensions", "1", "0", "0", "--friction", "sticky"], "invalid choice"),
+        (["statics", "--tensions", "1", "0", "0", "--friction-iterations", "0"], ">= 1"),
+        (["statics", "--tensions", "1", "0", "0", "--friction-iterations", "x"], "invalid int"),
+        (["statics", "--tensions", "1", "0", "0", "--max-steps", "0"], ">= 1"),
+        (["statics", "--tensions", "1", "0", "0", "--robot", "missing.json"], "not found"),
+        (["statics", "--tensions", "1", "0", "0", "--robot", "robot.yaml"], ".json or .toml"),
+        (["statics", "--tensions", "1", "0", "0", "--plot", "/no/such/dir/x.png"], "directory"),
+        (["statics"], "--tensions"),
+        (["frobnicate"], "invalid choice"),
+        ([], "required"),
+        (["paper"], "--out"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cr-jax: error: "), err
+    assert fragment in lines[0]
+
+
+@pytest.mark.parametrize("which, fragment", [("json", "not valid JSON"),
+                                             ("toml", "not valid TOML"),
+                                             ("keys", "unknown keys"),
+                                             ("list", "top level")])
+def test_malformed_robot_file_exits_2(capsys, tmp_path, which, fragment):
+    path = _bad_files(tmp_path)[which]
+    code, out, err = run_cli(capsys, "statics", "--tensions", 1, 0, 0, "--robot", path)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cr-jax: error: ") and fragment in lines[0]
+
+
+def test_non_physical_robot_file_exits_2(capsys, tmp_path):
+    data = cr_jax.paper_robot(n_disks=2).to_dict()
+    data["segment_length"] = -0.03
+    path = tmp_path / "negative.json"
+    path.write_text(json.dumps(data))
+    code, _, err = run_cli(capsys, "statics", "--tensions", 1, 0, 0, "--robot", path)
+    assert code == 2 and "segment_length" in err and len(err.strip().splitlines()) == 1
+
+
+def test_console_script_entry_point():
+    script = pathlib.Path(sys.executable).with_name("cr-jax")
+    assert script.exists(), "the cr-jax console script is not installed next to the interpreter"
+    proc = subprocess.run([str(script), "statics", "--tensions", "1", "2"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert proc.stderr.strip() == ("cr-jax: error: expected 3 tensions (one per cable of the "
+                                   "robot), got 2")
