@@ -1,10 +1,11 @@
 """Static equilibria Q(q) = 0 (paper eqs. 50-51) by a globalised quasi-Newton method,
 differentiable implicitly.
 
-The paper uses MATLAB's fsolve. Here Broyden's method starts from the exact autodiff Jacobian
-(at the straight pose it is affine in the tensions, so a batch shares it), takes steps of at most
-`max_step` rad of bend or twist per subsegment with an Armijo backtracking line search on
-½‖Q‖² (Q scaled to N m per radian), and re-linearises exactly whenever the line search fails.
+The paper uses MATLAB's fsolve. Here Broyden's method starts from the Jacobian at the initial
+pose (at the straight pose it is affine in the tensions, so a batch shares it), takes steps of at
+most `max_step` rad of bend or twist per subsegment with an Armijo backtracking line search on
+½‖Q‖² (Q scaled to N m per radian), and re-linearises whenever the line search fails. The exact
+autodiff Jacobian is used where accuracy matters: for the derivatives of the equilibrium.
 A step costs one O(N) residual evaluation instead of a dense Jacobian, which is what makes batched
 sweeps fast. Derivatives of the equilibrium with respect to the robot,
 the tensions and the loads come from the implicit function theorem (dq = -J⁻¹ ∂Q/∂θ dθ), never
@@ -94,22 +95,30 @@ def _residual_and_jacobian(q, params, iterations):
     return r, jac.reshape(n, n)
 
 
-def _straight_jacobian(params, iterations):
-    """Exact ∂Q/∂q at q = 0, built from tension-independent pieces.
+def _forward_difference_jacobian(residual, q, r, h):
+    """∂residual/∂q (n, n) by forward differences with steps h (n,), from r = residual(q)."""
+    cols = jax.vmap(lambda e: residual(q + e) - r)(jnp.diag(h)) / h[:, None]
+    return cols.T
 
-    At the straight pose every contact angle is 0, where the friction terms have zero derivative, so
-    ∂Q/∂q(0) is affine in the applied tensions: J(0; T) = J(0; 0) + Σ_j T_j [J(0; e_j) - J(0; 0)].
-    The C + 1 Jacobians do not depend on T, so under `vmap` over tensions they are computed once
-    for the whole batch.
+
+def _straight_jacobian(params, iterations, h):
+    """∂Q/∂q near q = 0 (n, n), built from tension-independent pieces.
+
+    For a fixed pose Q is linear in the applied tensions (the capstan factors multiply them), so
+    J(T) = J(0) + Σ_j T_j [J(e_j) - J(0)]. The C + 1 Jacobians do not depend on T: under `vmap`
+    over tensions they are computed once for the whole batch. They seed Broyden's method, so
+    forward differences are accurate enough (and keep the compiled graph small).
     """
     robot, tensions, s, load = params
-    q0 = jnp.zeros((robot.n_disks, 3))
+    shape = (robot.n_disks, 3)
+    q0 = jnp.zeros(shape[0] * 3)
     unit = jnp.concatenate([jnp.zeros((1, robot.n_cables)), jnp.eye(robot.n_cables)])
-    frozen = (robot, s, load)
 
     def jac_at(t):
-        r, s_, l_ = frozen
-        return _residual_and_jacobian(q0, (r, t, s_, l_), iterations)[1]
+        def residual(q):
+            return _residual(q.reshape(shape), (robot, t, s, load), iterations).reshape(-1)
+
+        return _forward_difference_jacobian(residual, q0, residual(q0), h)
 
     jacs = jax.vmap(jac_at)(unit)
     return jacs[0] + jnp.sum(tensions[:, None, None] * (jacs[1:] - jacs[0]), axis=0)
@@ -122,13 +131,18 @@ def _matvec(m, v):
 
 def _quasi_newton(q0, params, iterations, atol, rtol, max_steps, max_step, straight_start):
     """Broyden's method ("good" update of the inverse Jacobian, Sherman–Morrison) with an Armijo
-    backtracking line search and a step limit; it restarts from the exact autodiff Jacobian
-    whenever the line search fails. Each step costs one residual, not a Jacobian.
+    backtracking line search and a step limit. Each step costs one residual, not a Jacobian.
+
+    The initial inverse Jacobian and, whenever the line search fails, a new one come from forward
+    differences of the residual (accurate to ~1e-7, plenty for a quasi-Newton method; a residual
+    in the graph instead of a `jacfwd` keeps compile time low). The rebuild sits in a
+    `while_loop`, so under `vmap` it costs nothing unless some element of the batch needs it.
     """
     robot = params[0]
     n, shape = q0.size, q0.shape
     scale = (1.0 / _angle_scale(robot)).reshape(n)  # Q per coordinate -> N m per radian
     stiff = robot.stiffness.reshape(n)
+    elastic_inverse = -jnp.diag(1.0 / stiff)
 
     def residual(q):
         return _residual(q.reshape(shape), params, iterations).reshape(n)
@@ -139,25 +153,43 @@ def _quasi_newton(q0, params, iterations, atol, rtol, max_steps, max_step, strai
         ref = jnp.max(jnp.abs(stiff * q * scale))
         return res, res <= atol + rtol * ref, 0.5 * jnp.sum(rs * rs)
 
-    def inverse_jacobian(q):
-        _, jac = _residual_and_jacobian(q.reshape(shape), params, iterations)
-        inv = jnp.linalg.inv(jac)
+    def safe_inverse(jac):
         # A singular Jacobian (exact bifurcation points) falls back to the elastic part, -K⁻¹.
-        return jnp.where(jnp.all(jnp.isfinite(inv)), inv, -jnp.diag(1.0 / stiff))
+        inv = jnp.linalg.inv(jac)
+        return jnp.where(jnp.all(jnp.isfinite(inv)), inv, elastic_inverse)
+
+    h = 1e-7 / scale  # finite-difference steps: 1e-7 rad of bend or twist per coordinate
+
+    def refresh(state):
+        # One Jacobian column per trip. Evaluating all columns at once (vmap) would be loop-
+        # invariant here, and XLA hoists loop-invariant work out of a while loop: it would then
+        # run at every step, even when no element of a batch needs a new Jacobian.
+        q, r, inv, k, ok, _, restarts = state
+
+        def column(c):
+            jac, j, inv, _ = c
+            e = jnp.zeros(n).at[j].set(h[j])
+            jac = jac.at[:, j].set((residual(q + e) - r) / h[j])
+            done = j == n - 1
+            return jac, j + 1, jnp.where(done, safe_inverse(jac), inv), ~done
+
+        _, _, inv, _ = jax.lax.while_loop(lambda c: c[3], column, (jnp.zeros((n, n)), 0, inv, True))
+        return q, r, inv, k, ok, False, restarts
 
     def active(state):
-        q, r, _, k, ok, stalled = state
-        return (~ok) & (~stalled) & (k < max_steps) & jnp.all(jnp.isfinite(r))
+        _, r, _, k, ok, _, restarts = state
+        return (~ok) & (k < max_steps) & (restarts <= 10) & jnp.all(jnp.isfinite(r))
 
     def step(state):
-        q, r, inv, k, _, _ = state
+        state = jax.lax.while_loop(lambda s: s[5], refresh, state)
+        q, r, inv, k, _, _, restarts = state
         dq = -_matvec(inv, r)
         biggest = jnp.max(jnp.abs(dq / scale))
         dq = dq * jnp.minimum(1.0, max_step / jnp.maximum(biggest, 1e-300))
         _, _, merit = measure(q, r)
 
         def ls_cond(ls):
-            alpha, _, tries, good = ls
+            _, _, tries, good = ls
             return (~good) & (tries < 9)
 
         def ls_body(ls):
@@ -170,46 +202,28 @@ def _quasi_newton(q0, params, iterations, atol, rtol, max_steps, max_step, strai
             return alpha, r_t, tries + 1, good
 
         alpha, r_new, _, good = jax.lax.while_loop(ls_cond, ls_body, (1.0, r, 0, False))
-        stalled = ~good
         ds = alpha * dq
-        dr = r_new - r
-        inv_dr = _matvec(inv, dr)
+        inv_dr = _matvec(inv, r_new - r)
         denom = jnp.sum(ds * inv_dr)
         usable = jnp.abs(denom) > 1e-14 * jnp.sqrt(jnp.sum(ds * ds) * jnp.sum(inv_dr * inv_dr))
         ds_inv = jnp.sum(ds[:, None] * inv, axis=0)  # dsᵀ H
         update = (ds - inv_dr)[:, None] * ds_inv[None, :] / jnp.where(usable, denom, 1.0)
         inv_new = jnp.where(usable, inv + update, inv)
-        # A failed line search keeps the old point; the outer loop then re-linearises exactly.
-        q_new = jnp.where(stalled, q, q + ds)
-        r_new = jnp.where(stalled, r, r_new)
-        inv_new = jnp.where(stalled, inv, inv_new)
+        # A failed line search keeps the old point and asks for a fresh Jacobian.
+        q_new = jnp.where(good, q + ds, q)
+        r_new = jnp.where(good, r_new, r)
         _, ok, _ = measure(q_new, r_new)
-        return q_new, r_new, inv_new, k + 1, ok, stalled
-
-    def run(state):
-        return jax.lax.while_loop(active, step, state)
+        return q_new, r_new, inv_new, k + 1, ok, ~good, restarts + (~good)
 
     q0 = q0.reshape(n)
     r0 = residual(q0)
-    if straight_start:
-        inv0 = jnp.linalg.inv(_straight_jacobian(params, iterations))
-        inv0 = jnp.where(jnp.all(jnp.isfinite(inv0)), inv0, -jnp.diag(1.0 / stiff))
-    else:
-        inv0 = inverse_jacobian(q0)
     _, ok0, _ = measure(q0, r0)
-    state = run((q0, r0, inv0, 0, ok0, False))
-
-    def restart_cond(outer):
-        state, restarts = outer
-        q, r, _, k, ok, stalled = state
-        return stalled & (~ok) & (k < max_steps) & (restarts < 20) & jnp.all(jnp.isfinite(r))
-
-    def restart(outer):
-        (q, r, _, k, ok, _), restarts = outer
-        return run((q, r, inverse_jacobian(q), k, ok, False)), restarts + 1
-
-    state, _ = jax.lax.while_loop(restart_cond, restart, (state, 0))
-    q, r, _, k, ok, _ = state
+    if straight_start:
+        inv0 = safe_inverse(_straight_jacobian(params, iterations, h))
+    else:
+        inv0 = safe_inverse(_forward_difference_jacobian(residual, q0, r0, h))
+    state = (q0, r0, inv0, 0, ok0, False, 0)
+    q, r, _, k, ok, _, _ = jax.lax.while_loop(active, step, state)
     res, _, _ = measure(q, r)
     finite = jnp.all(jnp.isfinite(r))
     status = jnp.where(ok, 0, jnp.where(finite, 1, 2))
