@@ -14,6 +14,7 @@ from unrolling Newton, so `jacfwd`, `jacrev`, `grad` and `vmap` all work through
 
 from __future__ import annotations
 
+import functools
 from functools import partial
 
 import equinox as eqx
@@ -101,27 +102,49 @@ def _forward_difference_jacobian(residual, q, r, h):
     return cols.T
 
 
-def _straight_jacobian(params, iterations, h):
-    """∂Q/∂q near q = 0 (n, n), built from tension-independent pieces.
+@functools.cache
+def _straight_jacobian_fn(iterations, n_disks):
+    """∂Q/∂q at q = 0 (n, n) by forward differences, for fixed `iterations` and steps h.
 
-    For a fixed pose Q is linear in the applied tensions (the capstan factors multiply them), so
-    J(T) = J(0) + Σ_j T_j [J(e_j) - J(0)]. The C + 1 Jacobians do not depend on T: under `vmap`
-    over tensions they are computed once for the whole batch. They seed Broyden's method, so
-    forward differences are accurate enough (and keep the compiled graph small).
+    Unbatched, it differentiates at the given tensions (25 residuals). Under `vmap` over the
+    tensions alone it uses that, for a fixed pose, Q is linear in the applied tensions (the capstan
+    factors multiply them): J(T) = J(0) + Σ_j T_j [J(e_j) - J(0)], whose C + 1 pieces do not depend
+    on T and are computed once for the whole batch. It seeds Broyden's method, so forward
+    differences are accurate enough (and keep the compiled graph small).
     """
-    robot, tensions, s, load = params
-    shape = (robot.n_disks, 3)
-    q0 = jnp.zeros(shape[0] * 3)
-    unit = jnp.concatenate([jnp.zeros((1, robot.n_cables)), jnp.eye(robot.n_cables)])
+    shape = (n_disks, 3)
 
-    def jac_at(t):
+    def at(robot, tensions, s, load, h):
+        q0 = jnp.zeros(3 * n_disks)  # created per trace: a cached array would leak tracers
+
         def residual(q):
-            return _residual(q.reshape(shape), (robot, t, s, load), iterations).reshape(-1)
+            return _residual(q.reshape(shape), (robot, tensions, s, load), iterations).reshape(-1)
 
         return _forward_difference_jacobian(residual, q0, residual(q0), h)
 
-    jacs = jax.vmap(jac_at)(unit)
-    return jacs[0] + jnp.sum(tensions[:, None, None] * (jacs[1:] - jacs[0]), axis=0)
+    @jax.custom_batching.custom_vmap
+    def jacobian(robot, tensions, s, load, h):
+        return at(robot, tensions, s, load, h)
+
+    @jacobian.def_vmap
+    def _batched(axis_size, in_batched, robot, tensions, s, load, h):
+        robot_b, tensions_b, s_b, load_b, h_b = in_batched
+        others = jax.tree_util.tree_leaves((robot_b, s_b, load_b, h_b))
+        if tensions_b and not any(others):
+            unit = jnp.concatenate([jnp.zeros((1, robot.n_cables)), jnp.eye(robot.n_cables)])
+            jacs = jax.vmap(lambda t: at(robot, t, s, load, h))(unit)
+            out = jacs[0] + jnp.sum(tensions[:, :, None, None] * (jacs[1:] - jacs[0]), axis=1)
+            return out, True
+        # General case: batch the plain computation over whatever is batched.
+        axes = jax.tree_util.tree_map(lambda b: 0 if b else None, tuple(in_batched))
+        return jax.vmap(at, in_axes=axes)(robot, tensions, s, load, h), True
+
+    return jacobian
+
+
+def _straight_jacobian(params, iterations, h):
+    robot, tensions, s, load = params
+    return _straight_jacobian_fn(iterations, robot.n_disks)(robot, tensions, s, load, h)
 
 
 def _matvec(m, v):
