@@ -82,6 +82,13 @@ def friction_sign(robot: Robot, friction) -> jax.Array:
                 f"got {friction!r}"
             )
         return np.full(shape, FRICTION_MODES[friction])  # numpy: no device op per call
+    if not isinstance(friction, jax.core.Tracer):
+        v = np.asarray(friction, dtype=np.float64)
+        if not np.all(np.isfinite(v)) or np.any(np.abs(v) > 1.0):
+            raise ValueError(
+                f"friction factor s must be finite and in [-1, 1] (-1 loading, +1 unloading), "
+                f"got {v}"
+            )
     s = jnp.asarray(friction, dtype=jnp.float64)
     if s.ndim == 1 and s.shape == (robot.n_cables,):
         s = s[None, :]

@@ -275,8 +275,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _enable_compilation_cache() -> None:
+    """Keep compiled solvers on disk, so a second `cr-jax` run skips the multi-second compile.
+
+    Location: $CR_JAX_CACHE_DIR, else ~/.cache/cr_jax/xla; set CR_JAX_CACHE_DIR="" to disable.
+    """
+    import os
+
+    import jax
+
+    path = os.environ.get("CR_JAX_CACHE_DIR")
+    if path is None:
+        path = os.path.join(os.path.expanduser("~"), ".cache", "cr_jax", "xla")
+    if not path:
+        return
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    except (OSError, AttributeError):  # read-only home or an older jax: just compile
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 2 bad input, 3 not converged)."""
+    _enable_compilation_cache()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
