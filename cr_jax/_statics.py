@@ -362,7 +362,9 @@ def solve_statics(
     s = friction_sign(robot, friction)
     q0 = _initial_guess(robot, q0)
     iters = None if friction_iterations is None else int(friction_iterations)
-    sol = _solve_jit(robot, tensions, s, load, q0, iters, atol, rtol, max_steps, max_step)
+    # Tolerances and limits are traced (not static), so changing them does not recompile.
+    options = (np.float64(atol), np.float64(rtol), np.int32(max_steps), np.float64(max_step))
+    sol = _solve_jit(robot, tensions, s, load, q0, iters, *options)
     if throw:
         if isinstance(sol.status, jax.core.Tracer):
             sol = eqx.error_if(sol, sol.status != 0, "statics: the equilibrium solver did not converge")
