@@ -1,0 +1,64 @@
+"""Shared pytest configuration for the cr_jax test suite.
+
+- float64 everywhere (cr_jax also turns it on at import; we set it before anything is traced).
+- `tests/` is put on sys.path so test modules can `import helpers`.
+- A few cheap robot fixtures. Expensive, compiled objects live in `helpers.py` at module level so
+  that every test module shares one compiled version.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import sys
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+
+import cr_jax  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def paper_robot() -> cr_jax.Robot:
+    """The robot of Table I: 8 disks, 3 cables at 0/120/240 deg, g along -x0."""
+    return cr_jax.paper_robot()
+
+
+@pytest.fixture(scope="session")
+def small_robot() -> cr_jax.Robot:
+    """A 4-disk version of the paper robot (same disks, core and holes)."""
+    return cr_jax.paper_robot(n_disks=4)
+
+
+@pytest.fixture(scope="session")
+def two_segment_robot() -> cr_jax.Robot:
+    """A 2-segment robot: 4 disks, 4 cables, two tied to the middle disk 2 and two to the tip.
+
+    Non-uniform disks, subsegment lengths and hole radii so that nothing relies on symmetry.
+    """
+    return cr_jax.Robot(
+        n_disks=4,
+        segment_length=[0.030, 0.025, 0.035, 0.028],
+        disk_mass=[1.7e-3, 1.5e-3, 1.2e-3, 1.0e-3],
+        disk_inertia_radial=9.8e-8,
+        disk_inertia_axial=1.65e-7,
+        youngs_modulus=2.1e11,
+        shear_modulus=8.0e10,
+        area_moment=5.743e-14,
+        polar_moment=1.149e-13,
+        hole_radius=[0.0125, 0.011, 0.0125, 0.009],
+        hole_angle=[0.0, 0.5 * math.pi + 0.2, math.pi, 1.5 * math.pi],
+        tie_disk=(2, 4, 2, 4),
+        friction_coefficient=0.15,
+    )
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20140101)
