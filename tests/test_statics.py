@@ -280,3 +280,25 @@ def test_vmap_of_grad_equals_grad_of_vmap_sum(paper_robot):
     # The first row is the first row of the Jacobian above.
     jf = np.asarray(helpers.statics_tip_jacfwd(paper_robot, batch[0], s)[1])
     np.testing.assert_allclose(a[0], jf[0], rtol=0, atol=1e-12 * np.max(np.abs(jf)))
+
+
+def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
+    """With a frictionless cable and a constant tip force F, the equilibrium is a stationary
+    point of Π = V_elastic + V_gravity + T·ℓ − F·p_tip (Π built from energies alone, not from the
+    wrench code path that the solver uses)."""
+    robot = cr_jax.paper_robot()
+    tensions = jnp.array([2.0, 0.0, 0.0])
+    force = jnp.array([0.0, 0.3, -0.2])  # N, base frame
+    load = cr_jax.ExternalLoad.tip(robot, force=force)
+    sol = cr_jax.solve_statics(robot, tensions, friction="none", load=load)
+
+    def potential(q):
+        kin = cr_jax.forward_kinematics(q, robot.segment_length)
+        return (cr_jax.elastic_energy(robot, q) + cr_jax.gravity_energy(robot, kin)
+                + jnp.dot(tensions, cr_jax.cable_lengths(robot, kin)) - jnp.dot(force, kin.positions[-1]))
+
+    grad = jax.grad(potential)(sol.q) / cr_jax._statics._angle_scale(robot)  # N m per radian
+    # The out-of-plane force must have moved the tip sideways, and Π must be flat there to the
+    # solver tolerance (1e-10 N m per radian, ~1e-8 of the 1e-2 N m load moments).
+    assert float(sol.tip_position[1]) > 1e-3
+    assert float(jnp.max(jnp.abs(grad))) < 1e-9
