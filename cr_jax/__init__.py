@@ -44,6 +44,37 @@ from ._statics import NonConvergenceError as NonConvergenceError  # noqa: E402
 from ._statics import StaticsSolution as StaticsSolution  # noqa: E402
 from ._statics import solve_statics as solve_statics  # noqa: E402
 
+from ._sweep import SweepResult as SweepResult  # noqa: E402
+from ._sweep import sweep_statics as sweep_statics  # noqa: E402
+from ._sweep import sweep_grid as sweep_grid  # noqa: E402
+from ._sweep import tension_grid as tension_grid  # noqa: E402
+from ._sweep import tension_path as tension_path  # noqa: E402
+from ._sweep import cycle_path as cycle_path  # noqa: E402
+from ._sweep import continuation as continuation  # noqa: E402
+from ._sweep import hysteresis_loop as hysteresis_loop  # noqa: E402
+from ._sweep import loop_area as loop_area  # noqa: E402
+from ._sweep import tip_bend_angles as tip_bend_angles  # noqa: E402
+from ._sweep import write_sweep_csv as write_sweep_csv  # noqa: E402
+from ._sweep import sweep_figure as sweep_figure  # noqa: E402
+from ._derivatives import TipJacobian as TipJacobian  # noqa: E402
+from ._derivatives import ParameterJacobian as ParameterJacobian  # noqa: E402
+from ._derivatives import PARAMETER_LEAVES as PARAMETER_LEAVES  # noqa: E402
+from ._derivatives import tip_jacobian as tip_jacobian  # noqa: E402
+from ._derivatives import tip_jacobians as tip_jacobians  # noqa: E402
+from ._derivatives import parameter_jacobian as parameter_jacobian  # noqa: E402
+from ._derivatives import parameter_jacobians as parameter_jacobians  # noqa: E402
+from ._derivatives import manipulability as manipulability  # noqa: E402
+from ._identify import Measurements as Measurements  # noqa: E402
+from ._identify import FitResult as FitResult  # noqa: E402
+from ._identify import FIT_PARAMETERS as FIT_PARAMETERS  # noqa: E402
+from ._identify import read_measurements as read_measurements  # noqa: E402
+from ._identify import write_measurements as write_measurements  # noqa: E402
+from ._identify import check_measurements as check_measurements  # noqa: E402
+from ._identify import fit_parameters as fit_parameters  # noqa: E402
+from ._identify import fit_figure as fit_figure  # noqa: E402
+from ._inverse import InverseResult as InverseResult  # noqa: E402
+from ._inverse import inverse_statics as inverse_statics  # noqa: E402
+from ._inverse import rotation_vector as rotation_vector  # noqa: E402
 from . import _plotting as plotting  # noqa: E402
 
 __version__ = "0.1.0"

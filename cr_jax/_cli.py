@@ -250,14 +250,26 @@ def _run_paper(args) -> int:
 # -- the command table -------------------------------------------------------------------------
 Subcommand = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
 
+def _lazy(module: str, name: str):
+    """A subcommand function from another module, imported when it is first called (when the
+    parser is built), so that importing cr_jax._cli stays cheap."""
+
+    def call(*args, **kwargs):
+        import importlib
+
+        return getattr(importlib.import_module(f"cr_jax.{module}"), name)(*args, **kwargs)
+
+    return call
+
+
 SUBCOMMANDS: list[Subcommand] = [
     ("statics", "static equilibrium for given cable tensions", _configure_statics, _run_statics),
     ("paper", "reproduce the paper's static results (Table II, Fig. 17-style shapes)",
      _configure_paper, _run_paper),
-    # ("simulate", "...", _configure_simulate, _run_simulate) — the dynamics subcommand goes here:
-    # configure with add_robot_argument / add_friction_arguments, validate with robot_from_args /
-    # parse_tensions, raise ValueError for bad input (-> exit 2), return EXIT_NOT_CONVERGED on a
-    # failed integration, and draw with cr_jax._plotting (draw_timelapse, shape_figure).
+    ("sweep", "static equilibria along a tension sweep (with hysteresis for --friction cycle)",
+     _lazy("_cli_workflows", "configure_sweep"), _lazy("_cli_workflows", "run_sweep")),
+    ("fit", "identify stiffness/friction parameters from measured static shapes",
+     _lazy("_cli_workflows", "configure_fit"), _lazy("_cli_workflows", "run_fit")),
 ]
 
 

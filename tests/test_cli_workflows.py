@@ -1,0 +1,174 @@
+"""`cr-jax sweep` and `cr-jax fit` (cr_jax._cli_workflows), run in-process through
+`cr_jax._cli.main`: outputs, exit codes (0 ok, 2 bad input with a one-line error, 3 not
+converged) and the agreement of the CSV/JSON with the library.
+
+Compile budget: the paper robot and the example data, so the sweep reuses the compiled
+continuation block and the fit the derivative kernel of the other workflow tests.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+import cr_jax
+from cr_jax import _cli
+from cr_jax import _cli_workflows as wf
+from cr_jax import _sweep as sw
+
+EXAMPLES = pathlib.Path(__file__).parents[1] / "examples"
+
+
+@pytest.fixture(autouse=True)
+def registered(monkeypatch):
+    """Register the subcommands as the lead does in _cli.SUBCOMMANDS, if not done yet."""
+    names = {entry[0] for entry in _cli.SUBCOMMANDS}
+    extra = []
+    if "sweep" not in names:
+        extra.append(("sweep", wf.SWEEP_HELP, wf.configure_sweep, wf.run_sweep))
+    if "fit" not in names:
+        extra.append(("fit", wf.FIT_HELP, wf.configure_fit, wf.run_fit))
+    monkeypatch.setattr(_cli, "SUBCOMMANDS", list(_cli.SUBCOMMANDS) + extra)
+
+
+def run(capsys, *argv):
+    code = _cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def read_rows(path):
+    lines = [ln for ln in pathlib.Path(path).read_text().splitlines() if not ln.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+def test_sweep_cycle_writes_csv_and_plot(capsys, tmp_path):
+    out, plot = tmp_path / "sweep.csv", tmp_path / "sweep.png"
+    code, text, err = run(capsys, "sweep", "--cable", 1, "--from", 0, "--to", 10, "--steps", 30,
+                          "--friction", "cycle", "--out", out, "--plot", plot)
+    assert code == 0, err
+    assert "60 equilibria, 60 converged" in text and "hysteresis" in text
+    rows = read_rows(out)
+    assert len(rows) == 60
+    assert list(rows[0]) == sw.sweep_columns(3, 8)
+    assert [r["friction"] for r in rows] == ["loading"] * 30 + ["unloading"] * 30
+    assert all(r["converged"] == "true" for r in rows)
+    # The rows are the library's continuation (same compiled block, same numbers).
+    lib = sw.hysteresis_loop(cr_jax.paper_robot(), 1, 10.0, 30)
+    tip = np.array([[float(r[f"tip_{a}_m"]) for a in "xyz"] for r in rows])
+    np.testing.assert_allclose(tip, np.asarray(lib.tip_position), rtol=1e-11, atol=1e-15)
+    disk3 = np.array([[float(r[f"disk3_{a}_m"]) for a in "xyz"] for r in rows])
+    np.testing.assert_allclose(disk3, np.asarray(lib.disk_positions)[:, 2], rtol=1e-11,
+                               atol=1e-15)
+    assert plot.stat().st_size > 10_000
+
+
+def test_sweep_json_summary_and_held_tensions(capsys, tmp_path):
+    out = tmp_path / "s.csv"
+    code, text, err = run(capsys, "sweep", "--cable", 2, "--to", 6, "--steps", 10,
+                          "--friction", "unloading", "--tensions", 1, 0, 0.5, "--out", out,
+                          "--json")
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["equilibria"] == 10 and summary["converged"] == 10
+    rows = read_rows(out)
+    assert {r["T1_N"] for r in rows} == {"1"} and {r["T3_N"] for r in rows} == {"0.5"}
+    assert float(rows[-1]["T2_N"]) == 6.0 and {r["friction"] for r in rows} == {"unloading"}
+
+
+def test_sweep_reports_non_convergence_with_exit_3(capsys, tmp_path):
+    out = tmp_path / "s.csv"
+    code, _, err = run(capsys, "sweep", "--cable", 1, "--from", 480, "--to", 500, "--steps", 3,
+                       "--out", out)
+    assert code == 3
+    assert "did not converge" in err
+    assert any(r["converged"] == "false" for r in read_rows(out))
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--cable", 4, "--to", 10], "--cable must be in 1..3"),
+        (["--cable", 1, "--to", 10, "--steps", 1], "--steps must be >= 2"),
+        (["--cable", 1, "--to", -1], "--to must be a finite tension"),
+        (["--cable", 1, "--from", 5, "--to", 5, "--friction", "cycle"], "--to > --from"),
+        (["--cable", 1, "--to", 10, "--tensions", 1, 2], "expected 3 tensions"),
+        (["--cable", 1, "--to", 10, "--friction-iterations", 0], "--friction-iterations"),
+        (["--cable", 1, "--to", 10, "--friction", "sticky"], "invalid choice"),
+        (["--cable", 1, "--to", 10, "--robot", "nope.json"], "not found"),
+        (["--cable", 1, "--to", 10, "--plot", "x.gif"], "should end in"),
+    ],
+)
+def test_sweep_bad_input_exits_2_with_one_line(capsys, tmp_path, args, match):
+    code, _, err = run(capsys, "sweep", *args, "--out", tmp_path / "s.csv")
+    assert code == 2
+    assert err.startswith("cr-jax: error:") and err.count("\n") == 1 and match in err
+
+
+def test_sweep_missing_output_directory(capsys, tmp_path):
+    code, _, err = run(capsys, "sweep", "--cable", 1, "--to", 1, "--out",
+                       tmp_path / "no" / "s.csv")
+    assert code == 2 and "does not exist" in err
+
+
+def test_fit_writes_json_plot_and_robot(capsys, tmp_path):
+    out, plot, robot = tmp_path / "fit.json", tmp_path / "fit.png", tmp_path / "fitted.json"
+    code, text, err = run(capsys, "fit", EXAMPLES / "example_measurements.csv", "--params",
+                          "E,G,mu", "--noise-mm", 0.1, "--out", out, "--plot", plot,
+                          "--save-robot", robot)
+    assert code == 0, err
+    assert err == ""  # the matched model raises no warning
+    result = json.loads(out.read_text())
+    truth = json.loads((EXAMPLES / "example_truth.json").read_text())["true_parameters"]
+    for name, leaf in (("E", "youngs_modulus"), ("G", "shear_modulus"),
+                       ("mu", "friction_coefficient")):
+        lo, hi = result["parameters"][name]["ci95"]
+        assert lo <= truth[leaf] <= hi
+        assert name in text
+    assert result["converged"] and len(result["sample_rms_m"]) == 20
+    fitted = cr_jax.load_robot(robot)
+    np.testing.assert_allclose(float(fitted.friction_coefficient),
+                               result["parameters"]["mu"]["value"], rtol=1e-12)
+    assert plot.stat().st_size > 10_000
+
+
+def test_fit_mismatch_warns(capsys, tmp_path):
+    code, _, err = run(capsys, "fit", EXAMPLES / "mismatch_gravity.csv", "--params", "E,G,mu",
+                       "--noise-mm", 0.1, "--out", tmp_path / "fit.json")
+    assert code == 0
+    assert "cr-jax: warning:" in err and "model mismatch" in err
+    saved = json.loads((tmp_path / "fit.json").read_text())
+    assert any("model mismatch" in w for w in saved["warnings"])
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        ([EXAMPLES / "example_measurements.csv", "--params", "E,foo"], "unknown parameters"),
+        ([EXAMPLES / "missing.csv"], "not found"),
+        ([EXAMPLES / "example_truth.json"], "expected a .csv"),
+        ([EXAMPLES / "example_measurements.csv", "--noise-mm", 0], "--noise-mm must be > 0"),
+        ([EXAMPLES / "example_measurements.csv", "--max-steps", 0], "--max-steps"),
+    ],
+)
+def test_fit_bad_input_exits_2(capsys, tmp_path, args, match):
+    code, _, err = run(capsys, "fit", *args, "--out", tmp_path / "fit.json")
+    assert code == 2 and err.count("\n") == 1 and match in err
+
+
+def test_fit_data_in_mm_labelled_as_m_exits_2(capsys, tmp_path):
+    text = (EXAMPLES / "example_measurements.csv").read_text().splitlines()
+    rows = [ln for ln in text if not ln.startswith("#")]
+    header, body = rows[0], rows[1:]
+    scaled = []
+    for line in body:
+        cells = line.split(",")
+        scaled.append(",".join(cells[:4] + [repr(1e3 * float(c)) for c in cells[4:]]))
+    bad = tmp_path / "mm.csv"
+    bad.write_text("\n".join([header] + scaled) + "\n")
+    code, _, err = run(capsys, "fit", bad, "--out", tmp_path / "fit.json")
+    assert code == 2 and "mm or cm" in err
