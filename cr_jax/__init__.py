@@ -75,6 +75,31 @@ from ._identify import fit_figure as fit_figure  # noqa: E402
 from ._inverse import InverseResult as InverseResult  # noqa: E402
 from ._inverse import inverse_statics as inverse_statics  # noqa: E402
 from ._inverse import rotation_vector as rotation_vector  # noqa: E402
+from ._dynamics import simulate as simulate  # noqa: E402
+from ._dynamics import TensionProfile as TensionProfile  # noqa: E402
+from ._dynamics import ConstantTension as ConstantTension  # noqa: E402
+from ._dynamics import StepTension as StepTension  # noqa: E402
+from ._dynamics import RampTension as RampTension  # noqa: E402
+from ._dynamics import SampledTension as SampledTension  # noqa: E402
+from ._dynamics import FunctionTension as FunctionTension  # noqa: E402
+from ._dynamics import SimulationResult as SimulationResult  # noqa: E402
+from ._dynamics import Energies as Energies  # noqa: E402
+from ._dynamics import IntegrationError as IntegrationError  # noqa: E402
+from ._dynamics import ModelOptions as ModelOptions  # noqa: E402
+from ._dynamics import initial_state as initial_state  # noqa: E402
+from ._dynamics import output_times as output_times  # noqa: E402
+from ._dynamics import make_solver as make_solver  # noqa: E402
+from ._kane import mass_matrix as mass_matrix  # noqa: E402
+from ._kane import kinetic_energy as kinetic_energy  # noqa: E402
+from ._kane import potential_energy as potential_energy  # noqa: E402
+from ._kane import forcing_vector as forcing_vector  # noqa: E402
+from ._kane import accelerations as accelerations  # noqa: E402
+from ._kane import kane_state as kane_state  # noqa: E402
+from ._kane import KaneState as KaneState  # noqa: E402
+from ._kane import observables as observables  # noqa: E402
+from ._modal import ModalResult as ModalResult  # noqa: E402
+from ._modal import modal_analysis as modal_analysis  # noqa: E402
+from ._modal import static_stiffness as static_stiffness  # noqa: E402
 from . import _plotting as plotting  # noqa: E402
 
 __version__ = "0.1.0"

@@ -266,6 +266,8 @@ SUBCOMMANDS: list[Subcommand] = [
     ("statics", "static equilibrium for given cable tensions", _configure_statics, _run_statics),
     ("paper", "reproduce the paper's static results (Table II, Fig. 17-style shapes)",
      _configure_paper, _run_paper),
+    ("simulate", "integrate the dynamics for given cable tensions",
+     _lazy("_cli_simulate", "configure"), _lazy("_cli_simulate", "run")),
     ("sweep", "static equilibria along a tension sweep (with hysteresis for --friction cycle)",
      _lazy("_cli_workflows", "configure_sweep"), _lazy("_cli_workflows", "run_sweep")),
     ("fit", "identify stiffness/friction parameters from measured static shapes",

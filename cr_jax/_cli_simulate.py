@@ -1,0 +1,191 @@
+"""`cr-jax simulate`: the dynamic response to cable tensions applied as a step at t = 0.
+
+    cr-jax simulate --tensions T1 T2 T3 --duration S [--initial equilibrium|straight]
+                    [--no-friction] [--no-damping] [--rtol R] [--solver NAME]
+                    [--sample-rate HZ] [--robot FILE] [--json] [--plot FILE] [--quiet]
+
+Bad input raises `ValueError` (the CLI prints one line and exits 2); a failed integration
+prints what was reached and returns 3. Progress goes to stderr (stdout may carry the JSON).
+Wiring: `SUBCOMMANDS.append(("simulate", HELP, configure, run))` in `_cli.py`, or call
+`add_parser(subparsers)`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+HELP = "simulate the motion after a step in the cable tensions (Kane's equations, diffrax)"
+EXIT_OK = 0
+EXIT_FAILED = 3
+# At most this many output samples (keeps --json output and plots a sensible size).
+MAX_SAMPLES = 200_001
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the `simulate` arguments to a parser."""
+    from ._cli import add_robot_argument
+    from ._dynamics import DEFAULT_SOLVER, SOLVERS
+
+    p.add_argument("--tensions", metavar="T", type=float, nargs="+", required=True,
+                   help="tension of each cable at the base, N, applied as a step at t = 0")
+    p.add_argument("--duration", metavar="S", type=float, required=True,
+                   help="simulated time, s")
+    p.add_argument("--initial", choices=("equilibrium", "straight"), default="equilibrium",
+                   help="start at rest on the zero-tension equilibrium (default, as in the "
+                        "paper's actuated cases) or from the paper's nearly straight pose "
+                        "(beta = -0.001 1/m, its zero-actuation case)")
+    p.add_argument("--no-friction", action="store_true", help="frictionless cables")
+    p.add_argument("--no-damping", action="store_true", help="no Kelvin-Voigt damping")
+    p.add_argument("--rtol", metavar="R", type=float, default=1e-6,
+                   help="relative tolerance of the adaptive step control (default 1e-6)")
+    p.add_argument("--solver", choices=sorted(SOLVERS), default=DEFAULT_SOLVER,
+                   help=f"diffrax solver (default {DEFAULT_SOLVER}; kvaerno3/4/5 are implicit)")
+    p.add_argument("--sample-rate", metavar="HZ", type=float, default=1000.0,
+                   help="output samples per second (default 1000)")
+    add_robot_argument(p)
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (t, q, tip_position, energies, stats, ...)")
+    p.add_argument("--plot", metavar="FILE", default=None,
+                   help="write a time-lapse of the shape and the tip trajectory to this PNG")
+    p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register `simulate` on an argparse subparsers object; returns the new parser."""
+    p = subparsers.add_parser("simulate", help=HELP, description=HELP)
+    configure(p)
+    p.set_defaults(run=run)
+    return p
+
+
+def _check_args(args) -> None:
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if not (math.isfinite(args.rtol) and 0 < args.rtol < 1):
+        raise ValueError(f"--rtol must be in (0, 1), got {args.rtol}")
+    if not (math.isfinite(args.sample_rate) and args.sample_rate > 0):
+        raise ValueError(f"--sample-rate must be > 0 Hz, got {args.sample_rate}")
+    samples = args.duration * args.sample_rate + 1
+    if samples > MAX_SAMPLES:
+        raise ValueError(f"--duration x --sample-rate gives {samples:.0f} output samples; at "
+                         f"most {MAX_SAMPLES} (lower --sample-rate)")
+    if args.plot is not None:
+        plot = pathlib.Path(args.plot)
+        if not plot.parent.is_dir():
+            raise ValueError(f"--plot: directory {plot.parent} does not exist")
+
+
+def _listify(a) -> list:
+    """Nested lists with NaN (outputs a failed run did not reach) as None, for strict JSON."""
+    arr = np.asarray(a, dtype=float)
+    obj = arr.tolist()
+
+    def clean(x):
+        if isinstance(x, list):
+            return [clean(v) for v in x]
+        return None if not math.isfinite(x) else x
+
+    return clean(obj)
+
+
+def _plot(path: pathlib.Path, robot, res, title: str) -> None:
+    from ._plotting import draw_timelapse, new_figure, save_figure, setup_axes
+
+    ok = np.asarray(res.reached)
+    ts = np.asarray(res.ts)[ok]
+    pos = np.asarray(res.disk_positions)[ok]
+    rot = np.asarray(res.disk_rotations)[ok]
+    frames = np.unique(np.linspace(0, len(ts) - 1, min(len(ts), 25)).round().astype(int))
+    fig, (ax_shape, ax_tip) = new_figure(2, title=title)
+    draw_timelapse(ax_shape, pos[frames], rot[frames], view="xz", times=ts[frames])
+    setup_axes(ax_shape, "xz", title="shape (x-z side view), coloured by time")
+    tip = 1e3 * pos[:, -1, :]
+    for k, name in enumerate("xyz"):
+        ax_tip.plot(ts, tip[:, k], label=f"tip {name}")
+    ax_tip.set_xlabel("time (s)")
+    ax_tip.set_ylabel("position (mm)")
+    ax_tip.legend(fontsize="small")
+    ax_tip.grid(alpha=0.3)
+    save_figure(fig, path)
+
+
+def run(args) -> int:
+    """Run `cr-jax simulate`; returns the exit code (0 ok, 3 integration failed)."""
+    from ._cli import parse_tensions, robot_from_args
+    from ._dynamics import simulate
+
+    _check_args(args)
+    robot, info = robot_from_args(args)
+    tensions = parse_tensions(robot, args.tensions)
+    progress = not args.quiet
+    if progress:
+        print(f"simulate: compiling and integrating {args.duration:g} s ...", file=sys.stderr,
+              flush=True)
+    start = time.perf_counter()
+    res = simulate(robot, tensions, args.duration, sample_rate=args.sample_rate,
+                   initial=args.initial, friction=not args.no_friction,
+                   damping=not args.no_damping, solver=args.solver, rtol=args.rtol,
+                   progress=progress)
+    res.q.block_until_ready()
+    wall = time.perf_counter() - start
+    stats = {**res.stats, "wall_time_s": wall}
+    e = res.energies
+    energies = {name: _listify(getattr(e, name)) for name in
+                ("kinetic", "elastic", "gravity", "cable_work", "friction_loss",
+                 "damping_loss")}
+    balance = np.asarray(e.balance_error)
+    balance_max = float(np.nanmax(np.abs(balance))) if np.any(np.isfinite(balance)) else None
+    title = (f"tensions {', '.join(f'{t:g}' for t in tensions)} N, "
+             f"friction {'off' if args.no_friction else 'on'}, "
+             f"damping {'off' if args.no_damping else 'on'}")
+    if args.plot is not None:
+        try:
+            _plot(pathlib.Path(args.plot), robot, res, title)
+        except OSError as err:
+            raise ValueError(f"--plot: cannot write {args.plot}: {err}") from err
+
+    if args.json:
+        out = {
+            "command": "simulate", "robot": info, "tensions": tensions.tolist(),
+            "duration": args.duration, "initial": args.initial,
+            "friction": not args.no_friction, "damping": not args.no_damping,
+            "solver": args.solver, "rtol": args.rtol,
+            "t": _listify(res.ts), "q": _listify(res.q), "qd": _listify(res.qd),
+            "tip_position": _listify(res.tip_position),
+            "disk_positions": _listify(res.disk_positions),
+            "energies": energies, "energy_balance_error_max": balance_max,
+            "stats": stats, "success": res.success, "message": res.message,
+            "units": {"t": "s", "q": "(beta 1/m, gamma 1/m, epsilon rad) per subsegment",
+                      "qd": "per s", "tip_position": "m (base frame)",
+                      "disk_positions": "m (base frame)", "energies": "J"},
+            "plot": args.plot,
+        }
+        print(json.dumps(out, allow_nan=False))
+    else:
+        reached = np.asarray(res.reached)
+        t_end = float(np.asarray(res.ts)[reached][-1])
+        tip = 1e3 * np.asarray(res.tip_position)[reached][-1]
+        print(f"robot: {info['source']} ({robot.n_disks} disks, {robot.n_cables} cables)")
+        print(f"{title}; start: {args.initial}; solver {args.solver}, rtol {args.rtol:g}")
+        print(f"tip at t = {t_end:g} s: x = {tip[0]:.3f} mm, y = {tip[1]:.3f} mm, "
+              f"z = {tip[2]:.3f} mm (base frame: z0 along the robot, gravity along -x0)")
+        print(f"steps: {stats['num_steps']} ({stats['num_rejected_steps']} rejected); "
+              f"wall time {wall:.2f} s (includes compilation)")
+        if balance_max is not None:
+            print(f"energy: friction loss {float(np.asarray(e.friction_loss)[reached][-1]):.4g}"
+                  f" J, damping loss {float(np.asarray(e.damping_loss)[reached][-1]):.4g} J, "
+                  f"balance error {balance_max:.2e} J")
+        if args.plot is not None:
+            print(f"plot: {args.plot}")
+    if not res.success:
+        print(f"cr-jax: warning: integration failed: {res.message} (results up to the last "
+              "time reached)", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK

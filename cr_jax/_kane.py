@@ -1,0 +1,504 @@
+"""Kane's equations of motion (paper eqs. 42-48, as corrected in MODEL_NOTES §3-4).
+
+For coordinates q (N, 3) = (β [1/m], γ [1/m], ε [rad]) per subsegment and rates q̇ (N, 3),
+
+    M_wgt(q) q̈ = V_wgt(q, q̇),
+
+    M_kl = Σ_i m_i v_{i,k}·v_{i,l} + ω_{i,k}·I_i ω_{i,l},       I_i = R_i diag(Ixx, Ixx, Izz) R_iᵀ,
+    V_k  = Σ_i ω_{i,k}·(M_i − I_i α⁰_i − ω_i × I_i ω_i) + v_{i,k}·(F_i − m_i a⁰_i),
+
+with a⁰, α⁰ the disk accelerations at q̈ = 0 (the velocity-product terms of eq. 43): the second
+directional derivative of the pose chain along q̇ (nested `jax.jvp`), a⁰ = p̈ and
+α⁰ = vee(R̈ Rᵀ) at q̈ = 0. The partial velocities are the true ones of `partial_velocities` (not
+eq. 12), which makes these equations identical to Lagrange's for conservative loads (tested).
+
+Active loads (N, 3 generalized or as disk wrenches):
+
+- elastic −K q (`Robot.stiffness`, the gradient of the strain energy, MODEL_NOTES §3);
+- Kelvin–Voigt damping −(C_b L0 β̇, C_b L0 γ̇, C_t ε̇) (Rayleigh function
+  ½ C_b L0 (β̇² + γ̇²) + ½ C_t ε̇²; equals eqs. 52-54 in the plane);
+- gravity m g at the disk centres; external loads (`ExternalLoad`);
+- cables with dynamic belt friction: across contact i of cable j the tension changes as
+  T_{i+1} = T_i (1 + s t)/(1 − s t), t = tanh(μη/2), with s = sat(ḋ_dsk,i,j / ḋ_sat)
+  (eqs. 34-38 with the sign of eq. 37 corrected, MODEL_NOTES §3). ḋ_dsk,i,j is the rate of
+  change of cable j's length distal of disk i, the sum of ḋ over segments i+1..tie (eq. 36);
+  it is negative while the cable is pulled in, which gives s < 0 ("loading", tension falls
+  toward the tip) — the convention of the statics. sat(x) = clip(x, −1, 1) as in eq. 38.
+
+Power bookkeeping (all in W, exact identities of the model, used by the energy outputs):
+
+- actuator power P_cable = −Σ_j T_app,j ℓ̇_j (ℓ_j the cable's path length base→tie);
+- the power of the cable wrenches on the disks is Q_cable·q̇ = −Σ_{i,j} T_ij ḋ_ij, so the
+  friction power P_fric = Q_cable·q̇ − P_cable = −Σ_{contacts} ΔT · ḋ_dsk ≤ 0 (ΔT = s |F_fr| has
+  the sign of ḋ_dsk);
+- damping power P_damp = Q_damp·q̇ ≤ 0; external power P_ext = Σ F_ext·ṗ + M_ext·ω.
+
+Then d/dt (T_kin + V_elastic + V_gravity) = P_cable + P_fric + P_damp + P_ext.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._cables import cable_segments, cable_wrenches, contact_angles
+from ._cables import segment_tensions_exact, segment_tensions_iterated
+from ._forces import ExternalLoad, elastic_energy, gravity_energy
+from ._kinematics import (
+    Kinematics,
+    forward_kinematics,
+    generalized_forces_from_wrenches,
+    partial_velocities,
+    vee,
+)
+from ._robot import Robot
+
+FRICTION_LAWS = ("sat", "smooth", "none")
+# Half-width of the rounded corner of the "smooth" saturation, in units of ḋ_sat.
+SMOOTH_CORNER = 0.1
+
+
+def saturation(x: jax.Array) -> jax.Array:
+    """sat(x) = clip(x, -1, 1) (eq. 38 with x = ḋ/ḋ_sat); 0 at rest, slope 1 inside the band."""
+    return jnp.clip(x, -1.0, 1.0)
+
+
+def smooth_saturation(x: jax.Array, corner: float = SMOOTH_CORNER) -> jax.Array:
+    """C¹ version of `saturation`: identical except on 1 - c < |x| < 1 + c, where a parabola
+    joins slope 1 to slope 0 (max deviation c/4 at |x| = 1). The kink of clip makes implicit
+    solvers' Newton iterations and error estimates stumble every time a contact enters or
+    leaves the saturated range."""
+    ax = jnp.abs(x)
+    lo, hi = 1.0 - corner, 1.0 + corner
+    sign = jnp.sign(x)
+    mid = sign * (ax - (ax - lo) ** 2 / (4.0 * corner))
+    # The linear branch is x itself (not sign·|x|), so the slope at rest is 1, not 0.
+    return jnp.where(ax <= lo, x, jnp.where(ax >= hi, sign, mid))
+
+
+def disk_inertias(robot: Robot, kin: Kinematics) -> jax.Array:
+    """Inertia tensors I_i = R_i diag(Ixx, Ixx, Izz) R_iᵀ (eq. 23) in the base frame, (N, 3, 3)."""
+    rot = kin.rotations[1:]
+    diag = jnp.stack(
+        [robot.disk_inertia_radial, robot.disk_inertia_radial, robot.disk_inertia_axial], -1
+    )
+    return jnp.einsum("nab,nb,ncb->nac", rot, diag, rot)
+
+
+def mass_matrix_from(robot: Robot, kin: Kinematics, v: jax.Array, w: jax.Array) -> jax.Array:
+    """M_wgt (3N, 3N) from the partial velocities (eq. 48 with eq. 44). Units follow q: kg m⁴
+    between two curvatures, kg m² between two twists."""
+    n = v.shape[0]
+    jv = v.reshape(n, 3 * n, 3)  # [disk, coordinate 3k + c, xyz]
+    jw = w.reshape(n, 3 * n, 3)
+    rot = kin.rotations[1:]
+    body = jnp.sum(jw[:, :, :, None] * rot[:, None, :, :], axis=2)  # R_iᵀ ω_{i,k}: body frame
+    inertia = jnp.stack(
+        [robot.disk_inertia_radial, robot.disk_inertia_radial, robot.disk_inertia_axial], -1
+    )
+    # M = Gᵀ G with G stacking √m v and √I (body-frame ω): one (6N x 3N) product, no
+    # small per-disk contractions.
+    g = jnp.concatenate(
+        [jnp.sqrt(robot.disk_mass)[:, None, None] * jv, jnp.sqrt(inertia)[:, None, :] * body],
+        axis=-1,
+    )  # (N, 3N, 6)
+    g = jnp.swapaxes(g, 0, 1).reshape(3 * n, 6 * n)
+    m = g @ g.T
+    return 0.5 * (m + m.T)  # exact symmetry for Cholesky
+
+
+def mass_matrix(robot: Robot, q: jax.Array) -> jax.Array:
+    """Generalized mass matrix M_wgt(q), (3N, 3N), row/column index 3(k-1) + c for (k, c)."""
+    kin = forward_kinematics(q, robot.segment_length)
+    v, w = partial_velocities(kin)
+    return mass_matrix_from(robot, kin, v, w)
+
+
+def disk_velocities(kin: Kinematics, qd: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Linear (N, 3) m/s and angular (N, 3) rad/s velocities of the disks for rates qd (N, 3)."""
+    v, w = partial_velocities(kin)
+    return jnp.einsum("ikcx,kc->ix", v, qd), jnp.einsum("ikcx,kc->ix", w, qd)
+
+
+def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
+    """T = ½ Σ m_i |v_i|² + ½ ω_i·I_i ω_i, J."""
+    kin = forward_kinematics(q, robot.segment_length)
+    vel, omega = disk_velocities(kin, qd)
+    inertia = disk_inertias(robot, kin)
+    return 0.5 * jnp.sum(robot.disk_mass * jnp.sum(vel * vel, -1)) + 0.5 * jnp.einsum(
+        "ia,iab,ib->", omega, inertia, omega
+    )
+
+
+def potential_energy(robot: Robot, q: jax.Array) -> jax.Array:
+    """Elastic plus gravitational potential energy, J."""
+    kin = forward_kinematics(q, robot.segment_length)
+    return elastic_energy(robot, q) + gravity_energy(robot, kin)
+
+
+class KaneState(eqx.Module):
+    """Everything the equations of motion compute at one state (q, q̇, applied tensions).
+
+    - `mass_matrix` (3N, 3N); `forcing` (N, 3): V_wgt (eq. 48), generalized-force units.
+    - `kinematics`: the `Kinematics` at q; `disk_velocities`, `disk_angular_velocities` (N, 3).
+    - `segment_tensions` (N, C) N; `friction_factor` s (N-1, C) in [-1, 1] (0 where no contact);
+      `sliding_rate` ḋ_dsk (N-1, C) m/s; `segment_rates` ḋ (N, C) m/s.
+    - `kinetic` J; `power_cable`, `power_friction`, `power_damping`, `power_external` W.
+    """
+
+    mass_matrix: jax.Array
+    forcing: jax.Array
+    kinematics: Kinematics
+    disk_velocities: jax.Array
+    disk_angular_velocities: jax.Array
+    segment_tensions: jax.Array
+    friction_factor: jax.Array
+    sliding_rate: jax.Array
+    segment_rates: jax.Array
+    kinetic: jax.Array
+    power_cable: jax.Array
+    power_friction: jax.Array
+    power_damping: jax.Array
+    power_external: jax.Array
+
+    def accelerations(self) -> jax.Array:
+        """q̈ = M⁻¹ V, (N, 3) (Cholesky: M is symmetric positive definite)."""
+        n3 = self.mass_matrix.shape[0]
+        return spd_solve(self.mass_matrix, self.forcing.reshape(n3)).reshape(self.forcing.shape)
+
+
+@jax.custom_jvp
+def spd_solve(a: jax.Array, b: jax.Array) -> jax.Array:
+    """x = a⁻¹ b for symmetric positive definite a (n, n) and b (n,), by Cholesky."""
+    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b)
+
+
+@spd_solve.defjvp
+def _spd_solve_jvp(primals, tangents):
+    # dx = a⁻¹ (db − da x) reuses the factorization of the primal a. JAX's own rule
+    # differentiates the factorization, and under `jacfwd` (the implicit solvers' Jacobians)
+    # that becomes a batch of triangular solves which is ~1000x slower on CPU than one solve
+    # with many right-hand sides.
+    a, b = primals
+    da, db = tangents
+    factor = jax.scipy.linalg.cho_factor(a)
+    x = jax.scipy.linalg.cho_solve(factor, b)
+    return x, jax.scipy.linalg.cho_solve(factor, db - da @ x)
+
+
+def damping_forces(robot: Robot, qd: jax.Array) -> jax.Array:
+    """Kelvin–Voigt generalized damping −(C_b L0 β̇, C_b L0 γ̇, C_t ε̇), (N, 3)."""
+    cb = robot.bending_damping * robot.segment_length
+    ct = jnp.broadcast_to(robot.torsion_damping, cb.shape)
+    return -jnp.stack([cb, cb, ct], -1) * qd
+
+
+def sliding_rates(robot: Robot, seg_rates: jax.Array) -> jax.Array:
+    """ḋ_dsk (N-1, C) m/s: rate of change of each cable's length distal of disk i (eq. 36).
+
+    Row i-1 (disk i) is Σ_{k=i+1}^{tie} ḋ_k; it is 0 at and beyond the tie disk.
+    """
+    masked = seg_rates * robot.segment_mask
+    distal = jnp.cumsum(masked[::-1], axis=0)[::-1]  # row r: Σ_{rows >= r}
+    return distal[1:] * robot.contact_mask
+
+
+def kane_state(
+    robot: Robot,
+    q: jax.Array,
+    qd: jax.Array,
+    tensions: jax.Array,
+    *,
+    friction: str = "sat",
+    damping: bool = True,
+    friction_iterations: int | None = None,
+    load: ExternalLoad | None = None,
+) -> KaneState:
+    """Mass matrix, forcing vector and power terms at (q, q̇) for applied tensions (C,) N.
+
+    **Arguments:**
+    - `q`, `qd` (N, 3); `tensions` (C,) N at the base (negative values count as a slack cable).
+    - `friction`: "sat" (dynamic belt friction with sat(ḋ_dsk/ḋ_sat), eqs. 33-38), "smooth"
+      (the same with the C¹ `smooth_saturation`) or "none".
+    - `damping`: include the Kelvin–Voigt damping of the robot.
+    - `friction_iterations`: None for the exact limit of the friction fixed point, or the paper's
+      iteration count (static int, >= 1).
+    - `load`: optional `ExternalLoad` (base-frame forces at the disk centres, moments).
+    """
+    if friction not in FRICTION_LAWS:
+        raise ValueError(f"friction must be one of {FRICTION_LAWS}, got {friction!r}")
+    length = robot.segment_length
+    applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
+
+    def geometry(x):
+        kin = forward_kinematics(x, length)
+        f, d = cable_segments(robot, kin)
+        return kin, f, d
+
+    def rates(x):
+        return jax.jvp(geometry, (x,), (qd,))
+
+    # Nested forward mode along q̇: first order gives the velocities (ṗ, Ṙ) and ḋ (eq. 35),
+    # second order the accelerations at q̈ = 0 (p̈⁰, R̈⁰): the velocity-product terms of eq. 43.
+    # This touches only the O(N) pose chain, never the O(N²) partial velocities.
+    ((kin, f, _), (dkin, _, d_rate)), (_, (ddkin, _, _)) = jax.jvp(rates, (q,), (qd,))
+    rot = kin.rotations[1:]
+    vel = dkin.positions[1:]
+    acc0 = ddkin.positions[1:]
+    omega = vee(jnp.einsum("nab,ncb->nac", dkin.rotations[1:], rot))  # ω^ = Ṙ Rᵀ
+    # R̈ Rᵀ = α^ + ω^ω^ and ω^ω^ is symmetric, so its skew part is α^.
+    alpha0 = vee(jnp.einsum("nab,ncb->nac", ddkin.rotations[1:], rot))
+
+    v, w = partial_velocities(kin)
+    mass = mass_matrix_from(robot, kin, v, w)
+    inertia = disk_inertias(robot, kin)
+    i_omega = jnp.einsum("iab,ib->ia", inertia, omega)
+
+    # Cable tensions with the dynamic friction factor.
+    eta = contact_angles(f)
+    slide = sliding_rates(robot, d_rate)
+    if friction == "none":
+        s = jnp.zeros_like(slide)
+    elif friction == "smooth":
+        s = smooth_saturation(slide / robot.saturation_speed) * robot.contact_mask
+    else:
+        s = saturation(slide / robot.saturation_speed) * robot.contact_mask
+    if friction_iterations is None:
+        seg = segment_tensions_exact(robot, applied, eta, s)
+    else:
+        seg = segment_tensions_iterated(robot, applied, eta, s, friction_iterations)
+    fc, mc = cable_wrenches(robot, kin, f, seg)
+
+    # All disk wrenches at q̈ = 0: inertial (eq. 45), gravity (eq. 27), cables, external.
+    f_inr = -robot.disk_mass[:, None] * acc0
+    m_inr = -jnp.einsum("iab,ib->ia", inertia, alpha0) - jnp.cross(omega, i_omega)
+    forces = f_inr + robot.disk_mass[:, None] * robot.gravity[None, :] + fc
+    moments = m_inr + mc
+    if load is not None:
+        forces = forces + load.forces
+        moments = moments + load.moments
+        p_ext = jnp.sum(load.forces * vel) + jnp.sum(load.moments * omega)
+    else:
+        p_ext = jnp.zeros((), q.dtype)
+    q_damp = damping_forces(robot, qd) if damping else jnp.zeros_like(q)
+    forcing = (generalized_forces_from_wrenches(kin, forces, moments) + q_damp
+               - robot.stiffness * q)
+
+    kinetic = 0.5 * jnp.sum(robot.disk_mass * jnp.sum(vel * vel, -1)) + 0.5 * jnp.sum(
+        omega * i_omega
+    )
+    # Power of the cable wrenches on the disks (= Q_cable·q̇ by virtual power) minus the power
+    # the actuators put in, −Σ T_app ℓ̇: what friction takes out.
+    p_on_disks = jnp.sum(fc * vel) + jnp.sum(mc * omega)
+    length_rate = jnp.sum(d_rate * robot.segment_mask, axis=0)
+    p_cable = -jnp.sum(applied * length_rate)
+    return KaneState(
+        mass_matrix=mass,
+        forcing=forcing,
+        kinematics=kin,
+        disk_velocities=vel,
+        disk_angular_velocities=omega,
+        segment_tensions=seg,
+        friction_factor=s,
+        sliding_rate=slide,
+        segment_rates=d_rate,
+        kinetic=kinetic,
+        power_cable=p_cable,
+        power_friction=p_on_disks - p_cable,
+        power_damping=jnp.sum(q_damp * qd),
+        power_external=p_ext,
+    )
+
+
+class Observables(eqx.Module):
+    """What an output sample reports, without the equations of motion (cheap to evaluate).
+
+    `positions` (N, 3) m, `rotations` (N, 3, 3); `segment_tensions` (N, C) N; `friction_factor`
+    (N-1, C); `kinetic`, `elastic`, `gravity` J; `power_cable`, `power_friction`,
+    `power_damping` W (as in `KaneState`, with P_fric = −Σ (T_ij − T_app,j) ḋ_ij, the same
+    quantity as Q_cable·q̇ − P_cable).
+    """
+
+    positions: jax.Array
+    rotations: jax.Array
+    segment_tensions: jax.Array
+    friction_factor: jax.Array
+    kinetic: jax.Array
+    elastic: jax.Array
+    gravity: jax.Array
+    power_cable: jax.Array
+    power_friction: jax.Array
+    power_damping: jax.Array
+
+
+def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array, *,
+                friction: str = "sat", damping: bool = True,
+                friction_iterations: int | None = None) -> Observables:
+    """Poses, tensions, energies and powers at (q, q̇) — one first-order forward-mode pass."""
+    length = robot.segment_length
+    applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
+
+    def geometry(x):
+        kin = forward_kinematics(x, length)
+        f, d = cable_segments(robot, kin)
+        return kin, f, d
+
+    (kin, f, _), (dkin, _, d_rate) = jax.jvp(geometry, (q,), (qd,))
+    rot = kin.rotations[1:]
+    vel = dkin.positions[1:]
+    omega = vee(jnp.einsum("nab,ncb->nac", dkin.rotations[1:], rot))
+    eta = contact_angles(f)
+    slide = sliding_rates(robot, d_rate)
+    if friction == "none":
+        s = jnp.zeros_like(slide)
+    elif friction == "smooth":
+        s = smooth_saturation(slide / robot.saturation_speed) * robot.contact_mask
+    else:
+        s = saturation(slide / robot.saturation_speed) * robot.contact_mask
+    if friction_iterations is None:
+        seg = segment_tensions_exact(robot, applied, eta, s)
+    else:
+        seg = segment_tensions_iterated(robot, applied, eta, s, friction_iterations)
+    inertia = disk_inertias(robot, kin)
+    kinetic = 0.5 * jnp.sum(robot.disk_mass * jnp.sum(vel * vel, -1)) + 0.5 * jnp.einsum(
+        "ia,iab,ib->", omega, inertia, omega)
+    masked_rate = d_rate * robot.segment_mask
+    q_damp = damping_forces(robot, qd) if damping else jnp.zeros_like(q)
+    return Observables(
+        positions=kin.positions[1:],
+        rotations=rot,
+        segment_tensions=seg,
+        friction_factor=s,
+        kinetic=kinetic,
+        elastic=elastic_energy(robot, q),
+        gravity=gravity_energy(robot, kin),
+        power_cable=-jnp.sum(applied * jnp.sum(masked_rate, axis=0)),
+        power_friction=-jnp.sum((seg - applied[None, :] * robot.segment_mask) * masked_rate),
+        power_damping=jnp.sum(q_damp * qd),
+    )
+
+
+def segment_length_jacobian(robot: Robot, kin: Kinematics, v: jax.Array, w: jax.Array,
+                            f: jax.Array) -> jax.Array:
+    """D = ∂d/∂q (N, C, 3N): how each cable segment's length changes with the coordinates.
+
+    ḋ_ij = f_ij·(u_ij − u_(i-1)j) with u the velocity of the hole (v_i + ω_i × R_i r_j); it is
+    also the cables' virtual work: Q_cable = −Σ_ij T_ij ∂d_ij/∂q.
+    """
+    n, c = f.shape[0], f.shape[1]
+    arms = jnp.einsum("nab,cb->nca", kin.rotations[1:], robot.hole_vectors)  # (N, C, 3)
+    hole = v[:, :, :, None, :] + jnp.cross(w[:, :, :, None, :], arms[:, None, None, :, :])
+    prev = jnp.concatenate([jnp.zeros_like(hole[:1]), hole[:-1]], axis=0)  # base hole is fixed
+    dmat = jnp.einsum("ijx,ikcjx->ijkc", f, hole - prev)
+    return dmat.reshape(n, c, 3 * n)
+
+
+def friction_damping_matrix(robot: Robot, dmat: jax.Array, seg: jax.Array, eta: jax.Array,
+                            s: jax.Array, slope: jax.Array) -> jax.Array:
+    """C_fric = −∂Q_cable/∂q̇ (3N, 3N) of the dynamic friction at fixed q.
+
+    `dmat` (N, C, 3N) from `segment_length_jacobian`; `seg` (N, C) tensions; `eta`, `s` (N-1, C);
+    `slope` (N-1, C) = ∂s/∂ḋ_dsk (1/ḋ_sat inside the band, 0 where saturated). With
+    T_k = T_app Π_{i<k} (1 + s_i t_i)/(1 − s_i t_i):
+    ∂T_k/∂s_i = T_k 2 t_i/(1 − s_i² t_i²) for k > i.
+    """
+    n = seg.shape[0]
+    t = jnp.tanh(0.5 * robot.friction_coefficient * eta) * robot.contact_mask
+    st = s * t
+    dlog = 2.0 * t / (1.0 - st * st)  # (N-1, C): ∂ log T_k / ∂ s_i for every k > i
+    # distal[k, i] = 1 if segment row k lies distal of contact row i (k >= i + 1).
+    distal = jnp.asarray(np.tri(n, n - 1, -1))
+    b = seg[:, None, :] * distal[:, :, None] * dlog[None, :, :]  # (N, N-1, C): ∂T_k/∂s_i
+    p = distal.T[:, :, None] * robot.segment_mask[None, :, :]  # (N-1, N, C): ∂ḋ_dsk,i/∂ḋ_k
+    wmat = jnp.einsum("kic,ic,ilc->ckl", b, slope, p)  # (C, N, N)
+    return jnp.einsum("kca,ckl,lcb->ab", dmat, wmat, dmat)
+
+
+def jacobian_blocks(
+    robot: Robot,
+    q: jax.Array,
+    qd: jax.Array,
+    tensions: jax.Array,
+    *,
+    friction: str = "sat",
+    damping: bool = True,
+    friction_iterations: int | None = None,
+    load: ExternalLoad | None = None,
+) -> tuple[jax.Array, jax.Array]:
+    """Approximation of ∂q̈/∂q and ∂q̈/∂q̇ (3N, 3N each) for implicit solvers' Newton steps.
+
+    ∂q̈/∂q ≈ M⁻¹ ∂(Q_static − M q̈)/∂q at fixed q̈ = q̈(q, q̇), with Q_static = −K q + gravity +
+    cables (friction factor s frozen) + external loads; both are O(N) wrench evaluations
+    (M(q) q̈ is the generalized force of the inertial wrench of the accelerations J q̈), so the
+    forward-mode Jacobian over q is cheap. ∂q̈/∂q̇ ≈ −M⁻¹(C_damp + C_fric), analytic
+    (Kelvin–Voigt and the 1/ḋ_sat slope of the friction). Dropped: the velocity-product terms
+    and ∂s/∂q, small beside the stiff elastic and friction terms at the speeds of this robot.
+    It only steers Newton's iterations; the residual they drive to zero is the exact equation
+    of motion.
+    """
+    length = robot.segment_length
+    applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
+    state = kane_state(robot, q, qd, tensions, friction=friction, damping=damping,
+                       friction_iterations=friction_iterations, load=load)
+    qdd = jax.lax.stop_gradient(state.accelerations())
+    kin = state.kinematics
+    v, w = partial_velocities(kin)
+    mass = state.mass_matrix
+    n3 = mass.shape[0]
+    if damping:
+        damp = jnp.diag(-damping_forces(robot, jnp.ones_like(q)).reshape(n3))
+    else:
+        damp = jnp.zeros((n3, n3), q.dtype)
+    f, _ = cable_segments(robot, kin)
+    if friction != "none":
+        eta = contact_angles(f)
+        dmat = segment_length_jacobian(robot, kin, v, w, f)
+        seg_rate = jnp.einsum("ijk,k->ij", dmat, qd.reshape(n3))
+        x = sliding_rates(robot, seg_rate) / robot.saturation_speed
+        sat_fn = smooth_saturation if friction == "smooth" else saturation
+        s, dsdx = jax.jvp(sat_fn, (x,), (jnp.ones_like(x),))
+        s = s * robot.contact_mask
+        seg = segment_tensions_exact(robot, applied, eta, s)
+        slope = dsdx * robot.contact_mask / robot.saturation_speed
+        damp = damp + friction_damping_matrix(robot, dmat, seg, eta, s, slope)
+    else:
+        s = jnp.zeros((robot.n_disks - 1, robot.n_cables), q.dtype)
+
+    def static_force(x):
+        # Q_static(x) − M(x) q̈: the inertial wrench of accelerations J(x) q̈ comes from one
+        # forward-mode pass of the kinematics (a_i = ∂p_i/∂q q̈, α_i = vee(∂R_i/∂q q̈ R_iᵀ)).
+        kx, dk = jax.jvp(lambda z: forward_kinematics(z, length), (x,), (qdd,))
+        rot = kx.rotations[1:]
+        alpha = vee(jnp.einsum("nab,ncb->nac", dk.rotations[1:], rot))
+        fx, _ = cable_segments(robot, kx)
+        ex = contact_angles(fx)
+        if friction_iterations is None:
+            tx = segment_tensions_exact(robot, applied, ex, s)
+        else:
+            tx = segment_tensions_iterated(robot, applied, ex, s, friction_iterations)
+        fc, mc = cable_wrenches(robot, kx, fx, tx)
+        inertia = disk_inertias(robot, kx)
+        forces = (fc + robot.disk_mass[:, None] * robot.gravity[None, :]
+                  - robot.disk_mass[:, None] * dk.positions[1:])
+        moments = mc - jnp.einsum("iab,ib->ia", inertia, alpha)
+        if load is not None:
+            forces, moments = forces + load.forces, moments + load.moments
+        return generalized_forces_from_wrenches(kx, forces, moments) - robot.stiffness * x
+
+    stiff = -jax.jacfwd(static_force)(q).reshape(n3, n3)
+    factor = jax.scipy.linalg.cho_factor(mass)
+    a_q = -jax.scipy.linalg.cho_solve(factor, stiff)
+    a_qd = -jax.scipy.linalg.cho_solve(factor, damp)
+    return a_q, a_qd
+
+
+def forcing_vector(robot: Robot, q, qd, tensions, **options) -> jax.Array:
+    """V_wgt(q, q̇) (N, 3) of eq. 48; keyword options as in `kane_state`."""
+    return kane_state(robot, q, qd, tensions, **options).forcing
+
+
+def accelerations(robot: Robot, q, qd, tensions, **options) -> jax.Array:
+    """q̈ (N, 3) solving M_wgt q̈ = V_wgt; keyword options as in `kane_state`."""
+    return kane_state(robot, q, qd, tensions, **options).accelerations()

@@ -1,0 +1,242 @@
+"""Time integration (cr_jax._dynamics): energy conservation and dissipation, settling onto the
+statics, tension profiles, solver agreement, failure reporting.
+
+Compilation dominates the cost, so every simulation here uses a 3-disk robot, the same number
+of output samples (`_ts`), and one of a few option sets, each compiled once for the session.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cr_jax
+from cr_jax import _dynamics as dyn
+
+N_SAMPLES = 401
+
+
+def _ts(duration):
+    return np.linspace(0.0, duration, N_SAMPLES)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return cr_jax.paper_robot(n_disks=3)
+
+
+@pytest.fixture(scope="module")
+def conservative_straight(robot):
+    """Paper's zero-actuation release (β = −0.001 1/m), no friction, no damping, 1 s."""
+    return dyn.simulate(robot, [0.0, 0.0, 0.0], ts=_ts(1.0), initial="straight",
+                        friction=False, damping=False, solver="dopri8", rtol=1e-9)
+
+
+TIP_FORCE = np.array([0.0, 0.02, 0.0])  # N, base frame: pushes the tip out of plane
+
+
+@pytest.fixture(scope="module")
+def conservative_tension(robot):
+    """3 N on cable 1 and a constant sideways tip force, from the zero-tension equilibrium,
+    frictionless, undamped, 1 s."""
+    load = cr_jax.ExternalLoad.tip(robot, force=TIP_FORCE)
+    return dyn.simulate(robot, [3.0, 0.0, 0.0], ts=_ts(1.0), friction=False, damping=False,
+                        solver="dopri8", rtol=1e-9, load=load)
+
+
+@pytest.fixture(scope="module")
+def dissipative(robot):
+    """5 N step in cable 1 with friction and damping (the paper's case 2 on 3 disks), 1 s."""
+    return dyn.simulate(robot, [5.0, 0.0, 0.0], ts=_ts(1.0), rtol=1e-7)
+
+
+def _energy_scale(res):
+    # The energy that sloshes between kinetic and potential form during the motion.
+    return float(np.max(np.asarray(res.energies.kinetic)))
+
+
+def test_energy_conserved_zero_tension(conservative_straight):
+    res = conservative_straight
+    assert res.success and bool(np.all(res.reached))
+    e = res.energies
+    total = np.asarray(e.mechanical)
+    scale = _energy_scale(res)
+    # Relative drift over 1 s of free oscillation (~30 periods of the first mode of 3 disks),
+    # the requirement: < 1e-6 of the exchanged energy (rtol = 1e-9 gives ~1e-10).
+    assert np.max(np.abs(total - total[0])) < 1e-6 * scale
+    # Nothing else may contribute: no cable, no friction, no damping.
+    for name in ("cable_work", "friction_loss", "damping_loss"):
+        assert np.max(np.abs(np.asarray(getattr(e, name)))) < 1e-12 * scale
+
+
+def test_energy_conserved_constant_frictionless_tension(robot, conservative_tension):
+    """E = T_kin + V_elastic + V_gravity + Σ T ℓ − F·p_tip is constant; ℓ and p_tip are
+    recomputed from q(t), independently of the integrated cable and external work."""
+    res = conservative_tension
+    assert res.success
+    e = res.energies
+    lengths = np.asarray(jax.jit(jax.vmap(lambda q: cr_jax.cable_lengths(robot, q)))(res.q))
+    cable_potential = lengths @ np.array([3.0, 0.0, 0.0])
+    load_potential = -np.asarray(res.tip_position) @ TIP_FORCE
+    total = np.asarray(e.mechanical) + cable_potential + load_potential
+    scale = _energy_scale(res)
+    assert np.max(np.abs(total - total[0])) < 1e-6 * scale
+    # The integrated actuator work is −T (ℓ(t) − ℓ(0)), the external work F·(p(t) − p(0)).
+    np.testing.assert_allclose(e.cable_work, -(cable_potential - cable_potential[0]),
+                               rtol=0, atol=1e-6 * scale)
+    np.testing.assert_allclose(e.external_work, -(load_potential - load_potential[0]),
+                               rtol=0, atol=1e-6 * scale)
+    assert np.max(np.abs(np.asarray(res.q)[:, :, 1])) > 1e-3  # the side force did act
+    assert np.max(np.abs(np.asarray(e.balance_error))) < 1e-6 * scale
+
+
+def test_dissipation_never_creates_energy(dissipative):
+    res = dissipative
+    assert res.success
+    e = res.energies
+    scale = _energy_scale(res)
+    # Mechanical energy minus the actuators' work can only go down (friction, damping).
+    net = np.asarray(e.mechanical - e.cable_work)
+    assert np.all(np.diff(net) < 1e-7 * scale)
+    assert net[-1] < net[0] - 0.1 * scale  # and it does dissipate
+    # Friction power is never positive; both losses grow monotonically.
+    assert np.max(np.asarray(res.power_friction)) <= 1e-12
+    assert np.max(np.asarray(res.power_damping)) <= 0.0
+    assert np.all(np.diff(np.asarray(e.friction_loss)) >= -1e-9 * scale)
+    assert np.all(np.diff(np.asarray(e.damping_loss)) >= -1e-9 * scale)
+    assert float(e.friction_loss[-1]) > 0 and float(e.damping_loss[-1]) > 0
+    # The bookkeeping closes: losses + stored energy = work done (integration error only).
+    assert np.max(np.abs(np.asarray(e.balance_error))) < 1e-5 * scale
+
+
+def test_in_plane_actuation_stays_in_plane(dissipative):
+    """Cable 1 lies in the x0-z0 plane with gravity: γ and ε stay zero (paper Section V-C)."""
+    q = np.asarray(dissipative.q)
+    assert np.max(np.abs(q[:, :, 1:])) < 1e-9 * np.max(np.abs(q[:, :, 0]))
+
+
+def test_damped_run_settles_on_static_equilibrium(robot):
+    """With friction and damping the motion dies out on a static equilibrium of the statics
+    solver inside the friction band; with the saturated-viscous law friction vanishes at rest,
+    so that equilibrium is the frictionless one (MODEL_NOTES §5)."""
+    tensions = jnp.array([5.0, 0.0, 0.0])
+    res = dyn.simulate(robot, tensions, ts=_ts(4.0), rtol=1e-7)
+    assert res.success
+    q_end = np.asarray(res.q[-1])
+    assert np.max(np.abs(np.asarray(res.qd[-1]) * 0.03)) < 1e-4  # < 1e-4 rad/s: at rest
+    none = cr_jax.solve_statics(robot, tensions, friction="none", q0=q_end)
+    load = cr_jax.solve_statics(robot, tensions, friction="loading")
+    unload = cr_jax.solve_statics(robot, tensions, friction="unloading")
+    # On the frictionless equilibrium (the static residual with s = 0 vanishes) ...
+    np.testing.assert_allclose(q_end, none.q, rtol=0, atol=1e-4 * np.max(np.abs(none.q)))
+    # ... which lies inside the band spanned by the loading and unloading equilibria.
+    lo, hi = sorted([float(load.tip_position[0]), float(unload.tip_position[0])])
+    assert lo < float(res.tip_position[-1, 0]) < hi
+
+
+def test_step_profile_waits_and_jumps(robot):
+    """Before a step at 0.1 s the robot rests on its equilibrium; after it, it moves. The jump
+    time is stepped onto exactly (no rejected steps to find it)."""
+    res = dyn.simulate(robot, dyn.StepTension([4.0, 0.0, 0.0], time=0.1), ts=_ts(0.2),
+                       rtol=1e-7)
+    assert res.success
+    ts = np.asarray(res.ts)
+    before = ts < 0.1
+    q = np.asarray(res.q)
+    assert np.max(np.abs(q[before] - q[0])) < 1e-9 * np.max(np.abs(q[0]))
+    assert np.max(np.abs(q[-1] - q[0])) > 0.5 * np.max(np.abs(q[0]))
+    np.testing.assert_allclose(res.applied_tensions[before], 0.0)
+    np.testing.assert_allclose(res.applied_tensions[~before][:, 0], 4.0)
+
+
+def test_tension_profiles_evaluate():
+    step = dyn.StepTension([5.0, 0.0, 1.0], time=0.5, before=[1.0, 0.0, 0.0])
+    np.testing.assert_allclose(step(0.2), [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(step(0.5), [5.0, 0.0, 1.0])
+    ramp = dyn.RampTension([4.0, 2.0, 0.0], duration=0.2, start=0.1)
+    np.testing.assert_allclose(ramp(0.0), 0.0)
+    np.testing.assert_allclose(ramp(0.2), [2.0, 1.0, 0.0])
+    np.testing.assert_allclose(ramp(1.0), [4.0, 2.0, 0.0])
+    assert ramp.jump_times == (0.1, pytest.approx(0.3))
+    samp = dyn.SampledTension([0.0, 1.0, 2.0], [[0, 0, 0], [2, 0, 0], [2, 4, 0]])
+    np.testing.assert_allclose(samp(0.5), [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(samp(1.5), [2.0, 2.0, 0.0])
+    np.testing.assert_allclose(samp(5.0), [2.0, 4.0, 0.0])
+    fun = dyn.FunctionTension(lambda t: jnp.array([jnp.sin(t), 1.0, -1.0]), n_cables=3)
+    np.testing.assert_allclose(fun(0.5), [np.sin(0.5), 1.0, 0.0])  # negative = slack
+    robot = cr_jax.paper_robot(n_disks=3)
+    assert isinstance(dyn.as_profile(robot, [1.0, 2.0, 3.0]), dyn.ConstantTension)
+    assert isinstance(dyn.as_profile(robot, lambda t: jnp.ones(3) * t), dyn.FunctionTension)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: dyn.ConstantTension([1.0, -2.0, 0.0]),
+        lambda: dyn.StepTension([1.0, np.nan, 0.0]),
+        lambda: dyn.RampTension([1.0, 0.0, 0.0], duration=0.0),
+        lambda: dyn.SampledTension([0.0, 0.0], [[0, 0, 0], [1, 1, 1]]),
+        lambda: dyn.FunctionTension(lambda t: jnp.ones(2), n_cables=3),
+    ],
+)
+def test_bad_profiles_raise(make):
+    with pytest.raises(ValueError):
+        make()
+
+
+def test_bad_inputs_raise(robot):
+    with pytest.raises(ValueError, match="cables"):
+        dyn.simulate(robot, [1.0, 2.0], 0.1)
+    with pytest.raises(ValueError, match="duration"):
+        dyn.simulate(robot, [1.0, 0.0, 0.0], -1.0)
+    with pytest.raises(ValueError, match="initial"):
+        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, initial="upside-down")
+    with pytest.raises(ValueError, match="shape"):
+        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, initial=np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="solver"):
+        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, solver="rk-magic")
+    with pytest.raises(ValueError, match="rtol"):
+        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, rtol=0.0)
+    with pytest.raises(ValueError, match="ts"):
+        dyn.simulate(robot, [1.0, 0.0, 0.0], ts=[0.0, 0.2, 0.1])
+
+
+def test_failed_integration_reports_status(robot):
+    kw = dict(ts=_ts(1.0), initial="straight", friction=False, damping=False, solver="tsit5",
+              rtol=1e-10, max_steps=20)
+    res = dyn.simulate(robot, [0.0, 0.0, 0.0], **kw)
+    assert not res.success and int(res.status) != 0
+    assert "maximum number" in res.message.lower()
+    reached = np.asarray(res.reached)
+    assert reached[0] and not reached[-1]
+    # What was reached is finite; what was not is marked NaN, never silently wrong.
+    assert np.all(np.isfinite(np.asarray(res.q)[reached]))
+    assert np.all(np.isnan(np.asarray(res.q)[~reached]))
+    with pytest.raises(dyn.IntegrationError, match="maximum number"):
+        dyn.simulate(robot, [0.0, 0.0, 0.0], throw=True, **kw)
+
+
+def test_solvers_agree(robot):
+    """The explicit solver and the stiff one (Kvaerno5 with the approximate Newton matrix of
+    `KaneChord`) give the same trajectory through the friction-dominated transient."""
+    kw = dict(ts=_ts(0.2), rtol=1e-8)
+    res = dyn.simulate(robot, [5.0, 0.0, 0.0], solver="kvaerno5", **kw)
+    ref = dyn.simulate(robot, [5.0, 0.0, 0.0], solver="tsit5", **kw)
+    assert res.success and ref.success
+    q_ref = np.asarray(ref.q)
+    # Two rtol = 1e-8 solutions (global error ~1e-7 of the motion): agree to 1e-5.
+    np.testing.assert_allclose(res.q, q_ref, rtol=0, atol=1e-5 * np.max(np.abs(q_ref)))
+
+
+def test_initial_states(robot):
+    q, qd = dyn.initial_state(robot, "straight")
+    np.testing.assert_allclose(q[:, 0], -0.001)
+    np.testing.assert_allclose(q[:, 1:], 0.0)
+    np.testing.assert_allclose(qd, 0.0)
+    eq = cr_jax.solve_statics(robot, jnp.zeros(3), friction="none")
+    q, qd = dyn.initial_state(robot, "equilibrium")
+    np.testing.assert_allclose(q, eq.q, rtol=1e-12, atol=1e-14)
+    q, qd = dyn.initial_state(robot, (np.ones((3, 3)), 2 * np.ones((3, 3))))
+    np.testing.assert_allclose(qd, 2.0)
