@@ -56,12 +56,15 @@ def physics_summary(robot, res):
     tip = np.asarray(res.tip_position)
     x = tip[:, 0]
     i_max = int(np.argmax(x[ts < 0.3]))
-    i_min = int(np.argmin(x[ts < 0.05]))
+    # The first motion: the middle disks dip (x0 decreases) before the robot curls up.
+    dx = np.asarray(res.disk_positions)[ts < 0.05, :, 0] - np.asarray(res.disk_positions)[0, :, 0]
+    i_min, disk = np.unravel_index(np.argmin(dx), dx.shape)
     tensions = jnp.array([5.0, 0.0, 0.0])
     bounds = {m: 1e3 * np.asarray(cr.solve_statics(robot, tensions, friction=m).tip_position)
               for m in ("none", "loading", "unloading")}
     return {
-        "initial_dip_to_s": float(ts[i_min]), "initial_dip_mm": float(1e3 * (x[i_min] - x[0])),
+        "initial_dip_to_s": float(ts[i_min]), "initial_dip_mm": float(1e3 * dx[i_min, disk]),
+        "initial_dip_disk": int(disk) + 1,
         "first_peak_at_s": float(ts[i_max]), "first_peak_tip_x_mm": float(1e3 * x[i_max]),
         "tip_at_1s_mm": (1e3 * tip[-1]).tolist(),
         "static_tip_mm": {k: v.tolist() for k, v in bounds.items()},
