@@ -100,6 +100,9 @@ from ._kane import observables as observables  # noqa: E402
 from ._modal import ModalResult as ModalResult  # noqa: E402
 from ._modal import modal_analysis as modal_analysis  # noqa: E402
 from ._modal import static_stiffness as static_stiffness  # noqa: E402
+from ._dynamics import KaneChord as KaneChord  # noqa: E402
+from ._kane import jacobian_blocks as jacobian_blocks  # noqa: E402
+from ._modal import MODE_KINDS as MODE_KINDS  # noqa: E402
 from . import _plotting as plotting  # noqa: E402
 
 __version__ = "0.1.0"
