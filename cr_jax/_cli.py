@@ -2,7 +2,7 @@
 
     cr-jax statics --tensions T1 T2 T3 [--friction none|loading|unloading]
                    [--friction-iterations K] [--robot FILE] [--max-steps N] [--json] [--plot FILE]
-    cr-jax paper --out DIR [--quick] [--dpi N]
+    cr-jax paper --out DIR [--quick] [--parts statics,dynamics] [--settle S] [--dpi N]
 
 Exit codes: 0 success; 2 bad input (one line `cr-jax: error: ...` on stderr, no traceback);
 3 a solve did not converge (the results are still printed/written, with `converged: false`).
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import pathlib
 import sys
 from collections.abc import Callable, Sequence
@@ -209,22 +210,71 @@ def _configure_paper(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR", required=True,
                    help="folder for the tables, figures and summary.json (created if needed)")
     p.add_argument("--quick", action="store_true",
-                   help="skip the solves with the paper's 3-iteration friction (one compilation)")
+                   help="skip the solves with the paper's 3-iteration friction (one compilation) "
+                        "and run the cable steps for 1 s only")
+    p.add_argument("--parts", default="statics,dynamics", metavar="LIST",
+                   help="comma-separated parts to reproduce: statics (Table II, Fig. 17), "
+                        "dynamics (Figs. 6-11, 13, 14, 19); default: both")
+    p.add_argument("--settle", type=float, default=4.0, metavar="S",
+                   help="length (s) of the cable-step simulations, of which the first second is "
+                        "plotted; default 4")
     p.add_argument("--dpi", type=int, default=150, help="resolution of the PNG figures")
 
 
-def _run_paper(args) -> int:
-    from ._paper_statics import reproduce_statics
+PAPER_PARTS = ("statics", "dynamics")
 
+
+def _run_paper(args) -> int:
     out = pathlib.Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out: {out} exists and is not a directory")
     if args.dpi < 10:
         raise ValueError(f"--dpi must be >= 10, got {args.dpi}")
+    parts = [p.strip() for p in args.parts.split(",") if p.strip()]
+    unknown = sorted(set(parts) - set(PAPER_PARTS))
+    if not parts or unknown:
+        raise ValueError(f"--parts: expected a comma-separated subset of {PAPER_PARTS}, got "
+                         f"{args.parts!r}")
+    settle = 1.0 if args.quick else args.settle
+    if not (math.isfinite(settle) and settle >= 1.0):
+        raise ValueError(f"--settle must be >= 1 s (the plotted responses last 1 s), got "
+                         f"{args.settle}")
+    code = EXIT_OK
     try:
-        summary = reproduce_statics(out, quick=args.quick, dpi=args.dpi)
+        if "statics" in parts:
+            code = max(code, _paper_statics_part(out, args))
+        if "dynamics" in parts:
+            code = max(code, _paper_dynamics_part(out, args, settle))
     except OSError as err:
         raise ValueError(f"--out: cannot write to {out}: {err}") from err
+    return code
+
+
+def _paper_dynamics_part(out, args, settle) -> int:
+    from ._paper_dynamics import reproduce_dynamics
+
+    summary = reproduce_dynamics(out, settle_duration=settle, dpi=args.dpi, log=print)
+    z, c1 = summary["zero_actuation"], summary["cable1_step"]
+    print(f"paper dynamics reproduction written to {out}/ (comparison.md: paper beside cr_jax)")
+    print(f"zero actuation: drop {z['drop_s']:.4f} s (paper 0.1342), spring up "
+          f"{z['spring_up_s']:.4f} s (paper 0.1036); first in-plane mode "
+          f"{z['first_mode_hz']:.3f} Hz between the FFT bins 3.6621 / 4.5776 Hz")
+    print(f"cable 1, 5 N: tip x mean over the last 0.5 s {c1['tip_late_mean_mm'][0]:.1f} mm; "
+          f"static none/loading/unloading "
+          + "/".join(f"{c1['static_tips_mm'][m][0]:.1f}" for m in ("none", "loading",
+                                                                    "unloading")) + " mm")
+    print(f"files: {', '.join(summary['files'])}; total {summary['timings_s']['total_s']:.1f} s")
+    if summary["failures"]:
+        _warn(f"{len(summary['failures'])} simulation(s) failed: "
+              + "; ".join(summary["failures"]))
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
+
+
+def _paper_statics_part(out, args) -> int:
+    from ._paper_statics import reproduce_statics
+
+    summary = reproduce_statics(out, quick=args.quick, dpi=args.dpi)
     print(f"paper statics reproduction written to {out}/")
     print("Table II (friction iteration error, %):  iter  cr_jax  paper")
     for row in summary["table2"]["rows"]:
@@ -264,7 +314,7 @@ def _lazy(module: str, name: str):
 
 SUBCOMMANDS: list[Subcommand] = [
     ("statics", "static equilibrium for given cable tensions", _configure_statics, _run_statics),
-    ("paper", "reproduce the paper's static results (Table II, Fig. 17-style shapes)",
+    ("paper", "reproduce the paper's results (statics: Table II, Fig. 17; dynamics: Figs. 6-19)",
      _configure_paper, _run_paper),
     ("simulate", "integrate the dynamics for given cable tensions",
      _lazy("_cli_simulate", "configure"), _lazy("_cli_simulate", "run")),

@@ -217,6 +217,8 @@ def _bad_files(tmp_path):
         (["frobnicate"], "invalid choice"),
         ([], "required"),
         (["paper"], "--out"),
+        (["paper", "--out", "x", "--parts", "statics,kinetics"], "--parts"),
+        (["paper", "--out", "x", "--parts", "dynamics", "--settle", "0.5"], "--settle"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):

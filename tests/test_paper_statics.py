@@ -25,7 +25,7 @@ def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-        code = main(["paper", "--out", str(out), "--dpi", "60"])
+        code = main(["paper", "--out", str(out), "--parts", "statics", "--dpi", "60"])
     summary = json.loads((out / "summary.json").read_text())
     return {"code": code, "out": out, "stdout": stdout.getvalue(), "stderr": stderr.getvalue(),
             "summary": summary}
