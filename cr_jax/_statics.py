@@ -253,6 +253,10 @@ def _quasi_newton(q0, params, iterations, atol, rtol, max_steps, max_step, strai
     return q.reshape(shape), res, k, status
 
 
+#: Iterative-refinement steps of the implicit derivative (see `_implicit_solution_jvp`).
+IMPLICIT_REFINEMENTS = 1
+
+
 @partial(jax.custom_jvp, nondiff_argnums=(2,))
 def _implicit_solution(q_star, params, iterations):
     """Identity on q*, with the implicit-function-theorem derivative attached."""
@@ -261,12 +265,30 @@ def _implicit_solution(q_star, params, iterations):
 
 @_implicit_solution.defjvp
 def _implicit_solution_jvp(iterations, primals, tangents):
+    # dq = −J⁻¹ ∂Q/∂p·dp with J = ∂Q/∂q at q*. J is factorised from forward differences
+    # (24 batched residuals, ~4x cheaper than an exact 24-tangent jacfwd), and the solve is made
+    # exact by iterative refinement with the exact product J·dq (one forward-mode tangent per
+    # direction): dq ← dq − J_fd⁻¹ (rhs + J dq). The difference J − J_fd is ~1e-8 relative,
+    # so each refinement gains ~8 digits; one reaches ~1e-15 here.
     q_star, params = primals
     _, dparams = tangents
-    _, jac = _residual_and_jacobian(q_star, params, iterations)
+    shape = q_star.shape
+    robot = params[0]
+    h = (1e-7 / _angle_scale(robot)).reshape(-1)
+
+    def residual(x):
+        return _residual(x.reshape(shape), params, iterations).reshape(-1)
+
+    x_star = q_star.reshape(-1)
+    jac_fd = _forward_difference_jacobian(residual, x_star, residual(x_star), h)
+    factor = jax.scipy.linalg.lu_factor(jax.lax.stop_gradient(jac_fd))
     _, rhs = jax.jvp(lambda p: _residual(q_star, p, iterations), (params,), (dparams,))
-    dq = -jnp.linalg.solve(jac, rhs.reshape(-1)).reshape(q_star.shape)
-    return q_star, dq
+    rhs = rhs.reshape(-1)
+    dq = -jax.scipy.linalg.lu_solve(factor, rhs)
+    for _ in range(IMPLICIT_REFINEMENTS):
+        _, j_dq = jax.jvp(residual, (x_star,), (dq,))
+        dq = dq - jax.scipy.linalg.lu_solve(factor, rhs + j_dq)
+    return q_star, dq.reshape(shape)
 
 
 def _solve(robot, tensions, s, load, q0, iterations, atol, rtol, max_steps, max_step):
