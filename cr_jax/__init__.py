@@ -103,6 +103,10 @@ from ._modal import static_stiffness as static_stiffness  # noqa: E402
 from ._dynamics import KaneChord as KaneChord  # noqa: E402
 from ._kane import jacobian_blocks as jacobian_blocks  # noqa: E402
 from ._modal import MODE_KINDS as MODE_KINDS  # noqa: E402
+from ._dynamics_batch import simulate_batch as simulate_batch  # noqa: E402
+from ._dynamics_batch import BatchSimulationResult as BatchSimulationResult  # noqa: E402
+from ._dynamics_batch import stack_profiles as stack_profiles  # noqa: E402
+from ._dynamics_batch import tip_trajectory_fn as tip_trajectory_fn  # noqa: E402
 from . import _plotting as plotting  # noqa: E402
 
 __version__ = "0.1.0"

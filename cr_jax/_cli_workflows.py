@@ -2,7 +2,13 @@
 
     cr-jax sweep --cable J --from T0 --to T1 --steps K [--friction loading|unloading|none|cycle]
                  [--friction-iterations K] [--tensions T1 ... TC] [--robot FILE]
+                 [--dynamics DURATION [--rtol R] [--sample-rate HZ] [--no-damping]
+                  [--chunk-size B]]
                  --out sweep.csv [--plot FILE] [--json]
+
+With `--dynamics DURATION` the sweep is dynamic: for each tension a step from the zero-tension
+equilibrium, simulated for DURATION s (all profiles in one batched `simulate_batch`); the CSV
+has one row per profile (tensions, final tip position, peak tip displacement, steps, status).
     cr-jax fit DATA.csv [--params E,mu] [--robot FILE] [--method lm|adam] [--max-steps N]
                [--friction-iterations K] [--default-friction MODE] [--noise-mm S]
                --out fit.json [--plot FILE] [--save-robot FILE]
@@ -79,6 +85,19 @@ def configure_sweep(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FILE", default=None,
                    help="plot of tip x0/z0 and tip bend angle against the tension (PNG/PDF/SVG)")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
+    d = p.add_argument_group("dynamic sweep")
+    d.add_argument("--dynamics", metavar="DURATION", type=float, default=None,
+                   help="simulate, for each tension, a step from the zero-tension equilibrium for "
+                        "DURATION s (one batched simulation) instead of static equilibria; "
+                        "--friction loading (default) then means the dynamic belt friction, "
+                        "none frictionless")
+    d.add_argument("--rtol", type=float, default=1e-6,
+                   help="relative tolerance of the time integration (default 1e-6)")
+    d.add_argument("--sample-rate", metavar="HZ", type=float, default=1000.0,
+                   help="output samples per second, for the peak displacement (default 1000)")
+    d.add_argument("--no-damping", action="store_true", help="no structural damping")
+    d.add_argument("--chunk-size", metavar="B", type=int, default=None,
+                   help="profiles per vectorised call (default: all, at most 32)")
 
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
@@ -127,6 +146,8 @@ def run_sweep(args) -> int:
     base = None if args.tensions is None else cli.parse_tensions(robot, args.tensions)
     out = _output_path("--out", args.out)
     plot = None if args.plot is None else _output_path("--plot", args.plot, _PLOT_SUFFIXES)
+    if args.dynamics is not None:
+        return _run_dynamic_sweep(args, robot, info, base, k, out, plot)
 
     if args.friction == "cycle":
         path, friction = cycle_path(robot, args.cable, args.start, args.stop, args.steps, base)
@@ -180,6 +201,88 @@ def run_sweep(args) -> int:
     if not conv.all():
         cli._warn(f"{int((~conv).sum())} of {len(result)} equilibria did not converge (rows with "
               "converged=false)")
+        return cli.EXIT_NOT_CONVERGED
+    return cli.EXIT_OK
+
+
+def _run_dynamic_sweep(args, robot, info, base, k, out, plot) -> int:
+    """`cr-jax sweep --dynamics DURATION`: batched step responses, one per tension."""
+    from ._dynamics_batch import (
+        DEFAULT_CHUNK,
+        dynamics_sweep_figure,
+        simulate_batch,
+        write_dynamics_csv,
+    )
+    from ._sweep import tension_path
+
+    cli = _cli()
+    duration = args.dynamics
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"--dynamics must be a positive duration in s, got {duration}")
+    if args.friction in ("unloading", "cycle"):
+        raise ValueError(f"--friction {args.friction} is a static friction bound; with "
+                         "--dynamics use loading (the dynamic friction law) or none")
+    if not (math.isfinite(args.rtol) and 0 < args.rtol < 1):
+        raise ValueError(f"--rtol must be in (0, 1), got {args.rtol}")
+    if not (math.isfinite(args.sample_rate) and args.sample_rate > 0):
+        raise ValueError(f"--sample-rate must be > 0 Hz, got {args.sample_rate}")
+    if duration * args.sample_rate > 1_000_000:
+        raise ValueError("--dynamics x --sample-rate: at most 1000000 output samples per "
+                         "profile")
+    chunk = min(args.steps, DEFAULT_CHUNK) if args.chunk_size is None else args.chunk_size
+    if chunk < 1:
+        raise ValueError(f"--chunk-size must be >= 1, got {chunk}")
+    friction = "sat" if args.friction == "loading" else "none"
+    path = tension_path(robot, args.cable, args.start, args.stop, args.steps, base)
+    result = simulate_batch(robot, path, duration, sample_rate=args.sample_rate,
+                            friction=friction, damping=not args.no_damping,
+                            friction_iterations=k, rtol=args.rtol, chunk_size=chunk)
+    comment = (f"cr-jax sweep --dynamics {duration:g}: robot {info['source']}, steps of cable "
+               f"{args.cable} from {args.start:g} to {args.stop:g} N in {args.steps} profiles, "
+               f"each from the zero-tension equilibrium for {duration:g} s; friction "
+               f"{'dynamic (sat)' if friction == 'sat' else 'none'}"
+               + ("" if k is None else f" ({k} fixed-point iterations)")
+               + f", damping {'off' if args.no_damping else 'on'}, rtol {args.rtol:g}; base "
+               "frame: z0 along the straight robot, gravity along -x0")
+    try:
+        write_dynamics_csv(result, path, out, comment)
+    except OSError as err:
+        raise ValueError(f"--out: cannot write {out}: {err}") from err
+    if plot is not None:
+        from ._plotting import save_figure
+
+        try:
+            save_figure(dynamics_sweep_figure(
+                result, path, args.cable,
+                title=f"steps of cable {args.cable}, {duration:g} s, friction {args.friction}"),
+                plot)
+        except OSError as err:
+            raise ValueError(f"--plot: cannot write {plot}: {err}") from err
+    ok = result.success
+    steps = np.asarray(result.num_steps)
+    tip = np.asarray(result.tip_position)[:, -1]
+    summary = {
+        "command": "sweep", "mode": "dynamics", "robot": info, "cable": args.cable,
+        "from": args.start, "to": args.stop, "steps": args.steps, "duration_s": duration,
+        "friction": friction, "damping": not args.no_damping, "friction_iterations": k,
+        "rtol": args.rtol, "profiles": len(result), "successful": int(ok.sum()),
+        "max_solver_steps": int(steps.max()), "out": str(out),
+        "plot": None if plot is None else str(plot),
+    }
+    if args.json:
+        print(json.dumps(summary, allow_nan=False))
+    else:
+        print(f"robot: {info['source']} ({robot.n_disks} disks, {robot.n_cables} cables)")
+        print(f"steps of cable {args.cable} from {args.start:g} to {args.stop:g} N, "
+              f"{duration:g} s each: {len(result)} profiles, {int(ok.sum())} successful "
+              f"({int(steps.min())}-{int(steps.max())} solver steps)")
+        if ok[-1]:
+            print(f"last final tip position: x = {1e3 * tip[-1, 0]:.3f} mm, y = "
+                  f"{1e3 * tip[-1, 1]:.3f} mm, z = {1e3 * tip[-1, 2]:.3f} mm")
+        print(f"csv: {out}" + ("" if plot is None else f"; plot: {plot}"))
+    if not ok.all():
+        cli._warn(f"{int((~ok).sum())} of {len(result)} integrations failed (rows with a status "
+                  "other than successful)")
         return cli.EXIT_NOT_CONVERGED
     return cli.EXIT_OK
 

@@ -575,7 +575,7 @@ def _postprocess(robot, ys, ts, profile, options, n_energy):
 
 @eqx.filter_jit
 def _simulate_core(robot, profile, load, y0, ts, jump_ts, options, solver, rtol, atol, dt0,
-                   max_steps, pid, progress):
+                   max_steps, pid, progress, adjoint=diffrax.RecursiveCheckpointAdjoint()):
     n_energy = (_N_ENERGY + (load is not None)) if options.energy else 0
     term = diffrax.ODETerm(_vector_field)
     controller = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=pid[0], icoeff=pid[1],
@@ -585,7 +585,8 @@ def _simulate_core(robot, profile, load, y0, ts, jump_ts, options, solver, rtol,
     sol = diffrax.diffeqsolve(
         term, solver, ts[0], ts[-1], dt0, y0, args=(robot, profile, load, options),
         saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller, max_steps=max_steps,
-        throw=False, progress_meter=_StderrProgressMeter(minimum_increase=0.1) if progress else
+        adjoint=adjoint, throw=False,
+        progress_meter=_StderrProgressMeter(minimum_increase=0.1) if progress else
         diffrax.NoProgressMeter(),
     )
     q, qd, applied, obs, energies, reached = _postprocess(robot, sol.ys, ts, profile, options,
@@ -687,6 +688,7 @@ def simulate(
     energy: bool = True,
     progress: bool = False,
     throw: bool = False,
+    adjoint: diffrax.AbstractAdjoint | None = None,
 ) -> SimulationResult:
     """Simulate the robot's motion under applied cable tensions.
 
@@ -709,6 +711,9 @@ def simulate(
       of the controller (default (0.3, 0.4, 0) for implicit solvers, (0, 1, 0) otherwise).
     - `energy`: integrate the energy bookkeeping; `progress`: print progress to stderr.
     - `throw`: raise `IntegrationError` if the solver fails (else read `result.status`).
+    - `adjoint`: how derivatives pass through the solve (a diffrax adjoint): None = diffrax's
+      `RecursiveCheckpointAdjoint()` (reverse mode: `jax.grad`/`jacrev`); `diffrax.ForwardMode()`
+      for `jax.jacfwd`/`jvp` (see `cr_jax._dynamics_batch` for derivative recipes).
 
     **Returns:** a `SimulationResult`.
     """
@@ -727,6 +732,10 @@ def simulate(
     if not (isinstance(max_steps, (int, np.integer)) and max_steps > 0):
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
     solver_obj = make_solver(solver, jacobian)
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    if not isinstance(adjoint, diffrax.AbstractAdjoint):
+        raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
+                         f"{adjoint!r}")
     if pid is None:
         implicit = isinstance(solver_obj, diffrax.AbstractImplicitSolver)
         pid = (0.3, 0.4, 0.0) if implicit else (0.0, 1.0, 0.0)
@@ -744,7 +753,8 @@ def simulate(
     result = _simulate_core(robot, profile, load, y0, times, jump_ts, options, solver_obj,
                             jnp.asarray(rtol, jnp.float64), jnp.asarray(atol, jnp.float64),
                             None if dt0 is None else jnp.asarray(dt0, jnp.float64),
-                            int(max_steps), jnp.asarray(pid, jnp.float64), bool(progress))
+                            int(max_steps), jnp.asarray(pid, jnp.float64), bool(progress),
+                            adjoint)
     if throw and not result.success:
         raise IntegrationError(f"simulate: integration failed ({result.message}) after "
                                f"{int(result.num_steps)} steps")

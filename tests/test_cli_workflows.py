@@ -172,3 +172,62 @@ def test_fit_data_in_mm_labelled_as_m_exits_2(capsys, tmp_path):
     bad.write_text("\n".join([header] + scaled) + "\n")
     code, _, err = run(capsys, "fit", bad, "--out", tmp_path / "fit.json")
     assert code == 2 and "mm or cm" in err
+
+
+# -- sweep --dynamics ------------------------------------------------------------------------------
+# A 3-disk robot, 401 samples (0.05 s at 8 kHz) and chunks of 2: the compilation of
+# tests/test_dynamics_batch.py's batch.
+DYN_ARGS = ("--cable", 1, "--from", 0, "--to", 6, "--steps", 4, "--dynamics", 0.05,
+            "--sample-rate", 8000, "--rtol", 1e-7, "--chunk-size", 2)
+
+
+@pytest.fixture(scope="module")
+def robot3_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("robot") / "robot3.json"
+    cr_jax.save_robot(cr_jax.paper_robot(n_disks=3), path)
+    return path
+
+
+def test_sweep_dynamics_writes_csv_and_plot(capsys, tmp_path, robot3_file):
+    from cr_jax import _dynamics_batch as db
+
+    out, plot = tmp_path / "dyn.csv", tmp_path / "dyn.png"
+    code, text, err = run(capsys, "sweep", *DYN_ARGS, "--robot", robot3_file, "--out", out,
+                          "--plot", plot, "--json")
+    assert code == 0, err
+    summary = json.loads(text)
+    assert summary["mode"] == "dynamics" and summary["profiles"] == 4
+    assert summary["successful"] == 4 and summary["friction"] == "sat"
+    rows = read_rows(out)
+    assert list(rows[0]) == db.dynamics_columns(3) and len(rows) == 4
+    assert [float(r["T1_N"]) for r in rows] == [0.0, 2.0, 4.0, 6.0]
+    assert {r["status"] for r in rows} == {"successful"}
+    # The rows are the library's batch (same compilation, same numbers).
+    robot = cr_jax.paper_robot(n_disks=3)
+    lib = db.simulate_batch(robot, sw.tension_path(robot, 1, 0.0, 6.0, 4), 0.05,
+                            sample_rate=8000, rtol=1e-7, chunk_size=2)
+    tip = np.array([[float(r[f"tip_{a}_m"]) for a in "xyz"] for r in rows])
+    np.testing.assert_allclose(tip, np.asarray(lib.tip_position)[:, -1], rtol=1e-11,
+                               atol=1e-15)
+    peak = np.array([float(r["peak_tip_displacement_m"]) for r in rows])
+    np.testing.assert_allclose(peak, lib.tip_displacement().max(axis=1), rtol=1e-11, atol=1e-15)
+    assert [int(r["steps"]) for r in rows] == np.asarray(lib.num_steps).tolist()
+    # Physics: no pull, no motion (the start is the equilibrium); more pull, more motion.
+    assert peak[0] < 1e-9 and np.all(np.diff(peak) > 0)
+    assert plot.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (("--dynamics", 0), "--dynamics must be a positive duration"),
+        (("--dynamics", 0.1, "--friction", "cycle"), "static friction bound"),
+        (("--dynamics", 0.1, "--rtol", 2), "--rtol"),
+        (("--dynamics", 0.1, "--chunk-size", 0), "--chunk-size"),
+        (("--dynamics", 1e4), "at most 1000000 output samples"),
+    ],
+)
+def test_sweep_dynamics_bad_input_exits_2(capsys, tmp_path, extra, match):
+    code, _, err = run(capsys, "sweep", "--cable", 1, "--to", 2, "--steps", 3, *extra, "--out",
+                       tmp_path / "d.csv")
+    assert code == 2 and err.count("\n") == 1 and match in err

@@ -1,0 +1,161 @@
+"""Benchmark of batched dynamics and of derivatives through the dynamics (paper robot).
+
+    python scripts/bench_dynamics_batch.py [--profiles 256] [--duration 1.0]
+                                           [--chunks 16,64,256] [--sequential 4]
+                                           [--grad-duration 1.0] [--json FILE]
+
+1. `simulate_batch` over `--profiles` random step profiles from the zero-tension equilibrium
+   (each a step of U(0, 5) N in cable 1 or cable 2, the other cables slack), `--duration` s
+   each, friction ("sat") and damping, Tsit5 at rtol 1e-6, outputs at 100 Hz: simulated
+   seconds per wall second after compilation, for each chunk size (compile time separately:
+   first call on one chunk minus a warm call)                      [target >= 100 sim-s/s]
+2. the same profiles one `simulate` at a time: `--sequential` of them, extrapolated to the
+   batch (ratio batched / sequential).
+3. the gradient of the tip x0 at t = T (`--grad-duration`) with respect to the three step
+   amplitudes (reverse mode, `tip_trajectory_fn` + `jax.grad`) relative to one forward
+   evaluation of the same function, and to one `simulate`.
+
+Timings depend on the machine and its load: run it alone, and note the load average it prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import cr_jax as cr
+from cr_jax import _dynamics_batch as db
+
+OPTIONS = dict(friction="sat", damping=True, rtol=1e-6, sample_rate=100.0)
+
+
+def timed(fn, *args):
+    t = time.perf_counter()
+    out = fn(*args)
+    jax.block_until_ready(jax.tree_util.tree_leaves(out))
+    return time.perf_counter() - t, out
+
+
+def random_steps(robot, n, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.zeros((n, robot.n_cables))
+    cable = rng.integers(0, 2, n)
+    t[np.arange(n), cable] = rng.uniform(0.0, 5.0, n)
+    return t
+
+
+def bench_batch(robot, tensions, duration, chunks):
+    n = tensions.shape[0]
+    rows = {}
+    for chunk in chunks:
+        chunk = min(chunk, n)
+
+        def run(t, chunk=chunk):
+            return db.simulate_batch(robot, t, duration, chunk_size=chunk, progress=False,
+                                     **OPTIONS)
+
+        first, _ = timed(run, tensions[:chunk])
+        warm_one, _ = timed(run, tensions[:chunk])
+        wall, res = timed(run, tensions)
+        steps = np.asarray(res.num_steps)
+        rows[chunk] = {
+            "compile_s": first - warm_one, "wall_s": wall,
+            "sim_seconds_per_second": n * duration / wall,
+            "all_success": bool(res.all_success), "steps_min": int(steps.min()),
+            "steps_max": int(steps.max()), "steps_mean": float(steps.mean()),
+        }
+        print(f"simulate_batch {n} x {duration:g} s, chunk {chunk}: {wall:.1f} s wall = "
+              f"{n * duration / wall:.2f} simulated s per s; compile {first - warm_one:.1f} s; "
+              f"steps {steps.min()}-{steps.max()} (mean {steps.mean():.0f}); all successful "
+              f"{res.all_success}   [target >= 100]", flush=True)
+    return rows
+
+
+def bench_sequential(robot, tensions, duration, count):
+    first, _ = timed(lambda: cr.simulate(robot, tensions[0], duration, **OPTIONS).q)
+    times, steps = [], []
+    for t in tensions[:count]:
+        wall, res = timed(lambda t=t: cr.simulate(robot, t, duration, **OPTIONS))
+        times.append(wall)
+        steps.append(int(res.num_steps))
+    per = float(np.mean(times))
+    n = tensions.shape[0]
+    print(f"sequential simulate: {per:.2f} s per {duration:g} s profile (mean of {count}; "
+          f"{per / duration:.2f} s per simulated s; steps {min(steps)}-{max(steps)}); "
+          f"extrapolated to {n}: {n * per:.0f} s; compile {first - times[0]:.1f} s", flush=True)
+    return {"per_profile_s": per, "profiles_timed": count, "extrapolated_s": n * per,
+            "sim_seconds_per_second": duration / per, "steps": steps,
+            "compile_s": first - times[0]}
+
+
+def bench_gradient(robot, amplitudes, duration):
+    out = {}
+    for label, dtmax in (("dtmax 1e-4 (default)", db.DERIVATIVE_DTMAX), ("dtmax None", None)):
+        fn, p = db.tip_trajectory_fn(robot, cr.ConstantTension(amplitudes), ts=[0.0, duration],
+                                     wrt="values", friction=OPTIONS["friction"],
+                                     damping=True, rtol=OPTIONS["rtol"], dtmax=dtmax)
+        f = jax.jit(lambda p: fn(p)[-1, 0])
+        g = jax.jit(jax.grad(lambda p: fn(p)[-1, 0]))
+        c_f, _ = timed(f, p)
+        t_f, _ = timed(f, p)
+        c_g, _ = timed(g, p)
+        t_g, grad = timed(g, p)
+        out[label] = {"forward_s": t_f, "grad_s": t_g, "ratio": t_g / t_f,
+                      "forward_compile_s": c_f - t_f, "grad_compile_s": c_g - t_g,
+                      "grad": np.asarray(grad["values"]).tolist()}
+        print(f"gradient of tip x0 at T = {duration:g} s w.r.t. 3 step amplitudes ({label}): "
+              f"{t_g:.2f} s vs forward {t_f:.2f} s = {t_g / t_f:.2f} x; compile {c_g - t_g:.0f} s "
+              f"vs {c_f - t_f:.0f} s; dx/dT = {np.asarray(grad['values'])} m/N", flush=True)
+    t_s, _ = timed(lambda: cr.simulate(robot, amplitudes, duration, **OPTIONS).q)
+    out["simulate_s"] = t_s
+    print(f"  (one simulate of the same profile, all observables: {t_s:.2f} s)")
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profiles", type=int, default=256)
+    parser.add_argument("--duration", type=float, default=1.0, help="s per profile")
+    parser.add_argument("--chunks", default="16,64,256", help="chunk sizes, comma-separated")
+    parser.add_argument("--sequential", type=int, default=4,
+                        help="single simulations timed for the sequential extrapolation")
+    parser.add_argument("--grad-duration", type=float, default=1.0,
+                        help="T of the gradient benchmark, s (0 to skip)")
+    parser.add_argument("--json", help="also write the results to this JSON file")
+    args = parser.parse_args(argv)
+    robot = cr.paper_robot()
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    results = {"machine": {"cpus": os.cpu_count(), "load_average": load, "jax": jax.__version__,
+                           "device": str(jax.devices()[0])}, "args": vars(args)}
+    print(f"cr_jax batched dynamics benchmark: paper robot; {os.cpu_count()} CPUs, device "
+          f"{jax.devices()[0]}, jax {jax.__version__}; load average at start {load}", flush=True)
+    tensions = random_steps(robot, args.profiles)
+    chunks = [int(c) for c in args.chunks.split(",") if c]
+    results["batch"] = bench_batch(robot, tensions, args.duration, chunks)
+    if args.sequential > 0:
+        results["sequential"] = bench_sequential(robot, tensions, args.duration,
+                                                 args.sequential)
+        best = max(r["sim_seconds_per_second"] for r in results["batch"].values())
+        ratio = best / results["sequential"]["sim_seconds_per_second"]
+        results["speedup_best_batch_vs_sequential"] = ratio
+        print(f"best batch vs sequential: {ratio:.2f} x", flush=True)
+    if args.grad_duration > 0:
+        results["gradient"] = bench_gradient(robot, jnp.array([5.0, 0.0, 0.0]),
+                                             args.grad_duration)
+    results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") \
+        else None
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
