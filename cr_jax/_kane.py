@@ -46,10 +46,12 @@ import numpy as np
 from ._cables import cable_segments, cable_wrenches, contact_angles
 from ._cables import segment_tensions_exact, segment_tensions_iterated
 from ._forces import ExternalLoad, elastic_energy, gravity_energy
+from . import _vec3 as v3
 from ._kinematics import (
     Kinematics,
     forward_kinematics,
     generalized_forces_from_wrenches,
+    local_transform,
     partial_velocities,
     vee,
 )
@@ -120,6 +122,68 @@ def disk_velocities(kin: Kinematics, qd: jax.Array) -> tuple[jax.Array, jax.Arra
     """Linear (N, 3) m/s and angular (N, 3) rad/s velocities of the disks for rates qd (N, 3)."""
     v, w = partial_velocities(kin)
     return jnp.einsum("ikcx,kc->ix", v, qd), jnp.einsum("ikcx,kc->ix", w, qd)
+
+
+def _shift_down(x: jax.Array) -> jax.Array:
+    """Rows (N, ...) -> (0, x_1, ..., x_{N-1}): the value at the proximal disk."""
+    return jnp.concatenate([jnp.zeros_like(x[:1]), x[:-1]], axis=0)
+
+
+def chain_motion(q: jax.Array, qd: jax.Array, length: jax.Array):
+    """Poses, velocities and accelerations at q̈ = 0 of all disks, by the serial recursion.
+
+    **Returns:** `(kin, vel, omega, acc0, alpha0)`: the `Kinematics` at q (identical to
+    `forward_kinematics`), disk velocities ṗ_i and angular velocities ω_i (N, 3), and the
+    velocity-product accelerations p̈⁰_i and α⁰_i = vee(R̈_i R_iᵀ) at q̈ = 0 (N, 3), base frame.
+
+    With u_k = R_{k-1} w_k q̇_k (the relative angular velocity of subsegment k) and
+    s_k = R_{k-1} p_lcl,k: ω_i = Σ_{k<=i} u_k, p_i = Σ s_k, and at q̈ = 0
+    α⁰_i = Σ ω_{k-1} × u_k + R_{k-1} ẇ_k q̇_k, ṗ_i = Σ ṡ_k with ṡ_k = ω_{k-1} × s_k + R_{k-1} ṗ_lcl,k,
+    p̈⁰_i = Σ α⁰_{k-1} × s_k + ω_{k-1} × (ṡ_k + R_{k-1} ṗ_lcl,k) + R_{k-1} p̈⁰_lcl,k, where only
+    the local terms (ẇ_k q̇_k, ṗ_lcl, p̈⁰_lcl: derivatives of the subsegment's own arc along q̇)
+    come from forward mode. Equal to the second directional derivative of the pose chain
+    along q̇ (what nested `jax.jvp` of `forward_kinematics` gives) without differentiating
+    the serial product of rotations, which was most of the cost of `kane_state`.
+    """
+
+    def local(x):
+        rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(x, length)
+        return (rot_lcl, pos_lcl, w_lcl, dp_lcl), (v3.matvec(w_lcl, qd), v3.matvec(dp_lcl, qd))
+
+    ((rot_lcl, pos_lcl, w_lcl, dp_lcl), (w_rel, p_rel)), (_, (dw_rel, dp_rel)) = jax.jvp(
+        local, (q,), (qd,))
+    n = q.shape[0]
+    rots = [rot_lcl[0]]
+    for i in range(1, n):  # unrolled as in `forward_kinematics`
+        rots.append(v3.matmul(rots[-1], rot_lcl[i]))
+    rotations = jnp.stack([jnp.eye(3, dtype=q.dtype)] + rots)
+    prox = rotations[:-1]
+    joint_angular = v3.matmul(prox, w_lcl)
+    joint_linear = v3.matmul(prox, dp_lcl)
+    # One batched rotation of all local vectors into the base frame.
+    local_vectors = jnp.stack([pos_lcl, w_rel, p_rel, dw_rel, dp_rel], axis=1)  # (N, 5, 3)
+    base = v3.matvec(prox[:, None], local_vectors)
+    s, u, sp, sdw, sdp = (base[:, j] for j in range(5))
+    steps_omega = jnp.cumsum(jnp.stack([s, u], axis=1), axis=0)
+    positions_steps, omega = steps_omega[:, 0], steps_omega[:, 1]
+    omega_prev = _shift_down(omega)
+    s_dot = v3.cross(omega_prev, s) + sp
+    rates = jnp.cumsum(jnp.stack([s_dot, v3.cross(omega_prev, u) + sdw], axis=1), axis=0)
+    vel, alpha0 = rates[:, 0], rates[:, 1]
+    s_ddot = (v3.cross(_shift_down(alpha0), s) + v3.cross(omega_prev, s_dot + sp) + sdp)
+    acc0 = jnp.cumsum(s_ddot, axis=0)
+    positions = jnp.concatenate([jnp.zeros((1, 3), q.dtype), positions_steps])
+    kin = Kinematics(rotations, positions, joint_angular, joint_linear)
+    return kin, vel, omega, acc0, alpha0
+
+
+def segment_rates_from(robot: Robot, kin: Kinematics, f: jax.Array, vel: jax.Array,
+                       omega: jax.Array) -> jax.Array:
+    """ḋ (N, C) m/s of the cable segments: f_ij·(u_ij − u_(i-1)j), u the hole velocities
+    ṗ_i + ω_i × R_i r_j (the base holes are fixed)."""
+    arms = v3.matvec(kin.rotations[1:, None], robot.hole_vectors[None])  # (N, C, 3)
+    hole = vel[:, None, :] + v3.cross(omega[:, None, :], arms)
+    return v3.dot(f, hole - _shift_down(hole))
 
 
 def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
@@ -232,24 +296,11 @@ def kane_state(
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
 
-    def geometry(x):
-        kin = forward_kinematics(x, length)
-        f, d = cable_segments(robot, kin)
-        return kin, f, d
-
-    def rates(x):
-        return jax.jvp(geometry, (x,), (qd,))
-
-    # Nested forward mode along q̇: first order gives the velocities (ṗ, Ṙ) and ḋ (eq. 35),
-    # second order the accelerations at q̈ = 0 (p̈⁰, R̈⁰): the velocity-product terms of eq. 43.
-    # This touches only the O(N) pose chain, never the O(N²) partial velocities.
-    ((kin, f, _), (dkin, _, d_rate)), (_, (ddkin, _, _)) = jax.jvp(rates, (q,), (qd,))
-    rot = kin.rotations[1:]
-    vel = dkin.positions[1:]
-    acc0 = ddkin.positions[1:]
-    omega = vee(jnp.einsum("nab,ncb->nac", dkin.rotations[1:], rot))  # ω^ = Ṙ Rᵀ
-    # R̈ Rᵀ = α^ + ω^ω^ and ω^ω^ is symmetric, so its skew part is α^.
-    alpha0 = vee(jnp.einsum("nab,ncb->nac", ddkin.rotations[1:], rot))
+    # Velocities (ṗ, ω) and the accelerations at q̈ = 0 (p̈⁰, α⁰): the velocity-product terms
+    # of eq. 43, by the O(N) recursion of `chain_motion` (never the O(N²) partial velocities).
+    kin, vel, omega, acc0, alpha0 = chain_motion(q, qd, length)
+    f, _ = cable_segments(robot, kin)
+    d_rate = segment_rates_from(robot, kin, f, vel, omega)  # ḋ (eq. 35)
 
     v, w = partial_velocities(kin)
     mass = mass_matrix_from(robot, kin, v, w)
