@@ -8,9 +8,12 @@ For coordinates q (N, 3) = (β [1/m], γ [1/m], ε [rad]) per subsegment and rat
     V_k  = Σ_i ω_{i,k}·(M_i − I_i α⁰_i − ω_i × I_i ω_i) + v_{i,k}·(F_i − m_i a⁰_i),
 
 with a⁰, α⁰ the disk accelerations at q̈ = 0 (the velocity-product terms of eq. 43): the second
-directional derivative of the pose chain along q̇ (nested `jax.jvp`), a⁰ = p̈ and
-α⁰ = vee(R̈ Rᵀ) at q̈ = 0. The partial velocities are the true ones of `partial_velocities` (not
-eq. 12), which makes these equations identical to Lagrange's for conservative loads (tested).
+directional derivative of the pose chain along q̇, a⁰ = p̈ and α⁰ = vee(R̈ Rᵀ) at q̈ = 0, computed
+by the serial velocity/acceleration recursion of `chain_motion`. The partial velocities are the
+true ones of `partial_velocities` (not eq. 12), which makes these equations identical to
+Lagrange's for conservative loads (tested). `kane_state` forms M from composite inertias
+(`mass_matrix_composite`, equal to the sum above) and never the O(N²) partial velocities: the
+vector field of `simulate` is dominated by the number of small XLA kernels, not by flops.
 
 Active loads (N, 3 generalized or as disk wrenches):
 
@@ -38,6 +41,8 @@ Then d/dt (T_kin + V_elastic + V_gravity) = P_cable + P_fric + P_damp + P_ext.
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -48,7 +53,11 @@ from ._cables import segment_tensions_exact, segment_tensions_iterated
 from ._forces import ExternalLoad, elastic_energy, gravity_energy
 from . import _vec3 as v3
 from ._kinematics import (
+    _SMALL_THETA2,
+    _TERMS,
     Kinematics,
+    _series,
+    arc_coefficients,
     forward_kinematics,
     generalized_forces_from_wrenches,
     local_transform,
@@ -111,11 +120,45 @@ def mass_matrix_from(robot: Robot, kin: Kinematics, v: jax.Array, w: jax.Array) 
     return 0.5 * (m + m.T)  # exact symmetry for Cholesky
 
 
+def mass_matrix_composite(robot: Robot, kin: Kinematics) -> jax.Array:
+    """M_wgt (3N, 3N) by composite inertias, equal to `mass_matrix_from` without the O(N²)
+    partial velocities.
+
+    Coordinate (k, c) moves disks i >= k with the twist ξ = (Ω, v_O) about the base origin,
+    v_O = A − Ω × p_k (`Kinematics`). With Φ_i the spatial inertia of disk i about the origin
+    (ξ_aᵀ Φ_i ξ_b = m (v_a + ω_a × p_i)·(v_b + ω_b × p_i) + ω_a·I_i ω_b), M_(k,c),(l,d) =
+    ξ_kcᵀ Φc_max(k,l) ξ_ld with Φc_j = Σ_{i>=j} Φ_i: one reverse cumulative sum of the disks'
+    (J_O = I + m(|p|² − p pᵀ), m p, m), one (3N x 6)(6 x 3N) product.
+    """
+    n = kin.joint_angular.shape[0]
+    rot = kin.rotations[1:]
+    p = kin.positions[1:]
+    m = robot.disk_mass
+    diag = jnp.stack(
+        [robot.disk_inertia_radial, robot.disk_inertia_radial, robot.disk_inertia_axial], -1)
+    inertia = jnp.sum(rot[:, :, None, :] * diag[:, None, None, :] * rot[:, None, :, :], -1)
+    eye = jnp.eye(3, dtype=p.dtype)
+    j_origin = inertia + m[:, None, None] * (v3.dot(p, p)[:, None, None] * eye
+                                             - p[:, :, None] * p[:, None, :])
+    per_disk = jnp.concatenate([j_origin.reshape(n, 9), m[:, None] * p, m[:, None]], axis=1)
+    comp = jnp.cumsum(per_disk[::-1], axis=0)[::-1]  # row j: Σ_{i >= j}
+    j_c, h_c, m_c = comp[:, :9].reshape(n, 3, 3), comp[:, 9:12], comp[:, 12]
+    om = jnp.swapaxes(kin.joint_angular, -1, -2)  # (k, c, xyz)
+    v_o = jnp.swapaxes(kin.joint_linear, -1, -2) - v3.cross(om, p[:, None, :])
+    f_om = v3.matvec(j_c[:, None], om) + v3.cross(h_c[:, None], v_o)  # Φc_k ξ_kc
+    f_v = m_c[:, None, None] * v_o - v3.cross(h_c[:, None], om)
+    xi = jnp.concatenate([om, v_o], -1).reshape(3 * n, 6)
+    phi_xi = jnp.concatenate([f_om, f_v], -1).reshape(3 * n, 6)
+    prod = xi @ phi_xi.T  # [(k, c), (l, d)] = ξ_kcᵀ Φc_l ξ_ld: M above the diagonal blocks
+    blk = np.repeat(np.arange(n), 3)
+    upper = blk[:, None] < blk[None, :]
+    lower = blk[:, None] > blk[None, :]
+    return jnp.where(upper, prod, jnp.where(lower, prod.T, 0.5 * (prod + prod.T)))
+
+
 def mass_matrix(robot: Robot, q: jax.Array) -> jax.Array:
     """Generalized mass matrix M_wgt(q), (3N, 3N), row/column index 3(k-1) + c for (k, c)."""
-    kin = forward_kinematics(q, robot.segment_length)
-    v, w = partial_velocities(kin)
-    return mass_matrix_from(robot, kin, v, w)
+    return mass_matrix_composite(robot, forward_kinematics(q, robot.segment_length))
 
 
 def disk_velocities(kin: Kinematics, qd: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -127,6 +170,67 @@ def disk_velocities(kin: Kinematics, qd: jax.Array) -> tuple[jax.Array, jax.Arra
 def _shift_down(x: jax.Array) -> jax.Array:
     """Rows (N, ...) -> (0, x_1, ..., x_{N-1}): the value at the proximal disk."""
     return jnp.concatenate([jnp.zeros_like(x[:1]), x[:-1]], axis=0)
+
+
+# Series of b' = db/dθ² and a'' = d²a/d(θ²)² (see `arc_coefficients`), same switch and length.
+_DB_COEF = [(-1) ** (k + 1) * (k + 1) / math.factorial(2 * k + 5) for k in range(_TERMS)]
+_DDA_COEF = [(-1) ** (k + 2) * (k + 2) * (k + 1) / math.factorial(2 * k + 6) for k in range(_TERMS)]
+
+
+def _arc_second_derivatives(theta2: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """b' = db/dθ² = (a − 3b)/(2θ²) and a'' = d²a/d(θ²)² = (s' − 4a')/(2θ²) with s' = (b − a)/2,
+    entire in θ² (series below `_SMALL_THETA2`, closed forms above, "double where" as in
+    `arc_coefficients`)."""
+    small = theta2 < _SMALL_THETA2
+    s, a, b, da = arc_coefficients(theta2)
+    t2 = jnp.where(small, 1.0, theta2)
+    db_big = (a - 3.0 * b) / (2.0 * t2)
+    dda_big = (0.5 * (b - a) - 4.0 * da) / (2.0 * t2)
+    x = jnp.where(small, theta2, 0.0)
+    return (jnp.where(small, _series(x, _DB_COEF), db_big),
+            jnp.where(small, _series(x, _DDA_COEF), dda_big))
+
+
+def _local_rates(q, qd, length, w_lcl, dp_lcl):
+    """Rates of each subsegment's own arc along q̇, in its proximal frame, (N, 3) each:
+    ω_rel = w q̇, ṗ_lcl = (∂p_lcl/∂q) q̇, and their derivatives at q̈ = 0, ω̇⁰_rel and p̈⁰_lcl.
+
+    With the rotation vector w = L0 (−γ, β, 0), ẇ = L0 (−γ̇, β̇, 0), c = w·ẇ and
+    ω_rel = J_l(w) ẇ + e₂ ε̇ (J_l = I + a W + b W², e₂ = exp(W) ẑ):
+    ω̇⁰_rel = 2c (a' w × ẇ + b' (c w − θ² ẇ)) + b (|ẇ|² w − c ẇ) + ε̇ (J_l ẇ) × e₂, and with
+    p_lcl = L0 (a w_y, −a w_x, s): ṗ = L0 (ȧ w_y + a ẇ_y, −ȧ w_x − a ẇ_x, ṡ),
+    p̈⁰ = L0 (ä w_y + 2ȧ ẇ_y, −ä w_x − 2ȧ ẇ_x, s̈), ȧ = 2c a', ä = 4c² a'' + 2|ẇ|² a',
+    s' = (b − a)/2, s'' = (b' − a')/2. (Hand-written: forward mode through `local_transform`
+    costs ~4x the transform itself on XLA:CPU.)
+    """
+    beta, gamma = q[..., 0], q[..., 1]
+    bd, gd, ed = qd[..., 0], qd[..., 1], qd[..., 2]
+    L = length
+    wx, wy = -L * gamma, L * beta
+    wxd, wyd = -L * gd, L * bd
+    theta2 = wx * wx + wy * wy
+    s, a, b, da = arc_coefficients(theta2)
+    db, dda = _arc_second_derivatives(theta2)
+    c = wx * wxd + wy * wyd
+    wd2 = wxd * wxd + wyd * wyd
+    w_rel = v3.matvec(w_lcl, qd)
+    p_rel = v3.matvec(dp_lcl, qd)
+    bend = w_lcl[..., :, 0] * bd[..., None] + w_lcl[..., :, 1] * gd[..., None]  # J_l ẇ
+    e2 = w_lcl[..., :, 2]
+    zero = jnp.zeros_like(wx)
+    w = jnp.stack([wx, wy, zero], -1)
+    wd = jnp.stack([wxd, wyd, zero], -1)
+    w_x_wd = jnp.stack([zero, zero, wx * wyd - wy * wxd], -1)
+    dw_rel = (2.0 * c[..., None] * (da[..., None] * w_x_wd
+                                    + db[..., None] * (c[..., None] * w - theta2[..., None] * wd))
+              + b[..., None] * (wd2[..., None] * w - c[..., None] * wd)
+              + ed[..., None] * v3.cross(bend, e2))
+    a_dot = 2.0 * c * da
+    a_ddot = 4.0 * c * c * dda + 2.0 * wd2 * da
+    s_ddot = 4.0 * c * c * 0.5 * (db - da) + 2.0 * wd2 * 0.5 * (b - a)
+    dp_rel = L[..., None] * jnp.stack(
+        [a_ddot * wy + 2.0 * a_dot * wyd, -a_ddot * wx - 2.0 * a_dot * wxd, s_ddot], -1)
+    return w_rel, p_rel, dw_rel, dp_rel
 
 
 def chain_motion(q: jax.Array, qd: jax.Array, length: jax.Array):
@@ -141,17 +245,13 @@ def chain_motion(q: jax.Array, qd: jax.Array, length: jax.Array):
     α⁰_i = Σ ω_{k-1} × u_k + R_{k-1} ẇ_k q̇_k, ṗ_i = Σ ṡ_k with ṡ_k = ω_{k-1} × s_k + R_{k-1} ṗ_lcl,k,
     p̈⁰_i = Σ α⁰_{k-1} × s_k + ω_{k-1} × (ṡ_k + R_{k-1} ṗ_lcl,k) + R_{k-1} p̈⁰_lcl,k, where only
     the local terms (ẇ_k q̇_k, ṗ_lcl, p̈⁰_lcl: derivatives of the subsegment's own arc along q̇)
-    come from forward mode. Equal to the second directional derivative of the pose chain
+    need derivatives of the arc (`_local_rates`). Equal to the second directional derivative of the pose chain
     along q̇ (what nested `jax.jvp` of `forward_kinematics` gives) without differentiating
     the serial product of rotations, which was most of the cost of `kane_state`.
     """
 
-    def local(x):
-        rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(x, length)
-        return (rot_lcl, pos_lcl, w_lcl, dp_lcl), (v3.matvec(w_lcl, qd), v3.matvec(dp_lcl, qd))
-
-    ((rot_lcl, pos_lcl, w_lcl, dp_lcl), (w_rel, p_rel)), (_, (dw_rel, dp_rel)) = jax.jvp(
-        local, (q,), (qd,))
+    rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(q, length)
+    w_rel, p_rel, dw_rel, dp_rel = _local_rates(q, qd, length, w_lcl, dp_lcl)
     n = q.shape[0]
     rots = [rot_lcl[0]]
     for i in range(1, n):  # unrolled as in `forward_kinematics`
@@ -302,10 +402,16 @@ def kane_state(
     f, _ = cable_segments(robot, kin)
     d_rate = segment_rates_from(robot, kin, f, vel, omega)  # ḋ (eq. 35)
 
-    v, w = partial_velocities(kin)
-    mass = mass_matrix_from(robot, kin, v, w)
-    inertia = disk_inertias(robot, kin)
-    i_omega = jnp.einsum("iab,ib->ia", inertia, omega)
+    mass = mass_matrix_composite(robot, kin)
+    # I_i x = R_i diag(I) R_iᵀ x, as 3-vector products (no tiny dot kernels).
+    inertia_diag = jnp.stack(
+        [robot.disk_inertia_radial, robot.disk_inertia_radial, robot.disk_inertia_axial], -1)
+
+    def inertia_times(x):
+        return v3.matvec(rot, inertia_diag * v3.tmatvec(rot, x))
+
+    rot = kin.rotations[1:]
+    i_omega = inertia_times(omega)
 
     # Cable tensions with the dynamic friction factor.
     eta = contact_angles(f)
@@ -324,7 +430,7 @@ def kane_state(
 
     # All disk wrenches at q̈ = 0: inertial (eq. 45), gravity (eq. 27), cables, external.
     f_inr = -robot.disk_mass[:, None] * acc0
-    m_inr = -jnp.einsum("iab,ib->ia", inertia, alpha0) - jnp.cross(omega, i_omega)
+    m_inr = -inertia_times(alpha0) - v3.cross(omega, i_omega)
     forces = f_inr + robot.disk_mass[:, None] * robot.gravity[None, :] + fc
     moments = m_inr + mc
     if load is not None:

@@ -272,3 +272,67 @@ def test_smooth_saturation():
     ds = jax.jit(jax.vmap(jax.grad(_kane.smooth_saturation)))(x)
     assert float(jnp.max(jnp.abs(jnp.diff(ds)))) < 0.01  # C¹: no jump in the slope
     assert math.isclose(float(jax.grad(_kane.smooth_saturation)(0.0)), 1.0)
+
+
+def test_local_rates_match_forward_mode():
+    """The hand-written arc rates of `chain_motion` equal forward mode through
+    `local_transform`, on both sides of the series/closed-form switch (θ² = 1) and at θ = 0."""
+    from cr_jax import _vec3 as v3
+    from cr_jax._kinematics import local_transform
+
+    length = jnp.full((6,), 0.03)
+    # θ² = L0² (β² + γ²): 0, tiny, just below/above the switch, large.
+    theta = np.array([0.0, 1e-4, 0.999, 1.001, 2.5, 4.0])
+    rng = np.random.default_rng(3)
+    phi = rng.uniform(0, 2 * np.pi, size=6)
+    kappa = theta / 0.03
+    q = jnp.asarray(np.stack([kappa * np.cos(phi), kappa * np.sin(phi),
+                              rng.normal(size=6) * 0.3], -1))
+    qd = jnp.asarray(rng.normal(size=(6, 3)) * np.array([30.0, 30.0, 2.0]))
+
+    def local(x):
+        _, _, w, dp = local_transform(x, length)
+        return v3.matvec(w, qd), v3.matvec(dp, qd)
+
+    primal, tangent = jax.jvp(local, (q,), (qd,))
+    _, _, w_lcl, dp_lcl = local_transform(q, length)
+    got = _kane._local_rates(q, qd, length, w_lcl, dp_lcl)
+    for g, want in zip(got, primal + tangent):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(want), rtol=1e-12,
+                                   atol=1e-12 * float(jnp.max(jnp.abs(want))))
+
+
+def test_chain_motion_matches_nested_forward_mode(robot):
+    """Velocities and q̈ = 0 accelerations of the recursion equal the first and second
+    directional derivatives of `forward_kinematics` along q̇; the composite-inertia mass
+    matrix equals the one from the partial velocities."""
+    q, qd = _random_state(robot, 7)
+    length = robot.segment_length
+
+    def pose(x):
+        kin = cr_jax.forward_kinematics(x, length)
+        return kin.positions[1:], kin.rotations[1:]
+
+    def rates(x):
+        return jax.jvp(pose, (x,), (qd,))
+
+    ((p, rot), (dp, drot)), (_, (ddp, ddrot)) = jax.jvp(rates, (q,), (qd,))
+    kin, vel, omega, acc0, alpha0 = _kane.chain_motion(q, qd, length)
+    ref_kin = cr_jax.forward_kinematics(q, length)
+    for a, b in zip(jax.tree_util.tree_leaves(kin), jax.tree_util.tree_leaves(ref_kin)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-15)
+    tol = dict(rtol=1e-11)
+    np.testing.assert_allclose(np.asarray(vel), np.asarray(dp), atol=1e-12, **tol)
+    np.testing.assert_allclose(np.asarray(omega),
+                               np.asarray(vee(jnp.einsum("nab,ncb->nac", drot, rot))),
+                               atol=1e-12, **tol)
+    np.testing.assert_allclose(np.asarray(acc0), np.asarray(ddp), atol=1e-10, **tol)
+    np.testing.assert_allclose(np.asarray(alpha0),
+                               np.asarray(vee(jnp.einsum("nab,ncb->nac", ddrot, rot))),
+                               atol=1e-10, **tol)
+    v, w = cr_jax.partial_velocities(ref_kin)
+    m_ref = _kane.mass_matrix_from(robot, ref_kin, v, w)
+    m = _kane.mass_matrix_composite(robot, kin)
+    np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-12,
+                               atol=1e-13 * float(jnp.max(jnp.abs(m_ref))))
+    np.testing.assert_array_equal(np.asarray(m), np.asarray(m.T))
