@@ -253,10 +253,16 @@ def chain_motion(q: jax.Array, qd: jax.Array, length: jax.Array):
     rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(q, length)
     w_rel, p_rel, dw_rel, dp_rel = _local_rates(q, qd, length, w_lcl, dp_lcl)
     n = q.shape[0]
-    rots = [rot_lcl[0]]
-    for i in range(1, n):  # unrolled as in `forward_kinematics`
-        rots.append(v3.matmul(rots[-1], rot_lcl[i]))
-    rotations = jnp.stack([jnp.eye(3, dtype=q.dtype)] + rots)
+    # Prefix products R_i = R_lcl,1 ⋯ R_lcl,i in ceil(log2 N) batched steps (Hillis–Steele:
+    # P_i <- P_{i-d} P_i), not N - 1 dependent 3x3 products: fewer, larger kernels.
+    rots = rot_lcl
+    eye = jnp.eye(3, dtype=q.dtype)
+    d = 1
+    while d < n:
+        prev = jnp.concatenate([jnp.broadcast_to(eye, (d, 3, 3)), rots[:-d]], axis=0)
+        rots = v3.matmul(prev, rots)
+        d *= 2
+    rotations = jnp.concatenate([eye[None], rots], axis=0)
     prox = rotations[:-1]
     joint_angular = v3.matmul(prox, w_lcl)
     joint_linear = v3.matmul(prox, dp_lcl)
