@@ -10,12 +10,21 @@ and near rest the saturated friction is a viscous damper with rates ~2·10⁴ 1/
 5 N). The stiff solvers are the ESDIRK methods Kvaerno3/4/5 with `KaneChord`, a chord-Newton
 whose matrix comes from the analytic `jacobian_blocks` (~2 vector-field evaluations instead of
 a 48-column forward-mode Jacobian). For the paper's robot the explicit Tsit5 is nevertheless
-the fastest (benchmark: ~6x faster than Kvaerno5 at rtol 1e-6): lightly damped 25-150 Hz modes,
-excited by a step in tension and still ringing after 1 s, bound the step to ~0.3-0.5 ms for
-accuracy anyway, so an implicit step (~15 stage evaluations plus a Jacobian) buys little; only
-the friction band costs Tsit5 extra (stability-limited) steps. `DEFAULT_SOLVER` is therefore
-"tsit5"; choose "kvaerno5" for stiffer friction (smaller ḋ_sat, larger tensions) or stiffer
-robots, where explicit steps shrink with the stiffness and implicit ones do not.
+the fastest (benchmark, c1 at rtol 1e-6: Tsit5 ~6,800 steps at ~0.12 ms, Kvaerno5 ~3,600 steps
+at ~1.6 ms, i.e. ~7x slower): lightly damped 25-150 Hz modes, excited by a step in tension and
+still ringing after 1 s, bound the step for accuracy anyway (frictionless: ~2,100 Tsit5 or
+~1,500 Kvaerno5 steps), so an implicit step (~15 stage evaluations plus a Jacobian) buys
+little. The friction band costs Tsit5 its extra, stability-limited steps (a real eigenvalue
+~ −1.4·10⁴ 1/s near rest, h ≈ 0.17 ms); PID gains and controller limits move the count by
+only ±2%, and Dopri5/Dopri8/Bosh3 need as many or more evaluations. `DEFAULT_SOLVER` is
+therefore "tsit5"; choose "kvaerno5" for stiffer friction (smaller ḋ_sat, larger tensions) or
+stiffer robots, where explicit steps shrink with the stiffness and implicit ones do not.
+
+Cost per step. A Tsit5 step is 6 evaluations of `_vector_field` (~12-16 µs each for the 8-disk
+robot on a shared 2-core machine: ~85 small XLA kernels, latency- not flop-bound; see
+`kane_state`) plus diffrax's bookkeeping (stage combinations, error norm, controller, dense
+output at the sample times; ~8 µs per step for a trivial vector field of the same size).
+Measured ~85-150 µs per step in all, depending on the machine's load.
 
 Cable tensions are any `TensionProfile` (constant, step, ramp, sampled, or a JAX-traceable
 function of time); their known discontinuities are handed to the step-size controller as jump

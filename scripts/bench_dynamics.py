@@ -6,8 +6,9 @@
 
 For each case, solver and rtol: median wall time of a full `simulate` call (1 kHz output
 samples, energy bookkeeping, initial equilibrium solve included) after compilation, i.e. the wall
-time per simulated second; the steps taken (accepted + rejected); and the compile time (first
-call minus the median). The statics solve used for the initial equilibrium is compiled once up
+time per simulated second; the steps taken (accepted + rejected) and the wall time per step
+(median / steps, initial equilibrium and output included); and the compile time (first call
+minus the median). The statics solve used for the initial equilibrium is compiled once up
 front and reported separately. Also prints a few physics numbers of the c1 run (first motion,
 tip at 1 s, statics bounds) for the report.
 
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
           f"{os.getloadavg()[0]:.1f}; statics (initial equilibrium) first call "
           f"{statics_compile:.1f} s", flush=True)
     print(f"{'case':5s} {'solver':9s} {'rtol':>7s} {'wall/sim-s':>11s} {'steps':>7s} "
-          f"{'rejected':>8s} {'compile':>8s}  status", flush=True)
+          f"{'rejected':>8s} {'us/step':>8s} {'compile':>8s}  status", flush=True)
     rows, physics = [], None
     for solver in solvers:
         compiled = {}  # rtol is traced: one compile per (solver, case options)
@@ -109,9 +110,11 @@ def main(argv=None) -> int:
                 row = dict(case=case, solver=solver, rtol=rtol, wall_s=med, runs_s=times,
                            compile_s=compiled[key], **res.stats, status=res.message)
                 rows.append(row)
+                per_step = 1e6 * med / max(res.stats["num_steps"], 1)
+                row["us_per_step"] = per_step
                 print(f"{case:5s} {solver:9s} {rtol:7.0e} {med:11.3f} {res.stats['num_steps']:7d} "
-                      f"{res.stats['num_rejected_steps']:8d} {compiled[key]:8.1f}  {res.message}",
-                      flush=True)
+                      f"{res.stats['num_rejected_steps']:8d} {per_step:8.1f} {compiled[key]:8.1f}  "
+                      f"{res.message}", flush=True)
                 if case == "c1" and physics is None and res.success:
                     physics = physics_summary(robot, res)
     target = [r for r in rows if r["case"] == "c1" and r["rtol"] == 1e-6]
