@@ -713,7 +713,9 @@ def simulate(
     - `throw`: raise `IntegrationError` if the solver fails (else read `result.status`).
     - `adjoint`: how derivatives pass through the solve (a diffrax adjoint): None = diffrax's
       `RecursiveCheckpointAdjoint()` (reverse mode: `jax.grad`/`jacrev`); `diffrax.ForwardMode()`
-      for `jax.jacfwd`/`jvp` (see `cr_jax._dynamics_batch` for derivative recipes).
+      for `jax.jacfwd`/`jvp`. For derivatives prefer `tip_trajectory_fn` (cr_jax._dynamics_batch:
+      traceable set-up, a small first step and a largest step that keep them finite and
+      accurate).
 
     **Returns:** a `SimulationResult`.
     """

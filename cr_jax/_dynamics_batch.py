@@ -415,8 +415,8 @@ def simulate_batch(
       for any B). `progress`: progress bar on stderr (default: for >= 20 simulated seconds).
 
     Under `jax.jit`/`vmap`/`grad` (traced profiles, robot or load) the whole batch is one
-    `vmap` without chunks or value checks; there use `initial` "equilibrium", "straight" or
-    arrays, and read `status`.
+    `vmap` without chunks or value checks (`dt0` then defaults to `DERIVATIVE_DT0`); read
+    `status`. For derivatives `tip_trajectory_fn` (with its largest step) is the safer tool.
 
     **Returns:** a `BatchSimulationResult` (numpy-backed when called eagerly); a failed
     integration is reported per profile in `status` (its unreached samples are NaN).
@@ -424,15 +424,19 @@ def simulate_batch(
     if not isinstance(robot, Robot):
         raise ValueError("simulate_batch: robot must be a cr_jax.Robot")
     batched, b = as_profile_batch(robot, profiles)
-    times = output_times(duration, ts, sample_rate)
+    with jax.ensure_compile_time_eval():  # concrete also under jit
+        times = output_times(duration, ts, sample_rate)
+        t0, t1 = float(times[0]), float(times[-1])
     setup = _setup(friction=friction, damping=damping, friction_iterations=friction_iterations,
                    load=load, solver=solver, jacobian=jacobian, rtol=rtol, atol=atol, dt0=dt0,
                    max_steps=max_steps, pid=pid, energy=energy, adjoint=adjoint)
-    t0, t1 = float(times[0]), float(times[-1])
     traced = any_tracer(batched, robot, load, initial)
     q0, qd0 = _initial_traceable(robot, initial)
     y0 = _pack(robot, q0, qd0, jnp.zeros(setup.n_energy))
     if traced:
+        if dt0 is None:  # see DERIVATIVE_DT0: no NaN from the automatic first step
+            setup = eqx.tree_at(lambda s: s.dt0, setup, jnp.asarray(DERIVATIVE_DT0),
+                                is_leaf=lambda x: x is None)
         jump_ts = None if isinstance(batched, SampledTension) and any_tracer(batched.times) \
             else _jump_times(batched, b, t0, t1)
         return _as_batch_result(_run_batch(robot, batched, load, y0, times, jump_ts, setup))
@@ -540,7 +544,9 @@ def tip_trajectory_fn(
     if not isinstance(robot, Robot):
         raise ValueError("tip_trajectory_fn: robot must be a cr_jax.Robot")
     template = as_profile(robot, profile)
-    times = output_times(duration, ts, sample_rate)
+    with jax.ensure_compile_time_eval():  # concrete also under jit
+        times = output_times(duration, ts, sample_rate)
+        t0, t1 = float(times[0]), float(times[-1])
     setup = _setup(friction=friction, damping=damping, friction_iterations=friction_iterations,
                    load=load, solver=solver, jacobian=jacobian, rtol=rtol, atol=atol, dt0=dt0,
                    max_steps=max_steps, pid=pid, energy=False, adjoint=adjoint)
@@ -571,7 +577,6 @@ def tip_trajectory_fn(
     if isinstance(disk, bool) or not isinstance(disk, (int, np.integer)) or not (
             1 <= disk <= robot.n_disks):
         raise ValueError(f"disk must be in 1..{robot.n_disks}, got {disk!r}")
-    t0, t1 = float(times[0]), float(times[-1])
     jumps = sorted({t for t in template.jump_times if t0 < t < t1})
     jump_ts = jnp.asarray(jumps) if jumps else None
     p_names = tuple(n for n in wrt if n in prof_fields)
