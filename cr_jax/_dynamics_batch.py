@@ -431,6 +431,9 @@ def simulate_batch(
                    load=load, solver=solver, jacobian=jacobian, rtol=rtol, atol=atol, dt0=dt0,
                    max_steps=max_steps, pid=pid, energy=energy, adjoint=adjoint)
     traced = any_tracer(batched, robot, load, initial)
+    if not traced:  # all checks before the (compiled) initial equilibrium
+        _check_batch_values(batched, times)
+        chunk = min(_check_positive_int("chunk_size", chunk_size), b)
     q0, qd0 = _initial_traceable(robot, initial)
     y0 = _pack(robot, q0, qd0, jnp.zeros(setup.n_energy))
     if traced:
@@ -440,9 +443,7 @@ def simulate_batch(
         jump_ts = None if isinstance(batched, SampledTension) and any_tracer(batched.times) \
             else _jump_times(batched, b, t0, t1)
         return _as_batch_result(_run_batch(robot, batched, load, y0, times, jump_ts, setup))
-    _check_batch_values(batched, times)
     jump_ts = _jump_times(batched, b, t0, t1)
-    chunk = min(_check_positive_int("chunk_size", chunk_size), b)
     enabled = (b * (t1 - t0) >= PROGRESS_THRESHOLD) if progress is None else bool(progress)
     bar = Progress(b, "simulate_batch", enabled)
     parts = []

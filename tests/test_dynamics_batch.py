@@ -270,3 +270,7 @@ def test_tip_trajectory_fn_rejects_bad_parameters(robot2):
         db.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, disk=3)
     with pytest.raises(ValueError, match="cables"):
         db.tip_trajectory_fn(robot2, [1.0, 0.0], 0.01)
+    with pytest.raises(ValueError, match="dtmax"):
+        db.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, dtmax=-1.0)
+    with pytest.raises(ValueError, match="adjoint must be a diffrax adjoint"):
+        dyn.simulate(robot2, [1.0, 0.0, 0.0], 0.01, adjoint="reverse")
