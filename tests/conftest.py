@@ -2,6 +2,9 @@
 
 - float64 everywhere (cr_jax also turns it on at import; we set it before anything is traced).
 - `tests/` is put on sys.path so test modules can `import helpers`.
+- The CLI's persistent XLA compilation cache is switched on for the whole session (the CLI tests
+  would switch it on anyway, midway): a first run on a machine compiles everything (~8.5 min on
+  2 cores), later runs reuse it. `CR_JAX_CACHE_DIR=""` disables it.
 - A few cheap robot fixtures. Expensive, compiled objects live in `helpers.py` at module level so
   that every test module shares one compiled version.
 """
@@ -22,6 +25,9 @@ import pytest  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 import cr_jax  # noqa: E402
+from cr_jax._cli import _enable_compilation_cache  # noqa: E402
+
+_enable_compilation_cache()
 
 
 @pytest.fixture(scope="session")
