@@ -27,8 +27,8 @@ Definitions (the paper does not give them; ours are stated in the summary):
   where they actually come to rest;
 - zero actuation: "drop" = release to the first minimum of the tip's x (gravity is along −x0),
   "spring up" = that minimum to the next maximum;
-- cable-1 step: "downward" = start to the deepest first dip of any disk's x below its start,
-  "upward" = from there to the first maximum of the tip's x.
+- cable-1 step: "downward" = start to the deepest dip of any disk's x below its start before
+  the tip's first maximum, "upward" = from there to that maximum.
 """
 
 from __future__ import annotations
@@ -120,26 +120,20 @@ def zero_actuation_timings(ts, tip_x) -> dict[str, float]:
 
 
 def step_timings(ts, disk_x) -> dict[str, Any]:
-    """Cable-step phases from disk x positions (T, N): the deepest first dip below the start
-    (over all disks) and the following first maximum of the tip."""
+    """Cable-step phases from disk x positions (T, N): "downward" ends at the deepest dip of any
+    disk below its start before the tip's first maximum; "upward" runs from there to that
+    maximum."""
     ts, x = np.asarray(ts), np.asarray(disk_x)
     dx = x - x[0]
-    dips = []
-    for i in range(x.shape[1]):
-        try:
-            k = first_extremum(ts, dx[:, i], "min")
-        except ValueError:
-            continue
-        if dx[k, i] < 0:
-            dips.append((dx[k, i], k, i))
-    if dips:
-        depth, i_down, disk = min(dips)
-    else:  # no disk moves down first
-        depth, i_down, disk = 0.0, 0, -1
-    i_up = first_extremum(ts, x[:, -1], "max", i_down)
-    return {"down_s": float(ts[i_down] - ts[0]), "up_s": float(ts[i_up] - ts[i_down]),
-            "dip_mm": float(-1e3 * depth), "dip_disk": disk + 1, "down_index": i_down,
-            "up_index": i_up, "first_tip_peak_s": float(ts[i_up] - ts[0])}
+    i_peak = first_extremum(ts, x[:, -1], "max")
+    window = dx[: i_peak + 1]
+    i_down, disk = np.unravel_index(int(np.argmin(window)), window.shape)
+    depth = float(window[i_down, disk])
+    if depth >= 0:  # no disk moves down first
+        i_down, disk, depth = 0, -1, 0.0
+    return {"down_s": float(ts[i_down] - ts[0]), "up_s": float(ts[i_peak] - ts[i_down]),
+            "dip_mm": float(-1e3 * depth), "dip_disk": int(disk) + 1, "down_index": int(i_down),
+            "up_index": int(i_peak), "first_tip_peak_s": float(ts[i_peak] - ts[0])}
 
 
 def _window_mean(ts, positions, t0: float, t1: float) -> np.ndarray:
@@ -286,8 +280,8 @@ def reproduce_dynamics(
             "disk_error_percent": "100 |p_i - p_i,ref| / |p_i,ref| per disk (max over disks)",
             "steady_state": f"mean disk positions over {0.5 * duration:g}-{duration:g} s",
             "zero_drop": "release to the first minimum of tip x; spring up: to the next maximum",
-            "cable_step_down": "start to the deepest first dip of any disk's x below its start; "
-                               "up: from there to the first maximum of tip x",
+            "cable_step_down": "start to the deepest dip of any disk's x below its start before "
+                               "the first maximum of tip x; up: from there to that maximum",
             "fft": f"disk 1 x position resampled linearly at {FFT_RATE:g} Hz over "
                    f"{duration:g} s ({n_samples} samples), zero-padded {FFT_POINTS}-point FFT, "
                    f"|X_k|/n; bin width {bin_hz:.4f} Hz",
