@@ -375,6 +375,28 @@ def sliding_rates(robot: Robot, seg_rates: jax.Array) -> jax.Array:
     return distal[1:] * robot.contact_mask
 
 
+def dynamic_tensions(robot: Robot, applied: jax.Array, f: jax.Array, seg_rates: jax.Array,
+                     friction: str, friction_iterations: int | None):
+    """Segment tensions with dynamic belt friction (eqs. 33-38).
+
+    `applied` (C,) N at the base; `f` (N, C, 3) segment directions; `seg_rates` ḋ (N, C) m/s;
+    `friction` in `FRICTION_LAWS`. Returns (ḋ_dsk (N-1, C) m/s, s (N-1, C), tensions (N, C) N).
+    """
+    slide = sliding_rates(robot, seg_rates)
+    if friction == "none":
+        s = jnp.zeros_like(slide)
+    elif friction == "smooth":
+        s = smooth_saturation(slide / robot.saturation_speed) * robot.contact_mask
+    else:
+        s = saturation(slide / robot.saturation_speed) * robot.contact_mask
+    eta = contact_angles(f)
+    if friction_iterations is None:
+        seg = segment_tensions_exact(robot, applied, eta, s)
+    else:
+        seg = segment_tensions_iterated(robot, applied, eta, s, friction_iterations)
+    return slide, s, seg
+
+
 def kane_state(
     robot: Robot,
     q: jax.Array,
@@ -420,18 +442,7 @@ def kane_state(
     i_omega = inertia_times(omega)
 
     # Cable tensions with the dynamic friction factor.
-    eta = contact_angles(f)
-    slide = sliding_rates(robot, d_rate)
-    if friction == "none":
-        s = jnp.zeros_like(slide)
-    elif friction == "smooth":
-        s = smooth_saturation(slide / robot.saturation_speed) * robot.contact_mask
-    else:
-        s = saturation(slide / robot.saturation_speed) * robot.contact_mask
-    if friction_iterations is None:
-        seg = segment_tensions_exact(robot, applied, eta, s)
-    else:
-        seg = segment_tensions_iterated(robot, applied, eta, s, friction_iterations)
+    slide, s, seg = dynamic_tensions(robot, applied, f, d_rate, friction, friction_iterations)
     fc, mc = cable_wrenches(robot, kin, f, seg)
 
     # All disk wrenches at q̈ = 0: inertial (eq. 45), gravity (eq. 27), cables, external.
@@ -512,18 +523,7 @@ def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array, 
     rot = kin.rotations[1:]
     vel = dkin.positions[1:]
     omega = vee(jnp.einsum("nab,ncb->nac", dkin.rotations[1:], rot))
-    eta = contact_angles(f)
-    slide = sliding_rates(robot, d_rate)
-    if friction == "none":
-        s = jnp.zeros_like(slide)
-    elif friction == "smooth":
-        s = smooth_saturation(slide / robot.saturation_speed) * robot.contact_mask
-    else:
-        s = saturation(slide / robot.saturation_speed) * robot.contact_mask
-    if friction_iterations is None:
-        seg = segment_tensions_exact(robot, applied, eta, s)
-    else:
-        seg = segment_tensions_iterated(robot, applied, eta, s, friction_iterations)
+    _, s, seg = dynamic_tensions(robot, applied, f, d_rate, friction, friction_iterations)
     inertia = disk_inertias(robot, kin)
     kinetic = 0.5 * jnp.sum(robot.disk_mass * jnp.sum(vel * vel, -1)) + 0.5 * jnp.einsum(
         "ia,iab,ib->", omega, inertia, omega)
