@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax import _dynamics as dyn
+from cr_jax._dynamics import _simulate as dyn  # moved to public names by the dynamics work
 
 CASES = {
     "zero": dict(tensions=[0.0, 0.0, 0.0], initial="straight", damping=False),

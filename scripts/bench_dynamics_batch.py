@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax import _dynamics_batch as db
+from cr_jax._dynamics import _batch as db  # moved to public names by the dynamics work
 
 OPTIONS = dict(friction="sat", damping=True, rtol=1e-6, sample_rate=100.0)
 

@@ -24,8 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax import _statics
-from cr_jax._cables import friction_sign
+from cr_jax._statics import _solve as _statics  # moved to public names by the statics work
+from cr_jax import friction_sign
 
 
 def median_time(fn, *args, repeats: int) -> float:

@@ -32,8 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax import _derivatives, _identify, _sweep
-from cr_jax._cables import friction_sign
+from cr_jax import friction_sign
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -55,21 +54,21 @@ def bench_sweeps(robot, n, chunks, repeats):
     rows = {}
     for chunk in chunks:
         def run(t, chunk=chunk):
-            return _sweep.sweep_statics(robot, t, chunk_size=chunk, progress=False).q
+            return cr.sweep_statics(robot, t, chunk_size=chunk, progress=False).q
 
         first, _ = timed(run, tensions[:chunk])
         warm_one = median_time(run, tensions[:chunk], repeats=repeats)
         t_med = median_time(run, tensions, repeats=repeats)
-        res = _sweep.sweep_statics(robot, tensions, chunk_size=chunk, progress=False)
+        res = cr.sweep_statics(robot, tensions, chunk_size=chunk, progress=False)
         rows[chunk] = {"compile_s": first - warm_one, "median_s": t_med, "per_second": n / t_med,
                        "all_converged": bool(np.all(np.asarray(res.converged)))}
     # Continuation: a path of n/10 steps, loading up and unloading down.
     steps = max(n // 20, 10)
-    path, modes = _sweep.cycle_path(robot, 1, 0.0, 10.0, steps)
-    first, _ = timed(lambda: _sweep.continuation(robot, path[:64], friction=modes[:64]).q)
-    warm_one = median_time(lambda: _sweep.continuation(robot, path[:64], friction=modes[:64]).q,
+    path, modes = cr.cycle_path(robot, 1, 0.0, 10.0, steps)
+    first, _ = timed(lambda: cr.continuation(robot, path[:64], friction=modes[:64]).q)
+    warm_one = median_time(lambda: cr.continuation(robot, path[:64], friction=modes[:64]).q,
                            repeats=repeats)
-    t_med = median_time(lambda: _sweep.continuation(robot, path, friction=modes).q,
+    t_med = median_time(lambda: cr.continuation(robot, path, friction=modes).q,
                         repeats=repeats)
     rows["continuation"] = {"steps": len(path), "compile_s": first - warm_one, "median_s": t_med,
                             "per_second": len(path) / t_med}
@@ -96,7 +95,7 @@ def bench_jacobian(robot, repeats):
         return cr.solve_statics(robot, t).q
 
     def api_jac(t):
-        return _derivatives.tip_jacobian(robot, t).position
+        return cr.tip_jacobian(robot, t).position
 
     first_s, _ = timed(api_solve, tensions[0])
     first_j, _ = timed(api_jac, tensions[0])
@@ -141,10 +140,10 @@ def bench_jacobian(robot, repeats):
 
 
 def bench_fit(robot, data, repeats):
-    first, fit = timed(lambda: _identify.fit_parameters(robot, data, ("E", "G", "mu")).values)
+    first, fit = timed(lambda: cr.fit_parameters(robot, data, ("E", "G", "mu")).values)
     times, fits = [], []
     for _ in range(repeats):
-        t, f = timed(lambda: _identify.fit_parameters(robot, data, ("E", "G", "mu")))
+        t, f = timed(lambda: cr.fit_parameters(robot, data, ("E", "G", "mu")))
         times.append(t)
         fits.append(f)
     f = fits[-1]
@@ -157,7 +156,7 @@ def bench_fit(robot, data, repeats):
 def bench_optimisers(robot, data, skip_optimistix):
     out = {}
     for method, steps in (("lm", None), ("adam", 200)):
-        t, f = timed(lambda: _identify.fit_parameters(robot, data, ("E", "G", "mu"),
+        t, f = timed(lambda: cr.fit_parameters(robot, data, ("E", "G", "mu"),
                                                       method=method, max_steps=steps,
                                                       learning_rate=0.02))
         out[method] = {"seconds": t, "iterations": f.iterations, "evaluations": f.evaluations,
@@ -209,7 +208,7 @@ def main(argv=None) -> int:
     chunks = (256, 1024) if args.quick else (256, 1024, 4096)
     repeats = 3 if args.quick else 5
     robot = cr.paper_robot()
-    data = _identify.read_measurements(ROOT / "examples" / "example_measurements.csv", robot)
+    data = cr.read_measurements(ROOT / "examples" / "example_measurements.csv", robot)
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     results = {"machine": {"cpus": os.cpu_count(), "load_average": load, "jax": jax.__version__,
                            "device": str(jax.devices()[0])}}

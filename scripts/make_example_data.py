@@ -27,7 +27,7 @@ import sys
 import numpy as np
 
 import cr_jax as cr
-from cr_jax._identify import Measurements, write_measurements
+from cr_jax import Measurements, write_measurements
 
 TRUE = {"youngs_modulus": 1.9e11, "shear_modulus": 7.2e10, "friction_coefficient": 0.20}
 # 20 samples: single cables and combinations, on both friction bounds (tensions in N).

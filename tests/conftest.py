@@ -25,9 +25,7 @@ import pytest  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 import cr_jax  # noqa: E402
-from cr_jax._cli import _enable_compilation_cache  # noqa: E402
-
-_enable_compilation_cache()
+cr_jax.enable_compilation_cache()
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax
-from cr_jax._cables import friction_sign
+from cr_jax import friction_sign
 
 # ---------------------------------------------------------------------------------------------
 # Shared compiled functions (jax.jit caches per input structure, so all robots of the same size

@@ -12,7 +12,7 @@ import pytest
 
 import cr_jax
 import helpers
-from cr_jax._cables import friction_sign
+from cr_jax import friction_sign
 
 MU = 0.15
 TABLE_II = [33.47, 5.059, 0.5028, 3.788e-2, 2.338e-3, 1.241e-4, 5.867e-6, 2.524e-7, 1.049e-8]

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax._cli import main
+from cr_jax.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -16,9 +16,8 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _cli
-from cr_jax import _cli_workflows as wf
-from cr_jax import _sweep as sw
+from cr_jax import cli as _cli
+from cr_jax.cli import _workflows as wf  # moved to public names by the app work
 
 EXAMPLES = pathlib.Path(__file__).parents[1] / "examples"
 
@@ -54,11 +53,11 @@ def test_sweep_cycle_writes_csv_and_plot(capsys, tmp_path):
     assert "60 equilibria, 60 converged" in text and "hysteresis" in text
     rows = read_rows(out)
     assert len(rows) == 60
-    assert list(rows[0]) == sw.sweep_columns(3, 8)
+    assert list(rows[0]) == cr_jax.sweep_columns(3, 8)
     assert [r["friction"] for r in rows] == ["loading"] * 30 + ["unloading"] * 30
     assert all(r["converged"] == "true" for r in rows)
     # The rows are the library's continuation (same compiled block, same numbers).
-    lib = sw.hysteresis_loop(cr_jax.paper_robot(), 1, 10.0, 30)
+    lib = cr_jax.hysteresis_loop(cr_jax.paper_robot(), 1, 10.0, 30)
     tip = np.array([[float(r[f"tip_{a}_m"]) for a in "xyz"] for r in rows])
     np.testing.assert_allclose(tip, np.asarray(lib.tip_position), rtol=1e-11, atol=1e-15)
     disk3 = np.array([[float(r[f"disk3_{a}_m"]) for a in "xyz"] for r in rows])
@@ -189,7 +188,6 @@ def robot3_file(tmp_path_factory):
 
 
 def test_sweep_dynamics_writes_csv_and_plot(capsys, tmp_path, robot3_file):
-    from cr_jax import _dynamics_batch as db
 
     out, plot = tmp_path / "dyn.csv", tmp_path / "dyn.png"
     code, text, err = run(capsys, "sweep", *DYN_ARGS, "--robot", robot3_file, "--out", out,
@@ -199,12 +197,12 @@ def test_sweep_dynamics_writes_csv_and_plot(capsys, tmp_path, robot3_file):
     assert summary["mode"] == "dynamics" and summary["profiles"] == 4
     assert summary["successful"] == 4 and summary["friction"] == "sat"
     rows = read_rows(out)
-    assert list(rows[0]) == db.dynamics_columns(3) and len(rows) == 4
+    assert list(rows[0]) == cr_jax.dynamics_columns(3) and len(rows) == 4
     assert [float(r["T1_N"]) for r in rows] == [0.0, 2.0, 4.0, 6.0]
     assert {r["status"] for r in rows} == {"successful"}
     # The rows are the library's batch (same compilation, same numbers).
     robot = cr_jax.paper_robot(n_disks=3)
-    lib = db.simulate_batch(robot, sw.tension_path(robot, 1, 0.0, 6.0, 4), 0.05,
+    lib = cr_jax.simulate_batch(robot, cr_jax.tension_path(robot, 1, 0.0, 6.0, 4), 0.05,
                             sample_rate=8000, rtol=1e-7, chunk_size=2)
     tip = np.array([[float(r[f"tip_{a}_m"]) for a in "xyz"] for r in rows])
     np.testing.assert_allclose(tip, np.asarray(lib.tip_position)[:, -1], rtol=1e-11,

@@ -23,8 +23,6 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _derivatives as d
-from cr_jax import _sweep as sw
 
 ROBOT = cr_jax.paper_robot()
 T0 = np.array([4.0, 1.5, 0.5])  # all > 0: central differences stay in the admissible set
@@ -50,12 +48,12 @@ def assert_close_to_scale(a, b, rtol=FD_RTOL):
 
 @functools.cache
 def kernel_at_t0():
-    return d.parameter_jacobian(ROBOT, T0, friction="loading")
+    return cr_jax.parameter_jacobian(ROBOT, T0, friction="loading")
 
 
 @pytest.mark.parametrize("friction", ["loading", "unloading", "none"])
 def test_tip_jacobian_matches_central_differences(friction):
-    jac = d.tip_jacobian(ROBOT, T0, friction=friction)
+    jac = cr_jax.tip_jacobian(ROBOT, T0, friction=friction)
     assert jac.position.shape == (3, 3) and jac.orientation.shape == (3, 3)
     assert jac.rotation.shape == (3, 3, 3)
     _, r0, _ = tip_pose(ROBOT, T0, friction)
@@ -78,23 +76,23 @@ def test_tip_jacobian_matches_central_differences(friction):
 
 
 def test_manipulability_and_the_near_null_common_mode():
-    jac = d.tip_jacobian(ROBOT, T0)
+    jac = cr_jax.tip_jacobian(ROBOT, T0)
     j = np.asarray(jac.position)
     sv = np.linalg.svd(j, compute_uv=False)
     # Yoshikawa's measure is the product of the singular values (here to round-off).
-    np.testing.assert_allclose(float(d.manipulability(j)), np.prod(sv), rtol=1e-8)
+    np.testing.assert_allclose(float(cr_jax.manipulability(j)), np.prod(sv), rtol=1e-8)
     lateral = np.linalg.svd(j[:2], compute_uv=False)
-    np.testing.assert_allclose(float(d.manipulability(j, rows=(0, 1))), np.prod(lateral),
+    np.testing.assert_allclose(float(cr_jax.manipulability(j, rows=(0, 1))), np.prod(lateral),
                                rtol=1e-10)
     # The core is inextensible: the tip of a 3-cable robot moves on a surface, and raising all
     # tensions together changes little. The smallest singular value is orders of magnitude
     # below the others (2e-4 of the largest here); 1e-2 is a loose physical bound.
     assert sv[-1] < 1e-2 * sv[0]
     with pytest.raises(ValueError, match="rows <= columns"):
-        d.manipulability(np.ones((4, 3)))
+        cr_jax.manipulability(np.ones((4, 3)))
 
 
-@pytest.mark.parametrize("leaf", list(d.PARAMETER_LEAVES))
+@pytest.mark.parametrize("leaf", list(cr_jax.PARAMETER_LEAVES))
 def test_parameter_jacobian_matches_central_differences(leaf):
     out = kernel_at_t0()
     value = np.asarray(getattr(ROBOT, leaf), dtype=float)
@@ -123,15 +121,15 @@ def test_parameter_jacobian_matches_central_differences(leaf):
 
 def test_kernel_tension_columns_equal_the_tip_jacobian():
     out = kernel_at_t0()
-    jac = d.tip_jacobian(ROBOT, T0)
+    jac = cr_jax.tip_jacobian(ROBOT, T0)
     # Same implicit derivative, two compiled graphs: equal to round-off.
     assert_close_to_scale(out.tip("tensions"), jac.position, rtol=1e-10)
-    batch = d.tip_jacobians(ROBOT, np.stack([T0, [0.0, 3.0, 1.0], [2.0, 0.0, 6.0]]))
+    batch = cr_jax.tip_jacobians(ROBOT, np.stack([T0, [0.0, 3.0, 1.0], [2.0, 0.0, 6.0]]))
     assert batch.position.shape == (3, 3, 3)
     assert_close_to_scale(batch.position[0], jac.position, rtol=1e-10)
     assert_close_to_scale(batch.orientation[0], jac.orientation, rtol=1e-10)
     for k, t in ((1, [0.0, 3.0, 1.0]), (2, [2.0, 0.0, 6.0])):
-        single = d.tip_jacobian(ROBOT, t)
+        single = cr_jax.tip_jacobian(ROBOT, t)
         assert_close_to_scale(batch.position[k], single.position, rtol=1e-10)
         assert_close_to_scale(batch.orientation[k], single.orientation, rtol=1e-10)
 
@@ -140,7 +138,7 @@ def test_kernel_tension_columns_equal_the_tip_jacobian():
 def _batch_objective(youngs_modulus, tensions):
     """Σ_b tip x_b over a traced batch: reverse mode through vmap through the implicit solve."""
     robot = eqx.tree_at(lambda r: r.youngs_modulus, ROBOT, youngs_modulus)
-    result = sw.sweep_statics(robot, tensions, friction="loading")
+    result = cr_jax.sweep_statics(robot, tensions, friction="loading")
     return jnp.sum(result.tip_position[:, 0])
 
 
@@ -152,7 +150,7 @@ def test_grad_of_vmap_matches_forward_mode_and_central_differences():
     e = np.asarray(ROBOT.youngs_modulus)
     g_e, g_t = (np.asarray(x) for x in _batch_gradient(jnp.asarray(e), jnp.asarray(batch)))
     # Forward mode (vmap of jacfwd, the kernel) for the same quantities.
-    out = d.parameter_jacobians(ROBOT, batch)
+    out = cr_jax.parameter_jacobians(ROBOT, batch)
     fwd_e = np.sum(np.asarray(out.positions["youngs_modulus"])[:, -1, 0, :], axis=0)
     fwd_t = np.asarray(out.positions["tensions"])[:, -1, 0, :]
     assert_close_to_scale(g_e, fwd_e, rtol=1e-9)
@@ -162,7 +160,7 @@ def test_grad_of_vmap_matches_forward_mode_and_central_differences():
 
     def objective(scale):
         robot = eqx.tree_at(lambda r: r.youngs_modulus, ROBOT, jnp.asarray(e * scale))
-        return float(np.sum(np.asarray(sw.sweep_statics(robot, batch).tip_position)[:, 0]))
+        return float(np.sum(np.asarray(cr_jax.sweep_statics(robot, batch).tip_position)[:, 0]))
 
     fd = (objective(1 + h) - objective(1 - h)) / (2 * h)
     np.testing.assert_allclose(g_e @ e, fd, rtol=FD_RTOL)
@@ -170,10 +168,10 @@ def test_grad_of_vmap_matches_forward_mode_and_central_differences():
 
 def test_non_converged_derivatives_raise_or_report():
     with pytest.raises(cr_jax.NonConvergenceError, match="did not converge"):
-        d.tip_jacobian(ROBOT, [500.0, 0.0, 0.0])
-    jac = d.tip_jacobian(ROBOT, [500.0, 0.0, 0.0], throw=False)
+        cr_jax.tip_jacobian(ROBOT, [500.0, 0.0, 0.0])
+    jac = cr_jax.tip_jacobian(ROBOT, [500.0, 0.0, 0.0], throw=False)
     assert int(jac.solution.status) != 0 and float(jac.solution.residual) > 1e-6
     with pytest.raises(ValueError, match="tensions"):
-        d.tip_jacobian(ROBOT, [1.0, 2.0])
+        cr_jax.tip_jacobian(ROBOT, [1.0, 2.0])
     with pytest.raises(ValueError, match=">= 0"):
-        d.tip_jacobian(ROBOT, [1.0, -2.0, 0.0])
+        cr_jax.tip_jacobian(ROBOT, [1.0, -2.0, 0.0])

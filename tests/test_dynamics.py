@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _dynamics as dyn
+from cr_jax._dynamics import _simulate as dyn  # moved to public names by the dynamics work
 
 N_SAMPLES = 401
 

@@ -24,8 +24,6 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _dynamics as dyn
-from cr_jax import _dynamics_batch as db
 
 N_SAMPLES = 401  # as in test_dynamics: shares simulate's compilation
 
@@ -48,19 +46,19 @@ BATCH_TS = np.linspace(0.0, 0.05, N_SAMPLES)
 @pytest.fixture(scope="module")
 def const_batch(robot3):
     # A list of profiles (stacked) and chunk_size 2: two chunks, the second padded.
-    profiles = [dyn.ConstantTension(a) for a in AMPLITUDES]
-    res = db.simulate_batch(robot3, profiles, ts=BATCH_TS, rtol=1e-7, chunk_size=2,
+    profiles = [cr_jax.ConstantTension(a) for a in AMPLITUDES]
+    res = cr_jax.simulate_batch(robot3, profiles, ts=BATCH_TS, rtol=1e-7, chunk_size=2,
                             progress=False)
     return profiles, res
 
 
 def test_batch_matches_single_simulations(robot3, const_batch):
     profiles, res = const_batch
-    assert isinstance(res, db.BatchSimulationResult) and len(res) == 3
+    assert isinstance(res, cr_jax.BatchSimulationResult) and len(res) == 3
     assert res.all_success and res.success.shape == (3,) and res.messages == ["successful"] * 3
     assert np.asarray(res.q).shape == (3, N_SAMPLES, 3, 3)
     for k, prof in enumerate(profiles):
-        ref = dyn.simulate(robot3, prof, ts=BATCH_TS, rtol=1e-7)
+        ref = cr_jax.simulate(robot3, prof, ts=BATCH_TS, rtol=1e-7)
         q_ref = np.asarray(ref.q)
         scale = np.max(np.abs(q_ref - q_ref[0]))
         # Two rtol = 1e-7 integrations of the same problem (vmap may round differently and so
@@ -71,7 +69,7 @@ def test_batch_matches_single_simulations(robot3, const_batch):
         # Step counts follow the rounding too (about +-10% here), not exactly.
         assert 0.75 < int(res.num_steps[k]) / int(ref.num_steps) < 1.33
     # The (B, C) array form is the same batch.
-    again = db.simulate_batch(robot3, AMPLITUDES, ts=BATCH_TS, rtol=1e-7, chunk_size=2)
+    again = cr_jax.simulate_batch(robot3, AMPLITUDES, ts=BATCH_TS, rtol=1e-7, chunk_size=2)
     np.testing.assert_array_equal(again.q, res.q)
 
 
@@ -104,34 +102,34 @@ def test_batch_step_physics(const_batch):
         (np.array([[1.0, np.nan, 0.0]]), "row 0 is not finite"),
         (np.ones((2, 2)), r"expected shape \(B, 3\)"),
         (np.ones(3), r"expected shape \(B, 3\)"),
-        ([dyn.StepTension([1.0, 0, 0], time=0.1), dyn.StepTension([2.0, 0, 0], time=0.2)],
+        ([cr_jax.StepTension([1.0, 0, 0], time=0.1), cr_jax.StepTension([2.0, 0, 0], time=0.2)],
          "static fields"),
-        ([dyn.StepTension([1.0, 0, 0]), dyn.ConstantTension([1.0, 0, 0])], "static fields"),
-        ([dyn.ConstantTension([1.0, 0])], "3 cables"),
+        ([cr_jax.StepTension([1.0, 0, 0]), cr_jax.ConstantTension([1.0, 0, 0])], "static fields"),
+        ([cr_jax.ConstantTension([1.0, 0])], "3 cables"),
         ([], r"expected shape"),
-        ([dyn.FunctionTension(lambda t: jnp.ones(3), 3)] * 2, "no array leaves"),
+        ([cr_jax.FunctionTension(lambda t: jnp.ones(3), 3)] * 2, "no array leaves"),
     ],
 )
 def test_batch_bad_profiles(robot3, profiles, match):
     with pytest.raises(ValueError, match=match):
-        db.simulate_batch(robot3, profiles, 0.01)
+        cr_jax.simulate_batch(robot3, profiles, 0.01)
 
 
 def test_batch_bad_batched_profiles(robot3):
-    step = db.stack_profiles([dyn.StepTension([1.0, 0, 0]), dyn.StepTension([2.0, 0, 0])])
+    step = cr_jax.stack_profiles([cr_jax.StepTension([1.0, 0, 0]), cr_jax.StepTension([2.0, 0, 0])])
     assert step.values.shape == (2, 3) and step.before.shape == (2, 3)
     bad = eqx.tree_at(lambda p: p.values, step, jnp.array([[1.0, 0, 0], [0, -1.0, 0]]))
     with pytest.raises(ValueError, match=r"profiles\[1\] \(StepTension.values\).*>= 0"):
-        db.simulate_batch(robot3, bad, 0.01)
+        cr_jax.simulate_batch(robot3, bad, 0.01)
     bad = eqx.tree_at(lambda p: p.values, step, jnp.ones((3, 3)))
     with pytest.raises(ValueError, match="same leading batch axis"):
-        db.simulate_batch(robot3, bad, 0.01)
+        cr_jax.simulate_batch(robot3, bad, 0.01)
     with pytest.raises(ValueError, match="chunk_size"):
-        db.simulate_batch(robot3, step, 0.01, chunk_size=0)
+        cr_jax.simulate_batch(robot3, step, 0.01, chunk_size=0)
     with pytest.raises(ValueError, match="duration"):
-        db.simulate_batch(robot3, step, -1.0)
+        cr_jax.simulate_batch(robot3, step, -1.0)
     with pytest.raises(ValueError, match="adjoint"):
-        db.simulate_batch(robot3, step, 0.01, adjoint="reverse")
+        cr_jax.simulate_batch(robot3, step, 0.01, adjoint="reverse")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -153,7 +151,7 @@ def robot2():
 @pytest.fixture(scope="module")
 def reverse_setup(robot2):
     """Tip at T = 0.03 s of (amplitudes V (B, 3), initial q0 (B, N, 3); E (N,) shared)."""
-    fn, params = db.tip_trajectory_fn(robot2, dyn.StepTension([1.0, 0.0, 0.0]),
+    fn, params = cr_jax.tip_trajectory_fn(robot2, cr_jax.StepTension([1.0, 0.0, 0.0]),
                                       wrt=("values", "youngs_modulus", "q0"), **DERIV_OPTIONS)
 
     def tip(v, e, q0):
@@ -163,8 +161,8 @@ def reverse_setup(robot2):
     forward = jax.jit(batched)
     # grad of vmap: reverse mode through the batched solve, E shared by the batch.
     reverse = jax.jit(jax.jacrev(batched, argnums=(0, 1, 2)))
-    q_eq = np.asarray(dyn.initial_state(robot2, "equilibrium")[0])
-    q_paper = np.asarray(dyn.initial_state(robot2, "straight")[0])
+    q_eq = np.asarray(cr_jax.initial_state(robot2, "equilibrium")[0])
+    q_paper = np.asarray(cr_jax.initial_state(robot2, "straight")[0])
     v = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [1.0, 2.0, 0.5]])
     q0 = np.stack([np.zeros_like(q_eq), q_paper, q_eq])  # exactly straight at zero tension
     return forward, reverse, v, np.asarray(params["youngs_modulus"]), q0
@@ -230,7 +228,7 @@ def test_reverse_mode_matches_central_differences(reverse_setup):
 def forward_setup(robot2):
     """Forward mode from the zero-tension equilibrium, which depends on E (solved inside the
     trace): vmap over amplitudes of jacfwd with respect to (amplitudes, E)."""
-    fn, params = db.tip_trajectory_fn(robot2, dyn.StepTension([1.0, 0.0, 0.0]),
+    fn, params = cr_jax.tip_trajectory_fn(robot2, cr_jax.StepTension([1.0, 0.0, 0.0]),
                                       wrt=("values", "youngs_modulus"),
                                       adjoint=diffrax.ForwardMode(), **DERIV_OPTIONS)
 
@@ -265,12 +263,12 @@ def test_forward_mode_matches_central_differences(robot2, reverse_setup, forward
 
 def test_tip_trajectory_fn_rejects_bad_parameters(robot2):
     with pytest.raises(ValueError, match="unknown parameter 'stiffness'"):
-        db.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, wrt=("stiffness",))
+        cr_jax.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, wrt=("stiffness",))
     with pytest.raises(ValueError, match="disk must be in 1..2"):
-        db.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, disk=3)
+        cr_jax.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, disk=3)
     with pytest.raises(ValueError, match="cables"):
-        db.tip_trajectory_fn(robot2, [1.0, 0.0], 0.01)
+        cr_jax.tip_trajectory_fn(robot2, [1.0, 0.0], 0.01)
     with pytest.raises(ValueError, match="dtmax"):
-        db.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, dtmax=-1.0)
+        cr_jax.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, dtmax=-1.0)
     with pytest.raises(ValueError, match="adjoint must be a diffrax adjoint"):
-        dyn.simulate(robot2, [1.0, 0.0, 0.0], 0.01, adjoint="reverse")
+        cr_jax.simulate(robot2, [1.0, 0.0, 0.0], 0.01, adjoint="reverse")

@@ -10,7 +10,7 @@ import pytest
 
 import cr_jax
 import helpers
-from cr_jax._cables import friction_sign
+from cr_jax import friction_sign
 
 
 def segment_lengths(robot, q):

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _identify as idf
+from cr_jax import _io  # moved to public names by the statics work
 
 ROBOT = cr_jax.paper_robot()
 EXAMPLES = pathlib.Path(__file__).parents[1] / "examples"
@@ -32,12 +32,12 @@ TRUE = {"E": TRUTH["true_parameters"]["youngs_modulus"],
 
 @functools.cache
 def example():
-    return idf.read_measurements(EXAMPLES / "example_measurements.csv", ROBOT)
+    return cr_jax.read_measurements(EXAMPLES / "example_measurements.csv", ROBOT)
 
 
 @functools.cache
 def example_fit():
-    return idf.fit_parameters(ROBOT, example(), ("E", "G", "mu"), noise_std=NOISE)
+    return cr_jax.fit_parameters(ROBOT, example(), ("E", "G", "mu"), noise_std=NOISE)
 
 
 def write(path, header, rows, comments=()):
@@ -79,7 +79,7 @@ def test_fit_recovers_the_true_parameters_within_the_confidence_intervals():
     np.testing.assert_allclose(np.diag(c), 1.0)
     assert np.all(np.abs(c) <= 1.0 + 1e-12) and np.all(np.linalg.eigvalsh(c) > 0)
     # The JSON summary is strict JSON with every parameter.
-    out = json.loads(idf.fit_json(fit, "x.csv"))
+    out = json.loads(_io.fit_json(fit, "x.csv"))
     assert set(out["parameters"]) == {"E", "G", "mu"} and len(out["sample_rms_m"]) == 20
 
 
@@ -88,7 +88,7 @@ def test_per_subsegment_stiffness_and_other_parameters():
     # Eight Young's moduli (one per subsegment) and mu: every E_i is 1.9e11 in the data. Checked
     # at 3 standard errors (99.7 % each, so ~2 % for all 8 together; 95 % would fail one of
     # eight a third of the time by chance).
-    fit = idf.fit_parameters(ROBOT, data, ("E_segments", "mu"))
+    fit = cr_jax.fit_parameters(ROBOT, data, ("E_segments", "mu"))
     assert fit.names == tuple(f"E{i}" for i in range(1, 9)) + ("mu",)
     assert np.all(np.abs(fit.values[:8] - TRUE["E"]) <= 3 * fit.std[:8]), fit.table()
     np.testing.assert_allclose(np.asarray(fit.robot.youngs_modulus), fit.values[:8], rtol=1e-12)
@@ -96,13 +96,13 @@ def test_per_subsegment_stiffness_and_other_parameters():
     assert fit.std[0] < fit.std[7]
     # E*Jxx in N m^2, the disk mass and the hole radius (nominal in the data). E and the hole
     # radius enter the bending almost only as T r_h / (E Jxx), so r_h is fitted with E known.
-    fit = idf.fit_parameters(ROBOT, data, ("EJ", "G", "mu", "mass"))
+    fit = cr_jax.fit_parameters(ROBOT, data, ("EJ", "G", "mu", "mass"))
     jxx = float(ROBOT.area_moment[0])
     assert fit.units[0] == "N m^2"
     assert fit.ci_low[0] <= TRUE["E"] * jxx <= fit.ci_high[0]
     assert fit.ci_low[3] <= float(ROBOT.disk_mass[0]) <= fit.ci_high[3]
     known_e = cr_jax.paper_robot(youngs_modulus=TRUE["E"])
-    fit = idf.fit_parameters(known_e, data, ("hole_radius", "G", "mu"))
+    fit = cr_jax.fit_parameters(known_e, data, ("hole_radius", "G", "mu"))
     assert fit.ci_low[0] <= float(ROBOT.hole_radius[0]) <= fit.ci_high[0]
 
 
@@ -110,7 +110,7 @@ def test_standard_error_of_a_linear_parameter_is_exact():
     # Fitting only the base offset is linear least squares with identity Jacobian columns: the
     # estimate is the mean residual and its standard error sigma / sqrt(S D) exactly.
     data = example()
-    fit = idf.fit_parameters(ROBOT, data, ("offset",))
+    fit = cr_jax.fit_parameters(ROBOT, data, ("offset",))
     count = data.positions.shape[0] * data.positions.shape[1]
     np.testing.assert_allclose(fit.std, fit.sigma / math.sqrt(count), rtol=1e-9)
     # Zero mean of the residuals in each axis (normal equations of a pure offset), up to where LM
@@ -123,10 +123,10 @@ def test_standard_error_of_a_linear_parameter_is_exact():
 def test_base_frame_offset_is_recovered_and_a_wrong_frame_warns(tmp_path):
     data = example()
     shift = np.array([0.03, -0.01, 0.005])  # m: a tracker frame 30 mm off the robot base
-    moved = idf.Measurements(data.tensions, data.friction, data.positions + shift, data.disks)
+    moved = cr_jax.Measurements(data.tensions, data.friction, data.positions + shift, data.disks)
     with pytest.warns(UserWarning, match="implausible RMS residual"):
-        idf.fit_parameters(ROBOT, moved, ("E", "mu"))
-    fit = idf.fit_parameters(ROBOT, moved, ("E", "G", "mu", "offset"))
+        cr_jax.fit_parameters(ROBOT, moved, ("E", "mu"))
+    fit = cr_jax.fit_parameters(ROBOT, moved, ("E", "G", "mu", "offset"))
     assert fit.names[-3:] == ("offset_x", "offset_y", "offset_z")
     for k in range(3):
         assert fit.ci_low[3 + k] <= shift[k] <= fit.ci_high[3 + k]
@@ -135,10 +135,10 @@ def test_base_frame_offset_is_recovered_and_a_wrong_frame_warns(tmp_path):
 
 
 def test_model_mismatch_tilted_gravity_is_flagged():
-    data = idf.read_measurements(EXAMPLES / "mismatch_gravity.csv", ROBOT)
+    data = cr_jax.read_measurements(EXAMPLES / "mismatch_gravity.csv", ROBOT)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fit = idf.fit_parameters(ROBOT, data, ("E", "G", "mu"), noise_std=NOISE)
+        fit = cr_jax.fit_parameters(ROBOT, data, ("E", "G", "mu"), noise_std=NOISE)
     # Gravity turned by 20 deg about the robot axis sags the robot toward -y0 by ~sin 20 of its
     # ~22 mm droop: millimetres the nominal model cannot explain, far above the 0.1 mm noise.
     assert fit.sigma > 10 * NOISE
@@ -153,9 +153,9 @@ def test_model_mismatch_friction_law_drives_mu_to_zero():
     # Data made with constant cable tension (the paper's first friction iterate) contain no
     # friction loss at all: the exact friction model can only match them with mu -> 0, and the
     # fit says that mu is not determined; the stiffnesses are still recovered.
-    data = idf.read_measurements(EXAMPLES / "mismatch_friction.csv", ROBOT)
+    data = cr_jax.read_measurements(EXAMPLES / "mismatch_friction.csv", ROBOT)
     with pytest.warns(UserWarning, match=r"\['mu'\] not determined"):
-        fit = idf.fit_parameters(ROBOT, data, ("E", "G", "mu"))
+        fit = cr_jax.fit_parameters(ROBOT, data, ("E", "G", "mu"))
     mu = fit.values[2]
     assert mu < 1e-3 * TRUE["mu"]
     assert fit.ci_low[2] <= 1e-6 and fit.ci_high[2] > 10 * mu
@@ -168,9 +168,9 @@ def test_model_mismatch_friction_law_drives_mu_to_zero():
 
 def test_adam_reduces_the_cost_but_lm_is_far_faster():
     data = example().subset(slice(0, 10))
-    adam = idf.fit_parameters(ROBOT, data, ("E", "mu"), method="adam", max_steps=15,
+    adam = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), method="adam", max_steps=15,
                               learning_rate=0.05)
-    lm = idf.fit_parameters(ROBOT, data, ("E", "mu"), method="lm")
+    lm = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), method="lm")
     assert adam.method == "adam" and len(adam.cost_history) == adam.iterations
     assert adam.cost_history[-1] < 0.2 * adam.cost_history[0]
     # LM reaches the noise floor in a few steps; after 15 steps Adam's best cost is still more
@@ -187,12 +187,12 @@ GOOD_ROW = [2.0, 0.0, 0.0, "loading", 0.01, 0.0, 0.23]
 def test_units_in_column_names_are_converted(tmp_path):
     mm = write(tmp_path / "mm.csv", ["T1_N", "T2_N", "T3_N", "tip_x_mm", "tip_y_mm", "tip_z_mm",
                                      "sample"], [[2, 0, 0, 10.0, 0.0, 230.0, "a"]])
-    data = idf.read_measurements(mm, ROBOT)
+    data = cr_jax.read_measurements(mm, ROBOT)
     np.testing.assert_allclose(data.positions, [[[0.01, 0.0, 0.23]]])
     assert data.disks == (8,) and data.friction_labels == ["loading"]  # default friction
     cm = write(tmp_path / "cm.csv", ["T1_N", "T2_N", "T3_N", "disk3_x_cm", "disk3_y_cm",
                                      "disk3_z_cm"], [[2, 0, 0, 1.0, 0.0, 9.0]])
-    data = idf.read_measurements(cm, ROBOT, default_friction="unloading")
+    data = cr_jax.read_measurements(cm, ROBOT, default_friction="unloading")
     np.testing.assert_allclose(data.positions, [[[0.01, 0.0, 0.09]]])
     assert data.disks == (3,) and data.friction_labels == ["unloading"]
 
@@ -228,44 +228,44 @@ def test_units_in_column_names_are_converted(tmp_path):
 def test_bad_measurement_files_raise_clear_errors(tmp_path, header, row, match):
     path = write(tmp_path / "bad.csv", header, [row])
     with pytest.raises(ValueError, match=match):
-        idf.read_measurements(path, ROBOT)
+        cr_jax.read_measurements(path, ROBOT)
 
 
 def test_missing_or_empty_files(tmp_path):
     with pytest.raises(ValueError, match="not found"):
-        idf.read_measurements(tmp_path / "none.csv", ROBOT)
+        cr_jax.read_measurements(tmp_path / "none.csv", ROBOT)
     (tmp_path / "e.csv").write_text("# only a comment\n\n")
     with pytest.raises(ValueError, match="no header"):
-        idf.read_measurements(tmp_path / "e.csv", ROBOT)
+        cr_jax.read_measurements(tmp_path / "e.csv", ROBOT)
     with pytest.raises(ValueError, match="no data rows"):
-        idf.read_measurements(write(tmp_path / "h.csv", GOOD_HEADER, []), ROBOT)
+        cr_jax.read_measurements(write(tmp_path / "h.csv", GOOD_HEADER, []), ROBOT)
 
 
 def test_fit_rejects_bad_requests():
     data = example()
     with pytest.raises(ValueError, match="unknown parameters"):
-        idf.fit_parameters(ROBOT, data, ("E", "stiffness"))
+        cr_jax.fit_parameters(ROBOT, data, ("E", "stiffness"))
     with pytest.raises(ValueError, match="only one of"):
-        idf.fit_parameters(ROBOT, data, ("E", "EJ"))
+        cr_jax.fit_parameters(ROBOT, data, ("E", "EJ"))
     with pytest.raises(ValueError, match="repeated"):
-        idf.fit_parameters(ROBOT, data, "mu,mu")
+        cr_jax.fit_parameters(ROBOT, data, "mu,mu")
     with pytest.raises(ValueError, match="method"):
-        idf.fit_parameters(ROBOT, data, ("mu",), method="bfgs")
+        cr_jax.fit_parameters(ROBOT, data, ("mu",), method="bfgs")
     with pytest.raises(ValueError, match="must be > 0"):
-        idf.fit_parameters(cr_jax.paper_robot(friction_coefficient=0.0), data, ("mu",))
-    tip_only = idf.Measurements(data.tensions[:1], data.friction[:1], data.positions[:1, -1:],
+        cr_jax.fit_parameters(cr_jax.paper_robot(friction_coefficient=0.0), data, ("mu",))
+    tip_only = cr_jax.Measurements(data.tensions[:1], data.friction[:1], data.positions[:1, -1:],
                                 (8,))
     with pytest.raises(ValueError, match="3 measured coordinates cannot determine 8"):
-        idf.fit_parameters(ROBOT, tip_only, ("E_segments",))
+        cr_jax.fit_parameters(ROBOT, tip_only, ("E_segments",))
     with pytest.raises(ValueError, match="noise_std"):
-        idf.fit_parameters(ROBOT, data, ("mu",), noise_std=-1.0)
+        cr_jax.fit_parameters(ROBOT, data, ("mu",), noise_std=-1.0)
     with pytest.raises(ValueError, match="cables"):
-        idf.fit_parameters(cr_jax.paper_robot(hole_angle=[0.0, 2.0]), data, ("mu",))
+        cr_jax.fit_parameters(cr_jax.paper_robot(hole_angle=[0.0, 2.0]), data, ("mu",))
 
 
 def test_write_measurements_roundtrip(tmp_path):
     data = example()
-    path = idf.write_measurements(tmp_path / "copy.csv", data)
-    again = idf.read_measurements(path, ROBOT)
+    path = cr_jax.write_measurements(tmp_path / "copy.csv", data)
+    again = cr_jax.read_measurements(path, ROBOT)
     np.testing.assert_allclose(again.positions, data.positions, rtol=1e-9)
     assert again.comments == data.comments and again.friction_labels == data.friction_labels

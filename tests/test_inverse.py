@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax._inverse import inverse_statics, rotation_vector
+from cr_jax import inverse_statics, rotation_vector
 
 ROBOT = cr_jax.paper_robot()
 TOL = 1e-5  # m: 10 µm, ~1e-4 of the robot length

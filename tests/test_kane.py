@@ -17,8 +17,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _kane
-from cr_jax._kinematics import vee
+from cr_jax import vee
 
 
 def _random_state(robot, seed, q_scale=(4.0, 4.0, 0.2), rate_scale=(40.0, 40.0, 2.0)):
@@ -67,20 +66,20 @@ def _lagrange_forcing(robot, q, qd, tensions, tip_force):
 
 # Jitted once per robot shape and shared by the tests (eager autodiff would re-dispatch every
 # primitive; jit keeps the module at a few compilations).
-_mass = eqx.filter_jit(_kane.mass_matrix)
+_mass = eqx.filter_jit(cr_jax.mass_matrix)
 _hess_kinetic = eqx.filter_jit(jax.hessian(_kinetic_reference, argnums=2))
 _lagrange = eqx.filter_jit(_lagrange_forcing)
 
 
 @eqx.filter_jit
 def _forcing(robot, q, qd, tensions, friction="sat", damping=True, load=None):
-    return _kane.forcing_vector(robot, q, qd, tensions, friction=friction, damping=damping,
+    return cr_jax.forcing_vector(robot, q, qd, tensions, friction=friction, damping=damping,
                                 load=load)
 
 
 @eqx.filter_jit
 def _state(robot, q, qd, tensions, friction="sat", damping=True):
-    return _kane.kane_state(robot, q, qd, tensions, friction=friction, damping=damping)
+    return cr_jax.kane_state(robot, q, qd, tensions, friction=friction, damping=damping)
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +115,7 @@ def test_mass_matrix_is_hessian_of_kinetic_energy(tiny_robot):
         m = _mass(robot, q)
         # Both are exact; the difference is roundoff of O(N) products (~1e-15 relative).
         np.testing.assert_allclose(m, hess, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(m))))
-        t = _kane.kinetic_energy(robot, q, qd)
+        t = cr_jax.kinetic_energy(robot, q, qd)
         np.testing.assert_allclose(t, 0.5 * qd.reshape(n3) @ m @ qd.reshape(n3), rtol=1e-12)
         np.testing.assert_allclose(t, _kinetic_reference(robot, q, qd), rtol=1e-12)
 
@@ -209,11 +208,11 @@ def test_friction_damping_matrix_is_exact_rate_jacobian(two_segment_robot):
     @jax.jit
     def both(x):
         def q_cable(z):  # forcing(T) − forcing(0) removes everything but the cable force
-            return (_kane.forcing_vector(robot, q, z, tensions, friction="sat", damping=False)
-                    - _kane.forcing_vector(robot, q, z, zero, friction="sat", damping=False))
+            return (cr_jax.forcing_vector(robot, q, z, tensions, friction="sat", damping=False)
+                    - cr_jax.forcing_vector(robot, q, z, zero, friction="sat", damping=False))
 
-        _, a_qd = _kane.jacobian_blocks(robot, q, x, tensions, friction="sat", damping=False)
-        return -jax.jacfwd(q_cable)(x).reshape(n3, n3), a_qd, _kane.mass_matrix(robot, q)
+        _, a_qd = cr_jax.jacobian_blocks(robot, q, x, tensions, friction="sat", damping=False)
+        return -jax.jacfwd(q_cable)(x).reshape(n3, n3), a_qd, cr_jax.mass_matrix(robot, q)
 
     exact, a_qd, m = both(qd)
     np.testing.assert_allclose(-m @ a_qd, exact, rtol=0,
@@ -225,10 +224,10 @@ def _acc_and_jacobians(robot, q, qd, tensions):
     """q̈, its exact Jacobians (forward mode) and the approximate Newton blocks, one compile."""
 
     def acc(x, xd):
-        return _kane.accelerations(robot, x, xd, tensions, friction="sat")
+        return cr_jax.accelerations(robot, x, xd, tensions, friction="sat")
 
     return (acc(q, qd), jax.jacfwd(acc, 0)(q, qd), jax.jacfwd(acc, 1)(q, qd),
-            *_kane.jacobian_blocks(robot, q, qd, tensions, friction="sat"))
+            *cr_jax.jacobian_blocks(robot, q, qd, tensions, friction="sat"))
 
 
 def test_jacobian_blocks_exact_at_rest(tiny_robot):
@@ -262,23 +261,22 @@ def test_finite_and_smooth_at_straight_robot(tiny_robot):
 
 def test_smooth_saturation():
     x = jnp.linspace(-2.0, 2.0, 4001)
-    s = _kane.smooth_saturation(x)
-    c = _kane.SMOOTH_CORNER
+    s = cr_jax.smooth_saturation(x)
+    c = cr_jax.SMOOTH_CORNER
     inside = np.abs(np.asarray(x)) <= 1 - c
     outside = np.abs(np.asarray(x)) >= 1 + c
     np.testing.assert_allclose(s[inside], x[inside], rtol=0, atol=1e-15)
     np.testing.assert_allclose(s[outside], np.sign(x[outside]), rtol=0, atol=1e-15)
-    assert float(jnp.max(jnp.abs(s - _kane.saturation(x)))) <= c / 4 + 1e-12
-    ds = jax.jit(jax.vmap(jax.grad(_kane.smooth_saturation)))(x)
+    assert float(jnp.max(jnp.abs(s - cr_jax.saturation(x)))) <= c / 4 + 1e-12
+    ds = jax.jit(jax.vmap(jax.grad(cr_jax.smooth_saturation)))(x)
     assert float(jnp.max(jnp.abs(jnp.diff(ds)))) < 0.01  # C¹: no jump in the slope
-    assert math.isclose(float(jax.grad(_kane.smooth_saturation)(0.0)), 1.0)
+    assert math.isclose(float(jax.grad(cr_jax.smooth_saturation)(0.0)), 1.0)
 
 
 def test_local_rates_match_forward_mode():
     """The hand-written arc rates of `chain_motion` equal forward mode through
     `local_transform`, on both sides of the series/closed-form switch (θ² = 1) and at θ = 0."""
-    from cr_jax import _vec3 as v3
-    from cr_jax._kinematics import local_transform
+    from cr_jax import chain_motion, local_transform
 
     length = jnp.full((6,), 0.03)
     # θ² = L0² (β² + γ²): 0, tiny, just below/above the switch, large.
@@ -292,11 +290,16 @@ def test_local_rates_match_forward_mode():
 
     def local(x):
         _, _, w, dp = local_transform(x, length)
-        return v3.matvec(w, qd), v3.matvec(dp, qd)
+        return jnp.einsum("nab,nb->na", w, qd), jnp.einsum("nab,nb->na", dp, qd)
 
     primal, tangent = jax.jvp(local, (q,), (qd,))
-    _, _, w_lcl, dp_lcl = local_transform(q, length)
-    got = _kane._local_rates(q, qd, length, w_lcl, dp_lcl)
+    # Each subsegment alone (a one-subsegment chain: its proximal frame is the base frame), so
+    # chain_motion returns exactly its local rates: ω = w q̇, ṗ, α⁰ and p̈⁰.
+    def alone(qi, qdi, li):
+        _, vel, omega, acc0, alpha0 = chain_motion(qi[None], qdi[None], li[None])
+        return omega[0], vel[0], alpha0[0], acc0[0]
+
+    got = jax.vmap(alone)(q, qd, length)
     for g, want in zip(got, primal + tangent):
         np.testing.assert_allclose(np.asarray(g), np.asarray(want), rtol=1e-12,
                                    atol=1e-12 * float(jnp.max(jnp.abs(want))))
@@ -317,7 +320,7 @@ def test_chain_motion_matches_nested_forward_mode(robot):
         return jax.jvp(pose, (x,), (qd,))
 
     ((p, rot), (dp, drot)), (_, (ddp, ddrot)) = jax.jvp(rates, (q,), (qd,))
-    kin, vel, omega, acc0, alpha0 = _kane.chain_motion(q, qd, length)
+    kin, vel, omega, acc0, alpha0 = cr_jax.chain_motion(q, qd, length)
     ref_kin = cr_jax.forward_kinematics(q, length)
     for a, b in zip(jax.tree_util.tree_leaves(kin), jax.tree_util.tree_leaves(ref_kin)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-15)
@@ -331,8 +334,8 @@ def test_chain_motion_matches_nested_forward_mode(robot):
                                np.asarray(vee(jnp.einsum("nab,ncb->nac", ddrot, rot))),
                                atol=1e-10, **tol)
     v, w = cr_jax.partial_velocities(ref_kin)
-    m_ref = _kane.mass_matrix_from(robot, ref_kin, v, w)
-    m = _kane.mass_matrix_composite(robot, kin)
+    m_ref = cr_jax.mass_matrix_from(robot, ref_kin, v, w)
+    m = cr_jax.mass_matrix_composite(robot, kin)
     np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-12,
                                atol=1e-13 * float(jnp.max(jnp.abs(m_ref))))
     np.testing.assert_array_equal(np.asarray(m), np.asarray(m.T))

@@ -8,8 +8,6 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _dynamics as dyn
-from cr_jax import _modal
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +17,7 @@ def robot():
 
 @pytest.fixture(scope="module")
 def modes(robot):
-    return _modal.modal_analysis(robot)
+    return cr_jax.modal_analysis(robot)
 
 
 def test_modes_solve_the_eigenproblem(modes):
@@ -60,7 +58,7 @@ def test_first_frequency_matches_fft_of_free_response(robot, modes):
     of disk 1's vertical (x0) displacement sits at the first in-plane frequency."""
     # Same options, sample count and solver as test_dynamics' conservative runs (one compile).
     ts = np.linspace(0.0, 2.0, 401)
-    res = dyn.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", friction=False,
+    res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", friction=False,
                        damping=False, solver="dopri8", rtol=1e-9)
     assert res.success
     x = np.asarray(res.disk_positions[:, 0, 0])
@@ -78,15 +76,15 @@ def test_first_frequency_matches_fft_of_free_response(robot, modes):
 def test_paper_robot_first_mode_between_paper_fft_bins():
     """Paper Fig. 13: FFT peaks at 3.6621 and 4.5776 Hz are adjacent bins (0.9155 Hz) of a
     2^15-point FFT at 30 kHz; the linear first mode must fall between them."""
-    modes = _modal.modal_analysis(cr_jax.paper_robot())
+    modes = cr_jax.modal_analysis(cr_jax.paper_robot())
     f1 = float(modes.of_kind("in-plane bending")[0])
     assert 3.6621 < f1 < 4.5776
 
 
 def test_bad_input(robot):
     with pytest.raises(ValueError, match="shape"):
-        _modal.modal_analysis(robot, q=jnp.zeros((2, 3)))
+        cr_jax.modal_analysis(robot, q=jnp.zeros((2, 3)))
     with pytest.raises(ValueError):
-        _modal.modal_analysis(robot, [1.0, -1.0, 0.0])
+        cr_jax.modal_analysis(robot, [1.0, -1.0, 0.0])
     with pytest.raises(ValueError, match="kind"):
-        _modal.modal_analysis(robot).of_kind("wobble")
+        cr_jax.modal_analysis(robot).of_kind("wobble")

@@ -11,8 +11,8 @@ import json
 import numpy as np
 import pytest
 
-from cr_jax import _paper_dynamics as pd
-from cr_jax._cli import main
+from cr_jax._paper import _dynamics as pd  # moved to public names by the app work
+from cr_jax.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FIGURES = ("fig06_zero_beta.png", "fig07_zero_timelapse.png", "fig08_cable1_beta.png",

@@ -324,7 +324,7 @@ def tip_x_of_e(e):
 
 def robot_jacobian(robot):
     """∂(tip position)/∂(every Robot leaf) at T_GRAD, loading friction (shared program)."""
-    s = cr_jax._cables.friction_sign(robot, "loading")
+    s = cr_jax.friction_sign(robot, "loading")
     return helpers.statics_tip_jacfwd(robot, jnp.asarray(T_GRAD), s)[0]
 
 

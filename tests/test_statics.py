@@ -12,7 +12,7 @@ import pytest
 
 import cr_jax
 import helpers
-from cr_jax._cables import friction_sign
+from cr_jax import friction_sign
 
 MODES = ("none", "loading", "unloading")
 
@@ -297,7 +297,9 @@ def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
         return (cr_jax.elastic_energy(robot, q) + cr_jax.gravity_energy(robot, kin)
                 + jnp.dot(tensions, cr_jax.cable_lengths(robot, kin)) - jnp.dot(force, kin.positions[-1]))
 
-    grad = jax.grad(potential)(sol.q) / cr_jax._statics._angle_scale(robot)  # N m per radian
+    length = robot.segment_length
+    per_radian = jnp.stack([length, length, jnp.ones_like(length)], -1)  # q -> rad of bend/twist
+    grad = jax.grad(potential)(sol.q) / per_radian  # N m per radian
     # The out-of-plane force must have moved the tip sideways, and Π must be flat there to the
     # solver tolerance (1e-10 N m per radian, ~1e-8 of the 1e-2 N m load moments).
     assert float(sol.tip_position[1]) > 1e-3

@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _sweep as sw
-from cr_jax._identify import read_measurements
+from cr_jax import read_measurements
 
 ROBOT = cr_jax.paper_robot()
 # Both solvers stop at max|Q| <= 1e-12 + 1e-10 max|K q| N m per rad, i.e. a relative error of the
@@ -29,7 +28,7 @@ def random_sweep():
     """300 random tensions (> one chunk of 256: exercises padding and concatenation)."""
     rng = np.random.default_rng(7)
     tensions = rng.uniform(0.0, 8.0, (300, 3))
-    return tensions, sw.sweep_statics(ROBOT, tensions, friction="loading")
+    return tensions, cr_jax.sweep_statics(ROBOT, tensions, friction="loading")
 
 
 STEPS = 30  # per branch: 2 x 30 equilibria fit one continuation block of 64
@@ -38,12 +37,12 @@ STEPS = 30  # per branch: 2 x 30 equilibria fit one continuation block of 64
 @functools.cache
 def cycle():
     """Cable 1 from 0 up to 10 N (loading) and back down (unloading)."""
-    return sw.hysteresis_loop(ROBOT, 1, 10.0, STEPS)
+    return cr_jax.hysteresis_loop(ROBOT, 1, 10.0, STEPS)
 
 
 @functools.cache
 def frictionless_up():
-    return sw.continuation(ROBOT, sw.tension_path(ROBOT, 1, 0.0, 10.0, STEPS), friction="none")
+    return cr_jax.continuation(ROBOT, cr_jax.tension_path(ROBOT, 1, 0.0, 10.0, STEPS), friction="none")
 
 
 def test_batched_sweep_matches_single_solves():
@@ -64,21 +63,21 @@ def test_batched_sweep_matches_single_solves():
 
 def test_progress_bar_is_written_to_stderr(capsys):
     tensions, _ = random_sweep()
-    sw.sweep_statics(ROBOT, tensions[:20], progress=True)
+    cr_jax.sweep_statics(ROBOT, tensions[:20], progress=True)
     err = capsys.readouterr().err
     assert "sweep:" in err and "20/20" in err and "100%" in err
-    sw.sweep_statics(ROBOT, tensions[:20])  # short sweeps are quiet by default
+    cr_jax.sweep_statics(ROBOT, tensions[:20])  # short sweeps are quiet by default
     assert capsys.readouterr().err == ""
 
 
 def test_tension_grid_order_and_mirror_symmetry_of_cables_2_and_3():
-    grid = sw.tension_grid([0.0, 1.0], [2.0, 3.0, 4.0], 5.0)
+    grid = cr_jax.tension_grid([0.0, 1.0], [2.0, 3.0, 4.0], 5.0)
     assert grid.shape == (6, 3)
     np.testing.assert_array_equal(grid.reshape(2, 3, 3)[1, 2], [1.0, 4.0, 5.0])  # "ij" order
     # Cables 2 and 3 sit at +-120 deg: swapping their tensions mirrors the robot in the x0-z0
     # plane (which contains gravity), so y0 flips sign and x0, z0 stay.
     values = np.array([0.0, 1.5, 3.0, 4.5])
-    result, shape = sw.sweep_grid(ROBOT, [2.0], values, values, friction="loading")
+    result, shape = cr_jax.sweep_grid(ROBOT, [2.0], values, values, friction="loading")
     assert shape == (1, 4, 4)
     tip = np.asarray(result.tip_position).reshape(4, 4, 3)
     mirrored = np.swapaxes(tip, 0, 1) * np.array([1.0, -1.0, 1.0])
@@ -87,9 +86,9 @@ def test_tension_grid_order_and_mirror_symmetry_of_cables_2_and_3():
 
 def test_continuation_matches_cold_starts():
     _, result = random_sweep()
-    path = sw.tension_path(ROBOT, 2, 0.0, 8.0, 20, base=[1.0, 0.0, 0.5])
-    warm = sw.continuation(ROBOT, path, friction="loading")
-    cold = sw.sweep_statics(ROBOT, path, friction="loading")
+    path = cr_jax.tension_path(ROBOT, 2, 0.0, 8.0, 20, base=[1.0, 0.0, 0.5])
+    warm = cr_jax.continuation(ROBOT, path, friction="loading")
+    cold = cr_jax.sweep_statics(ROBOT, path, friction="loading")
     assert bool(np.all(np.asarray(warm.converged)))
     # The equilibrium is unique in this range: warm and cold starts must find the same one.
     np.testing.assert_allclose(np.asarray(warm.disk_positions), np.asarray(cold.disk_positions),
@@ -106,9 +105,9 @@ def test_hysteresis_loop_lies_between_the_friction_bounds():
     assert loop.friction_labels[:steps] == ["loading"] * steps
     assert loop.friction_labels[steps:] == ["unloading"] * steps
     t = np.asarray(loop.tensions)[:steps, 0]
-    bend = sw.tip_bend_angles(loop)
+    bend = cr_jax.tip_bend_angles(loop)
     up, down = bend[:steps], bend[steps:][::-1]
-    free = sw.tip_bend_angles(none)
+    free = cr_jax.tip_bend_angles(none)
     # Friction lowers the distal tension while loading and raises it while unloading, so the
     # robot bends less than frictionless going up and more coming down, at every tension > 0.
     inner = t > 0.5
@@ -119,8 +118,8 @@ def test_hysteresis_loop_lies_between_the_friction_bounds():
         np.testing.assert_allclose(np.asarray(loop.disk_positions[k]),
                                    np.asarray(gravity.disk_positions), atol=SAME_EQUILIBRIUM_M)
     # The loop encloses a positive area; the frictionless "loop" (same path up and down) none.
-    assert sw.loop_area(np.concatenate([t, t[::-1]]), bend, steps) > 10.0  # N deg; ~180 here
-    assert abs(sw.loop_area(np.concatenate([t, t[::-1]]),
+    assert cr_jax.loop_area(np.concatenate([t, t[::-1]]), bend, steps) > 10.0  # N deg; ~180 here
+    assert abs(cr_jax.loop_area(np.concatenate([t, t[::-1]]),
                             np.concatenate([free, free[::-1]]), steps)) == 0.0
     # The turning point: same tension, two shapes (the jump between the bounds).
     assert down[-1] - up[-1] > 20.0  # deg, ~59 deg at 10 N for mu = 0.15
@@ -130,7 +129,7 @@ def test_non_converged_solves_are_reported_and_continuation_recovers():
     # 500 N folds the robot onto itself: the solver stops at its step limit. Its residual is
     # reported, the positions stay finite, and the next step restarts from the last equilibrium.
     path = np.array([[5.0, 0.0, 0.0], [500.0, 0.0, 0.0], [6.0, 0.0, 0.0]])
-    result = sw.continuation(ROBOT, path, friction="loading")
+    result = cr_jax.continuation(ROBOT, path, friction="loading")
     status = np.asarray(result.status)
     assert status[0] == 0 and status[1] != 0 and status[2] == 0
     assert np.asarray(result.residual)[1] > 1e-6
@@ -143,16 +142,16 @@ def test_non_converged_solves_are_reported_and_continuation_recovers():
 
 def test_sweep_csv_is_a_valid_measurement_file(tmp_path):
     loop = cycle()
-    path = sw.write_sweep_csv(loop, tmp_path / "loop.csv", comment="test sweep")
+    path = cr_jax.write_sweep_csv(loop, tmp_path / "loop.csv", comment="test sweep")
     text = path.read_text().splitlines()
     assert text[0] == "# test sweep"
-    assert text[1].split(",") == sw.sweep_columns(3, 8)
+    assert text[1].split(",") == cr_jax.sweep_columns(3, 8)
     assert len(text) == 2 + len(loop)
     data = read_measurements(path, ROBOT)
     assert data.disks == tuple(range(1, 9))  # the tip columns merge with disk 8
     np.testing.assert_allclose(data.positions, np.asarray(loop.disk_positions), rtol=1e-11)
     assert data.friction_labels == loop.friction_labels
-    fig = sw.sweep_figure(loop, 1, title="cycle")
+    fig = cr_jax.sweep_figure(loop, 1, title="cycle")
     assert len(fig.axes) == 3
     fig.savefig(tmp_path / "loop.png")
 
@@ -172,19 +171,19 @@ def test_sweep_csv_is_a_valid_measurement_file(tmp_path):
 )
 def test_sweep_rejects_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        sw.sweep_statics(ROBOT, **kwargs)
+        cr_jax.sweep_statics(ROBOT, **kwargs)
 
 
 def test_paths_reject_bad_input():
     with pytest.raises(ValueError, match="cable"):
-        sw.tension_path(ROBOT, 4, 0.0, 1.0, 5)
+        cr_jax.tension_path(ROBOT, 4, 0.0, 1.0, 5)
     with pytest.raises(ValueError, match="steps"):
-        sw.tension_path(ROBOT, 1, 0.0, 1.0, 0)
+        cr_jax.tension_path(ROBOT, 1, 0.0, 1.0, 0)
     with pytest.raises(ValueError, match="stop > start"):
-        sw.cycle_path(ROBOT, 1, 2.0, 1.0, 5)
+        cr_jax.cycle_path(ROBOT, 1, 2.0, 1.0, 5)
     with pytest.raises(ValueError, match=">= 0"):
-        sw.tension_path(ROBOT, 1, -1.0, 1.0, 5)
+        cr_jax.tension_path(ROBOT, 1, -1.0, 1.0, 5)
     with pytest.raises(ValueError, match="3 modes for a path of 2"):
-        sw.continuation(ROBOT, np.ones((2, 3)), friction=["loading"] * 3)
+        cr_jax.continuation(ROBOT, np.ones((2, 3)), friction=["loading"] * 3)
     with pytest.raises(ValueError, match="q0"):
-        sw.continuation(ROBOT, np.ones((2, 3)), q0=np.zeros((3, 3)))
+        cr_jax.continuation(ROBOT, np.ones((2, 3)), q0=np.zeros((3, 3)))

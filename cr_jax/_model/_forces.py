@@ -3,7 +3,7 @@
 Each term is available on its own and has shape (N, 3) in the units of the coordinates' duals:
 N m² for the curvatures (β, γ) [1/m] and N m for the twist ε [rad]. Positive Q_k pushes q_k up.
 
-Deviation from the paper (MODEL_NOTES §3): the elastic term is -∂V/∂q with
+Deviation from the paper (docs/model.md): the elastic term is -∂V/∂q with
 V = Σ ½ E Jxx L0 (β² + γ²) + ½ G Jzz ε² / L0. It equals eqs. 24-26 in the plane and for a straight
 twisted robot; eq. 25's torsion moments are not the gradient of any potential out of plane.
 """
@@ -15,8 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._cables import cable_segments, cable_wrenches, contact_angles, friction_sign
-from ._cables import segment_tensions_exact, segment_tensions_iterated
+from ._cables import cable_state, cable_wrenches, friction_sign
 from ._kinematics import Kinematics, forward_kinematics, generalized_forces_from_wrenches
 from ._robot import Robot
 
@@ -67,25 +66,48 @@ def gravity_energy(robot: Robot, kin: Kinematics) -> jax.Array:
     return -jnp.sum(robot.disk_mass * (kin.positions[1:] @ robot.gravity))
 
 
-def _gravity_wrench(robot: Robot, kin: Kinematics):
-    forces = robot.disk_mass[:, None] * robot.gravity[None, :]
-    return forces, jnp.zeros_like(forces)
+def gravity_wrench(robot: Robot) -> jax.Array:
+    """Gravity forces m_i g (N, 3) N at the disk centres (no moments)."""
+    return robot.disk_mass[:, None] * robot.gravity[None, :]
 
 
 def gravity_forces(robot: Robot, kin: Kinematics) -> jax.Array:
     """Generalized gravity forces (eq. 27: m g at every disk centre), (N, 3)."""
-    return generalized_forces_from_wrenches(kin, *_gravity_wrench(robot, kin))
+    forces = gravity_wrench(robot)
+    return generalized_forces_from_wrenches(kin, forces, jnp.zeros_like(forces))
 
 
-def _cable_state(robot, kin, tensions, friction, iterations):
-    f, _ = cable_segments(robot, kin)
-    eta = contact_angles(f)
-    s = friction_sign(robot, friction)
-    if iterations is None:
-        seg = segment_tensions_exact(robot, tensions, eta, s)
-    else:
-        seg = segment_tensions_iterated(robot, tensions, eta, s, iterations)
-    return f, seg
+def disk_wrenches(robot: Robot, cable_forces: jax.Array, cable_moments: jax.Array,
+                  load: ExternalLoad | None = None, inertial=None) -> tuple[jax.Array, jax.Array]:
+    """Total force (N, 3) N and moment (N, 3) N m on every disk: the inertial wrench (a pair of
+    (N, 3) arrays, Kane's dynamics only) + gravity + the cables' wrench + the external load.
+
+    This is the one place where the loads on the disks are put together: statics, Kane's
+    equations, their Jacobian blocks and the modal stiffness all call it.
+    """
+    forces = gravity_wrench(robot)
+    moments = cable_moments
+    if inertial is not None:
+        forces = inertial[0] + forces
+        moments = inertial[1] + moments
+    forces = forces + cable_forces
+    if load is not None:
+        forces = forces + load.forces
+        moments = moments + load.moments
+    return forces, moments
+
+
+def static_forces(robot: Robot, q: jax.Array, tensions: jax.Array, s: jax.Array,
+                  iterations: int | None = None, load: ExternalLoad | None = None):
+    """Total generalized static force Q(q) (N, 3) and the segment tensions (N, C) N.
+
+    Q = −K q + the generalized forces of gravity, cables (friction factors s (N-1, C) held
+    fixed) and the external load; statics solves Q = 0 and modal analysis linearises it.
+    """
+    kin = forward_kinematics(q, robot.segment_length)
+    f, _, seg = cable_state(robot, kin, tensions, s, iterations)
+    forces, moments = disk_wrenches(robot, *cable_wrenches(robot, kin, f, seg), load)
+    return elastic_forces(robot, q) + generalized_forces_from_wrenches(kin, forces, moments), seg
 
 
 def cable_forces(
@@ -97,7 +119,7 @@ def cable_forces(
     `friction`: "none" | "loading" | "unloading", or the factor s (scalar or (N-1, C) in [-1, 1]).
     `iterations`: None for the exact friction limit, else the paper's iteration count.
     """
-    f, seg = _cable_state(robot, kin, tensions, friction, iterations)
+    f, _, seg = cable_state(robot, kin, tensions, friction_sign(robot, friction), iterations)
     return generalized_forces_from_wrenches(kin, *cable_wrenches(robot, kin, f, seg))
 
 
@@ -126,7 +148,7 @@ def force_terms(
 ) -> ForceTerms:
     """Every generalized active force at configuration q (N, 3), separately (for inspection)."""
     kin = forward_kinematics(q, robot.segment_length)
-    f, seg = _cable_state(robot, kin, tensions, friction, iterations)
+    f, _, seg = cable_state(robot, kin, tensions, friction_sign(robot, friction), iterations)
     ext = jnp.zeros_like(q) if load is None else external_forces(robot, kin, load)
     return ForceTerms(
         elastic=elastic_forces(robot, q),
@@ -137,24 +159,9 @@ def force_terms(
     )
 
 
-def active_wrenches(robot, kin, tensions, s, iterations, load):
-    """Sum of gravity, cable and external wrenches at the disk centres, and segment tensions."""
-    f, seg = _cable_state(robot, kin, tensions, s, iterations)
-    fc, mc = cable_wrenches(robot, kin, f, seg)
-    fg, _ = _gravity_wrench(robot, kin)
-    forces = fc + fg
-    moments = mc
-    if load is not None:
-        forces = forces + load.forces
-        moments = moments + load.moments
-    return forces, moments, seg
-
-
 def generalized_forces(
     robot: Robot, q: jax.Array, tensions: jax.Array, friction="loading",
     iterations: int | None = None, load: ExternalLoad | None = None,
 ) -> jax.Array:
     """Total generalized active force Q(q) (N, 3); statics solves Q = 0 (eq. 51)."""
-    kin = forward_kinematics(q, robot.segment_length)
-    forces, moments, _ = active_wrenches(robot, kin, tensions, friction, iterations, load)
-    return elastic_forces(robot, q) + generalized_forces_from_wrenches(kin, forces, moments)
+    return static_forces(robot, q, tensions, friction_sign(robot, friction), iterations, load)[0]

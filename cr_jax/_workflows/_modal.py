@@ -21,13 +21,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._cables import cable_segments, cable_wrenches, contact_angles, friction_sign
-from ._cables import segment_tensions_exact
-from ._forces import ExternalLoad
-from ._kane import damping_forces, mass_matrix
-from ._kinematics import forward_kinematics, generalized_forces_from_wrenches
-from ._robot import Robot
-from ._statics import StaticsSolution, check_tensions, solve_statics
+from .._model import (
+    ExternalLoad,
+    Robot,
+    damping_forces,
+    friction_sign,
+    mass_matrix,
+    static_forces,
+)
+from .._statics import solve_statics
+from .._validation import check_configuration, check_tensions
 
 MODE_KINDS = ("in-plane bending", "out-of-plane bending", "torsion")
 
@@ -65,18 +68,9 @@ def static_stiffness(robot: Robot, q: jax.Array, tensions: jax.Array, friction="
                      load: ExternalLoad | None = None) -> jax.Array:
     """K = −∂Q_static/∂q (3N, 3N) at q, with the friction factor s held fixed."""
     s = friction_sign(robot, friction)
-    length = robot.segment_length
 
     def force(x):
-        kin = forward_kinematics(x, length)
-        f, _ = cable_segments(robot, kin)
-        seg = segment_tensions_exact(robot, tensions, contact_angles(f), s)
-        fc, mc = cable_wrenches(robot, kin, f, seg)
-        forces = fc + robot.disk_mass[:, None] * robot.gravity[None, :]
-        moments = mc
-        if load is not None:
-            forces, moments = forces + load.forces, moments + load.moments
-        return generalized_forces_from_wrenches(kin, forces, moments) - robot.stiffness * x
+        return static_forces(robot, x, tensions, s, None, load)[0]
 
     n3 = q.size
     return -jax.jacfwd(force)(q).reshape(n3, n3)
@@ -111,11 +105,7 @@ def modal_analysis(
     tensions = check_tensions(robot, tensions)
     if q is None:
         q = solve_statics(robot, tensions, friction=friction, load=load).q
-    elif isinstance(q, StaticsSolution):
-        q = q.q
-    q = jnp.asarray(q, dtype=jnp.float64)
-    if q.shape != (robot.n_disks, 3):
-        raise ValueError(f"q: expected shape ({robot.n_disks}, 3), got {q.shape}")
+    q = check_configuration(robot, q, "q")
     s = friction_sign(robot, friction)
     mass, stiff = (np.asarray(a) for a in _linearise(robot, q, tensions, s, load))
     n3 = mass.shape[0]

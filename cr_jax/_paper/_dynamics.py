@@ -41,11 +41,13 @@ from typing import Any
 import jax
 import numpy as np
 
-from ._dynamics import StepTension, simulate
-from ._modal import modal_analysis
-from ._paper_statics import FRICTION_MODES, to_jsonable
-from ._robot import Robot, paper_robot
-from ._statics import solve_statics
+from .._dynamics import StepTension, simulate
+from .._io import to_jsonable
+from .._model import Robot, paper_robot
+from .._plots import draw_shape, draw_timelapse, new_figure, save_figure, setup_axes
+from .._statics import solve_statics
+from .._workflows import modal_analysis
+from ._statics import FRICTION_MODES
 
 #: What the paper reports for its dynamics (Sections V-B..V-D, VI-A, VI-B).
 PAPER = {
@@ -364,7 +366,6 @@ _COORD = (("β", "1/m"), ("γ", "1/m"), ("ε", "rad"))
 
 
 def _fig_coordinates(path, res, duration, coords, title, dpi):
-    from ._plotting import new_figure, save_figure
 
     ts = np.asarray(res.ts)
     sel = ts <= duration + 1e-12
@@ -386,7 +387,6 @@ def _frames(start, stop):
 
 
 def _fig_timelapse(path, robot, res, phases, title, dpi):
-    from ._plotting import draw_timelapse, new_figure, save_figure, setup_axes
 
     ts = np.asarray(res.ts)
     pos, rot = np.asarray(res.disk_positions), np.asarray(res.disk_rotations)
@@ -401,7 +401,6 @@ def _fig_timelapse(path, robot, res, phases, title, dpi):
 
 
 def _fig_fft(path, freqs, mag, modes, bin_hz, dpi):
-    from ._plotting import new_figure, save_figure
 
     fig, (ax,) = new_figure(1, width=7.5, height=4.5,
                             title="|FFT| of disk 1's x position, zero actuation (cf. Fig. 13)")
@@ -426,7 +425,6 @@ def _fig_fft(path, freqs, mag, modes, bin_hz, dpi):
 
 
 def _fig_settle(path, robot, res, statics, duration, views, title, dpi):
-    from ._plotting import draw_shape, new_figure, save_figure, setup_axes
 
     ts = np.asarray(res.ts)
     pos = np.asarray(res.disk_positions)

@@ -23,26 +23,28 @@ equilibrium instead).
 
 from __future__ import annotations
 
-import csv
 import math
-import pathlib
-import sys
-import time
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._cables import FRICTION_MODES, friction_sign
-from ._forces import ExternalLoad
-from ._robot import Robot
-from ._statics import STATUS_MESSAGES, StaticsSolution, solve_statics
+from .._batching import Progress, chunked_map, concatenate, progress_enabled
+from .._model import FRICTION_MODES, ExternalLoad, Robot, friction_sign
+from .._statics import STATUS_MESSAGES, StaticsSolution, solve_statics
+from .._validation import (
+    any_tracer,
+    check_configuration,
+    check_friction_factors,
+    check_friction_iterations,
+    check_positive_int,
+    check_tension_batch,
+    is_tracer,
+)
 
 DEFAULT_CHUNK = 256
 DEFAULT_BLOCK = 64
-# Above this many equilibria (or when asked) a sweep prints a progress bar on stderr.
-PROGRESS_THRESHOLD = 20_000
 
 
 class SweepResult(eqx.Module):
@@ -110,91 +112,8 @@ class SweepResult(eqx.Module):
         return text + f"; max residual {float(np.max(np.asarray(self.residual))):.2e} N m"
 
 
-# -- progress -----------------------------------------------------------------------------------
-class Progress:
-    """A minimal text progress bar on stderr (no dependency); updates at most every 0.2 s."""
-
-    def __init__(self, total: int, label: str = "sweep", enabled: bool = True, stream=None):
-        self.total, self.label, self.enabled = int(total), label, bool(enabled)
-        self.stream = sys.stderr if stream is None else stream
-        self.start = time.perf_counter()
-        self.last = -1.0
-        self.done = 0
-
-    def update(self, done: int) -> None:
-        self.done = done
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if done < self.total and now - self.last < 0.2:
-            return
-        self.last = now
-        frac = done / max(self.total, 1)
-        bar = "#" * int(30 * frac)
-        elapsed = now - self.start
-        rate = done / elapsed if elapsed > 0 else 0.0
-        self.stream.write(f"\r{self.label}: [{bar:<30}] {done}/{self.total} "
-                          f"({100 * frac:3.0f}%) {elapsed:6.1f} s, {rate:,.0f}/s")
-        if done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
-def _progress_enabled(progress, total: int) -> bool:
-    if progress is None:
-        return total >= PROGRESS_THRESHOLD
-    return bool(progress)
-
-
-# -- input checks -------------------------------------------------------------------------------
-def _is_tracer(x) -> bool:
-    return isinstance(x, jax.core.Tracer)
-
-
-def any_tracer(*trees) -> bool:
-    """True if any array leaf of the pytrees is being traced (under jit/vmap/grad)."""
-    return any(_is_tracer(leaf) for tree in trees for leaf in jax.tree_util.tree_leaves(tree))
-
-
-def check_tension_batch(robot: Robot, tensions, name: str = "tensions") -> np.ndarray:
-    """(B, C) finite, >= 0 float64 (numpy); `ValueError` otherwise."""
-    try:
-        t = np.asarray(tensions, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name}: expected numbers, got {tensions!r}") from err
-    if t.ndim != 2 or t.shape[1] != robot.n_cables or t.shape[0] < 1:
-        raise ValueError(f"{name}: expected shape (B, {robot.n_cables}) with B >= 1 (one row "
-                         f"per equilibrium, one column per cable), got {t.shape}")
-    bad = ~np.isfinite(t)
-    if bad.any():
-        row = int(np.argwhere(bad)[0][0])
-        raise ValueError(f"{name}: row {row} is not finite: {t[row].tolist()}")
-    if np.any(t < 0):
-        row = int(np.argwhere(t < 0)[0][0])
-        raise ValueError(f"{name}: row {row} has a negative tension {t[row].tolist()} "
-                         "(cables cannot push)")
-    return t
-
-
-def _check_positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
-def _check_iterations(friction_iterations):
-    if friction_iterations is None:
-        return None
-    return _check_positive_int("friction_iterations", friction_iterations)
-
-
 def _friction_scalar(s) -> jax.Array:
     return jnp.mean(jnp.asarray(s, dtype=jnp.float64))
-
-
-def _check_friction_array(s: np.ndarray) -> None:
-    if not np.all(np.isfinite(s)) or np.any(np.abs(s) > 1):
-        raise ValueError("friction factors must be finite and in [-1, 1]")
 
 
 # -- tension grids and paths --------------------------------------------------------------------
@@ -218,7 +137,7 @@ def tension_path(robot: Robot, cable: int, start: float, stop: float, steps: int
                  base=None) -> np.ndarray:
     """Tensions (steps, C) N: cable `cable` (1-based) from `start` to `stop`, the others at `base`
     (C,) (default 0; the swept cable's entry of `base` is ignored)."""
-    steps = _check_positive_int("steps", steps)
+    steps = check_positive_int("steps", steps)
     c = robot.n_cables
     if isinstance(cable, bool) or not isinstance(cable, (int, np.integer)) or not 1 <= cable <= c:
         raise ValueError(f"cable must be in 1..{c} (the robot has {c} cables), got {cable!r}")
@@ -266,32 +185,6 @@ def _result(tensions, friction, sol: StaticsSolution) -> SweepResult:
     )
 
 
-def _concat(parts: list, n: int):
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
-
-
-def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: str = "sweep"):
-    """Apply a batched function `fn(chunk (chunk_size, ...)) -> pytree` over `batch` (B, ...)
-    in equal chunks (the last one padded by repeating the last row), then concatenate and trim.
-
-    Equal chunk shapes mean one compilation for any B; results come back as numpy arrays.
-    """
-    chunk_size = _check_positive_int("chunk_size", chunk_size)
-    n = batch.shape[0]
-    n_chunks = -(-n // chunk_size)
-    bar = Progress(n, label, _progress_enabled(progress, n))
-    parts = []
-    for k in range(n_chunks):
-        piece = batch[k * chunk_size:(k + 1) * chunk_size]
-        if piece.shape[0] < chunk_size:
-            pad = np.repeat(piece[-1:], chunk_size - piece.shape[0], axis=0)
-            piece = np.concatenate([piece, pad])
-        out = fn(jnp.asarray(piece))
-        parts.append(jax.tree_util.tree_map(np.asarray, out))
-        bar.update(min((k + 1) * chunk_size, n))
-    return _concat(parts, n)
-
-
 def sweep_statics(
     robot: Robot,
     tensions,
@@ -316,14 +209,14 @@ def sweep_statics(
 
     **Returns:** a `SweepResult` (numpy-backed when called eagerly).
     """
-    iterations = _check_iterations(friction_iterations)
+    iterations = check_friction_iterations(friction_iterations)
     s = friction_sign(robot, friction)
     if any_tracer(tensions, robot, load, s):
         t = jnp.asarray(tensions, dtype=jnp.float64)
         sol = _solve_batch(robot, t, s, load, iterations)
         return _result(t, jnp.full(t.shape[0], _friction_scalar(s)), sol)
-    if not _is_tracer(s):
-        _check_friction_array(np.asarray(s))
+    if not is_tracer(s):
+        check_friction_factors(np.asarray(s))
     t = check_tension_batch(robot, tensions)
     s_arr = jnp.asarray(s, dtype=jnp.float64)
     sol = chunked_map(lambda chunk: _solve_batch_jit(robot, chunk, s_arr, load, iterations),
@@ -345,7 +238,7 @@ def sweep_grid(robot: Robot, *values, **kwargs) -> tuple[SweepResult, tuple[int,
 
 
 # -- continuation -------------------------------------------------------------------------------
-def _per_step_friction(robot: Robot, friction, steps: int):
+def per_step_friction(robot: Robot, friction, steps: int):
     """Friction factors (K, N-1, C) for a path of K steps, from the accepted forms."""
     shape = (robot.n_disks - 1, robot.n_cables)
     if isinstance(friction, str):
@@ -355,7 +248,7 @@ def _per_step_friction(robot: Robot, friction, steps: int):
         if len(friction) != steps:
             raise ValueError(f"friction: got {len(friction)} modes for a path of {steps} steps")
         return np.stack([friction_sign(robot, f) for f in friction])
-    if _is_tracer(friction):
+    if is_tracer(friction):
         f = friction
     else:
         try:
@@ -363,17 +256,17 @@ def _per_step_friction(robot: Robot, friction, steps: int):
         except (TypeError, ValueError) as err:
             raise ValueError(f"friction: expected a mode, a list of modes or numbers, got "
                              f"{friction!r}") from err
-        _check_friction_array(f)
+        check_friction_factors(f)
     if f.ndim == 0:
-        return jnp.broadcast_to(f, (steps, *shape)) if _is_tracer(f) else np.broadcast_to(
+        return jnp.broadcast_to(f, (steps, *shape)) if is_tracer(f) else np.broadcast_to(
             f, (steps, *shape))
     if f.ndim == 1:
         if f.shape[0] != steps:
             raise ValueError(f"friction: got {f.shape[0]} factors for a path of {steps} steps")
-        return f[:, None, None] * jnp.ones(shape) if _is_tracer(f) else np.broadcast_to(
+        return f[:, None, None] * jnp.ones(shape) if is_tracer(f) else np.broadcast_to(
             f[:, None, None], (steps, *shape))
     if f.shape == shape:
-        return jnp.broadcast_to(f, (steps, *shape)) if _is_tracer(f) else np.broadcast_to(
+        return jnp.broadcast_to(f, (steps, *shape)) if is_tracer(f) else np.broadcast_to(
             f, (steps, *shape))
     if f.shape == (steps, *shape):
         return f
@@ -422,22 +315,18 @@ def continuation(
 
     **Returns:** a `SweepResult` in path order.
     """
-    iterations = _check_iterations(friction_iterations)
-    if isinstance(q0, StaticsSolution):
-        q0 = q0.q
-    q_start = jnp.zeros((robot.n_disks, 3)) if q0 is None else jnp.asarray(q0, jnp.float64)
-    if q_start.shape != (robot.n_disks, 3):
-        raise ValueError(f"q0: expected shape ({robot.n_disks}, 3), got {q_start.shape}")
+    iterations = check_friction_iterations(friction_iterations)
+    q_start = check_configuration(robot, q0)
+    if q_start is None:
+        q_start = jnp.zeros((robot.n_disks, 3))
     if any_tracer(tensions, q_start, robot, load, friction):
         raise ValueError("continuation runs eagerly (a host loop over compiled blocks); to "
                          "differentiate along a path, lax.scan over solve_statics yourself")
     t = check_tension_batch(robot, tensions)
-    s = np.asarray(_per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
-    if not _is_tracer(q_start) and not np.all(np.isfinite(np.asarray(q_start))):
-        raise ValueError("q0 must be finite")
-    block = _check_positive_int("block_size", block_size)
+    s = np.asarray(per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
+    block = check_positive_int("block_size", block_size)
     n = t.shape[0]
-    bar = Progress(n, "continuation", _progress_enabled(progress, n))
+    bar = Progress(n, "continuation", progress_enabled(progress, n))
     q = q_start
     parts = []
     for k in range(-(-n // block)):
@@ -450,7 +339,7 @@ def continuation(
                                         iterations)
         parts.append(jax.tree_util.tree_map(np.asarray, sol))
         bar.update(min((k + 1) * block, n))
-    return _result(t, s.mean(axis=(1, 2)), _concat(parts, n))
+    return _result(t, s.mean(axis=(1, 2)), concatenate(parts, n))
 
 
 def hysteresis_loop(robot: Robot, cable: int, stop: float, steps: int, *, start: float = 0.0,
@@ -477,43 +366,6 @@ def loop_area(tension: np.ndarray, coordinate: np.ndarray, steps: int) -> float:
     return float(np.sum(0.5 * (diff[1:] + diff[:-1]) * np.diff(up_t)))
 
 
-# -- output -------------------------------------------------------------------------------------
-def sweep_columns(n_cables: int, n_disks: int) -> list[str]:
-    """CSV header of `write_sweep_csv` (units in the names; matches the measurement format)."""
-    cols = ["step"] + [f"T{j + 1}_N" for j in range(n_cables)] + ["friction"]
-    cols += ["tip_x_m", "tip_y_m", "tip_z_m"]
-    cols += [f"disk{i + 1}_{a}_m" for i in range(n_disks) for a in "xyz"]
-    return cols + ["residual_Nm", "iterations", "converged"]
-
-
-def write_sweep_csv(result: SweepResult, path, comment: str | None = None) -> pathlib.Path:
-    """One row per equilibrium: step, tensions, friction mode, tip and every disk position (m),
-    residual (N m per rad), solver steps and converged (true/false). Non-converged rows keep the
-    solver's last iterate and say `converged=false`."""
-    path = pathlib.Path(path)
-    pos = np.asarray(result.disk_positions)
-    b, n, _ = pos.shape
-    c = np.asarray(result.tensions).shape[1]
-    labels = result.friction_labels
-    with path.open("w", newline="") as fh:
-        if comment:
-            for line in comment.splitlines():
-                fh.write(f"# {line}\n")
-        w = csv.writer(fh)
-        w.writerow(sweep_columns(c, n))
-        tens = np.asarray(result.tensions)
-        res = np.asarray(result.residual)
-        its = np.asarray(result.iterations)
-        conv = np.asarray(result.converged)
-        for k in range(b):
-            row = [k] + [f"{x:.10g}" for x in tens[k]] + [labels[k]]
-            row += [f"{x:.12e}" for x in pos[k, -1]]
-            row += [f"{x:.12e}" for x in pos[k].reshape(-1)]
-            row += [f"{res[k]:.3e}", int(its[k]), "true" if conv[k] else "false"]
-            w.writerow(row)
-    return path
-
-
 def tip_bend_angles(result: SweepResult) -> np.ndarray:
     """Signed bend (B,) deg of the tip axis in the x0-z0 plane (positive toward +x0), unwrapped
     along the disks, so a robot curled past 180 deg reads more than 180. Monotonic in the
@@ -522,39 +374,3 @@ def tip_bend_angles(result: SweepResult) -> np.ndarray:
     angles = np.arctan2(r[:, :, 0, 2], r[:, :, 2, 2])
     angles = np.concatenate([np.zeros((angles.shape[0], 1)), angles], axis=1)
     return np.degrees(np.unwrap(angles, axis=1)[:, -1])
-
-
-def sweep_figure(result: SweepResult, cable: int, title: str | None = None):
-    """Tip x0, tip z0 (mm) and tip bend (deg) against the tension of `cable` (1-based), one line
-    per run of a friction mode in path order: a loading-unloading cycle shows its hysteresis
-    loop, closed at the turning tension by the jump between the bounds. Returns a `Figure`."""
-    from ._plotting import new_figure
-
-    t = np.asarray(result.tensions)[:, cable - 1]
-    tip = 1e3 * np.asarray(result.tip_position)
-    values = [(tip[:, 0], "tip x0 (mm)"), (tip[:, 2], "tip z0 (mm)"),
-              (tip_bend_angles(result), "tip bend in x0-z0 (deg)")]
-    labels = result.friction_labels
-    conv = np.asarray(result.converged)
-    colors = {"loading": "tab:blue", "unloading": "tab:red", "none": "tab:gray",
-              "custom": "tab:green"}
-    fig, axes = new_figure(3, width=4.6, height=4.0, title=title)
-    for ax, (y, name) in zip(axes, values):
-        start = 0
-        seen = set()
-        for k in range(1, len(t) + 1):
-            if k == len(t) or labels[k] != labels[start]:
-                mode = labels[start]
-                # Each later run starts at the previous point: the jump between bounds is drawn.
-                seg = slice(max(start - 1, 0), k)
-                ax.plot(t[seg], y[seg], "-o", ms=2.5, color=colors[mode],
-                        label=None if mode in seen else mode)
-                seen.add(mode)
-                start = k
-        if not conv.all():
-            ax.plot(t[~conv], y[~conv], "kx", ms=7, label="not converged")
-        ax.set_xlabel(f"tension of cable {cable} (N)")
-        ax.set_ylabel(name)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small")
-    return fig

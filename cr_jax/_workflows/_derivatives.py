@@ -13,7 +13,7 @@ back-substitution per input direction.
 - `tip_jacobians(robot, tensions (B, C))`, `parameter_jacobian(robot, tensions)`,
   `parameter_jacobians(robot, tensions (B, C))`: one compiled kernel (`vmap` over chunks of
   `KERNEL_CHUNK` equilibria of `jacfwd` with respect to the tensions and the parameter leaves of
-  `PARAMETER_LEAVES`), shared with the identification in `cr_jax._identify`.
+  `PARAMETER_LEAVES`), shared with the identification (`_identify.py`).
 - `manipulability(J)`: Yoshikawa's measure sqrt(det(J Jᵀ)).
 
 `jax.jacrev` / `jax.grad` also work through `solve_statics` directly (reverse mode: the implicit
@@ -28,17 +28,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._cables import friction_sign
-from ._forces import ExternalLoad
-from ._robot import Robot
-from ._statics import NonConvergenceError, StaticsSolution, check_tensions, solve_statics
-from ._sweep import (
-    _check_iterations,
-    _per_step_friction,
+from .._batching import chunked_map
+from .._model import ExternalLoad, Robot, friction_sign
+from .._statics import NonConvergenceError, StaticsSolution, solve_statics
+from .._validation import (
     any_tracer,
+    check_configuration,
+    check_friction_iterations,
     check_tension_batch,
-    chunked_map,
+    check_tensions,
 )
+from ._sweep import per_step_friction
 
 #: Robot leaves whose derivatives `parameter_jacobian` returns, with their units.
 PARAMETER_LEAVES = {
@@ -145,14 +145,9 @@ def tip_jacobian(
     Pure: usable under `jit`, `vmap` (use `throw=False`) and differentiable again.
     """
     tensions = check_tensions(robot, tensions)
-    iterations = _check_iterations(friction_iterations)
+    iterations = check_friction_iterations(friction_iterations)
     s = jnp.asarray(friction_sign(robot, friction), dtype=jnp.float64)
-    if isinstance(q0, StaticsSolution):
-        q0 = q0.q
-    if q0 is not None:
-        q0 = jnp.asarray(q0, dtype=jnp.float64)
-        if q0.shape != (robot.n_disks, 3):
-            raise ValueError(f"q0: expected shape ({robot.n_disks}, 3), got {q0.shape}")
+    q0 = check_configuration(robot, q0)
     out = _tip_jacobian_jit(robot, jnp.asarray(tensions, dtype=jnp.float64), s, load, q0,
                             iterations)
     if throw:
@@ -229,7 +224,7 @@ def derivative_kernel(robot: Robot, tensions, s, friction_iterations=None, progr
     if any_tracer(robot, tensions, s):
         raise ValueError("the batched derivative helpers run eagerly; under jit/vmap/grad use "
                          "jax.vmap(tip_jacobian) or jax.jacfwd(solve_statics) directly")
-    iterations = _check_iterations(friction_iterations)
+    iterations = check_friction_iterations(friction_iterations)
     t = np.asarray(tensions, dtype=np.float64)
     both = np.concatenate([t, np.asarray(s, dtype=np.float64).reshape(t.shape[0], -1)], axis=1)
     c = robot.n_cables
@@ -243,7 +238,7 @@ def derivative_kernel(robot: Robot, tensions, s, friction_iterations=None, progr
 
 def _batch_inputs(robot, tensions, friction):
     t = check_tension_batch(robot, tensions)
-    s = np.asarray(_per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
+    s = np.asarray(per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
     return t, s
 
 

@@ -1,6 +1,6 @@
 """Time integration of Kane's equations (paper Section V) with diffrax.
 
-`simulate` integrates M_wgt(q) q̈ = V_wgt(q, q̇, T(t)) (see `_kane.py`) as a first-order system
+`simulate` integrates M_wgt(q) q̈ = V_wgt(q, q̇, T(t)) (see `cr_jax._model._kane`) as a first-order system
 with an adaptive diffrax solver. The state is scaled to radians: y = (L0 β, L0 γ, ε, L0 β̇,
 L0 γ̇, ε̇, energy accumulators), so `rtol`/`atol` mean the same thing for bending and twist (atol
 in rad and rad/s).
@@ -50,10 +50,8 @@ import lineax as lx
 import numpy as np
 import optimistix as optx
 
-from ._forces import ExternalLoad
-from ._kane import jacobian_blocks, kane_state, observables
-from ._robot import Robot
-from ._statics import StaticsSolution, solve_statics
+from .._model import ExternalLoad, Robot, jacobian_blocks, kane_state, observables
+from .._statics import StaticsSolution, solve_statics
 
 # ------------------------------------------------------------------------------------------
 # Tension profiles

@@ -31,7 +31,7 @@ import numpy as np
 def _cli():
     # Imported when used, not at import time: cr_jax._cli imports this module for its
     # SUBCOMMANDS table, and this module uses _cli's shared helpers.
-    from . import _cli as cli
+    from .. import cli
 
     return cli
 
@@ -109,22 +109,16 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _sweep_plot(path, result, cable, title):
-    from ._plotting import save_figure
-    from ._sweep import sweep_figure
+    from .._plots import sweep_figure
+    from .._plots import save_figure
 
     save_figure(sweep_figure(result, cable, title=title), path)
 
 
 def run_sweep(args) -> int:
     """Run `cr-jax sweep`; returns the exit code."""
-    from ._sweep import (
-        continuation,
-        cycle_path,
-        loop_area,
-        tension_path,
-        tip_bend_angles,
-        write_sweep_csv,
-    )
+    from .._io import write_sweep_csv
+    from .._workflows import continuation, cycle_path, loop_area, tension_path, tip_bend_angles
 
     cli = _cli()
     robot, info = cli.robot_from_args(args)
@@ -207,13 +201,10 @@ def run_sweep(args) -> int:
 
 def _run_dynamic_sweep(args, robot, info, base, k, out, plot) -> int:
     """`cr-jax sweep --dynamics DURATION`: batched step responses, one per tension."""
-    from ._dynamics_batch import (
-        DEFAULT_CHUNK,
-        dynamics_sweep_figure,
-        simulate_batch,
-        write_dynamics_csv,
-    )
-    from ._sweep import tension_path
+    from .._dynamics import DEFAULT_CHUNK, simulate_batch
+    from .._io import write_dynamics_csv
+    from .._plots import dynamics_sweep_figure
+    from .._workflows import tension_path
 
     cli = _cli()
     duration = args.dynamics
@@ -249,7 +240,7 @@ def _run_dynamic_sweep(args, robot, info, base, k, out, plot) -> int:
     except OSError as err:
         raise ValueError(f"--out: cannot write {out}: {err}") from err
     if plot is not None:
-        from ._plotting import save_figure
+        from .._plots import save_figure
 
         try:
             save_figure(dynamics_sweep_figure(
@@ -290,7 +281,7 @@ def _run_dynamic_sweep(args, robot, info, base, k, out, plot) -> int:
 # -- fit -----------------------------------------------------------------------------------------
 def configure_fit(p: argparse.ArgumentParser) -> None:
     """Arguments of `cr-jax fit`."""
-    from ._identify import FIT_PARAMETERS
+    from .._workflows import FIT_PARAMETERS
 
     p.add_argument("data", metavar="DATA.csv",
                    help="measurements: T1_N..TC_N, friction (optional), tip_x_m.. and/or "
@@ -329,8 +320,9 @@ def add_fit_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_fit(args) -> int:
     """Run `cr-jax fit`; returns the exit code."""
-    from ._identify import fit_figure, fit_json, fit_parameters, read_measurements
-    from ._robot import save_robot
+    from .._io import fit_json, read_measurements, save_robot
+    from .._plots import fit_figure
+    from .._workflows import fit_parameters
 
     cli = _cli()
     robot, info = cli.robot_from_args(args)
@@ -360,7 +352,7 @@ def run_fit(args) -> int:
         out.write_text(fit_json(result, data_path, {"command": "fit", "robot_source": info,
                                                     "warnings": notes}) + "\n")
         if plot is not None:
-            from ._plotting import save_figure
+            from .._plots import save_figure
 
             save_figure(fit_figure(result, data, robot,
                                    title=f"fit of {', '.join(result.names)} to {data_path.name}"),

@@ -1,5 +1,5 @@
 """Cables: routing through the disk holes, contact angles, tensions with belt friction, and the
-forces and moments the cables put on the disks (paper eqs. 28-40, corrected per MODEL_NOTES §3).
+forces and moments the cables put on the disks (paper eqs. 28-40, corrected; see docs/model.md).
 
 Shapes: N disks, C cables. Segment i (row i-1, i = 1..N) runs from the hole in disk i-1 to the hole
 in disk i; contact i (row i-1, i = 1..N-1) is where the cable bends through disk i. Rows past a
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _vec3 as v3
-from ._kinematics import Kinematics
+from ._kinematics import Kinematics, forward_kinematics
 from ._robot import Robot
 
 FRICTION_MODES = {"none": 0.0, "loading": -1.0, "unloading": 1.0}
@@ -53,8 +53,6 @@ def cable_segments(robot: Robot, kin: Kinematics) -> tuple[jax.Array, jax.Array]
 
 def cable_lengths(robot: Robot, q_or_kin) -> jax.Array:
     """Path length of each cable from the base hole to its tie disk, (C,) m."""
-    from ._kinematics import forward_kinematics
-
     kin = q_or_kin if isinstance(q_or_kin, Kinematics) else forward_kinematics(
         q_or_kin, robot.segment_length
     )
@@ -147,6 +145,27 @@ def segment_tensions_iterated(
     return jax.lax.fori_loop(0, iterations - 1, update, tensions0)
 
 
+def friction_tensions(
+    robot: Robot, applied: jax.Array, eta: jax.Array, s: jax.Array, iterations: int | None
+) -> jax.Array:
+    """Segment tensions (N, C) N for applied base tensions (C,) N, contact angles `eta` and
+    friction factors `s` (N-1, C): the exact limit of the friction fixed point
+    (`iterations=None`) or the paper's estimate after `iterations` rounds."""
+    if iterations is None:
+        return segment_tensions_exact(robot, applied, eta, s)
+    return segment_tensions_iterated(robot, applied, eta, s, iterations)
+
+
+def cable_state(
+    robot: Robot, kin: Kinematics, applied: jax.Array, s: jax.Array, iterations: int | None
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Segment directions f (N, C, 3), contact angles η (N-1, C) rad and segment tensions
+    (N, C) N at the pose `kin`, for applied tensions (C,) N and friction factors s (N-1, C)."""
+    f, _ = cable_segments(robot, kin)
+    eta = contact_angles(f)
+    return f, eta, friction_tensions(robot, applied, eta, s, iterations)
+
+
 def segment_tensions(
     robot: Robot,
     kin: Kinematics,
@@ -159,12 +178,7 @@ def segment_tensions(
     `iterations=None` gives the exact limit of the friction iteration; an int gives the paper's
     fixed-point estimate after that many iterations (iteration 1 = constant tension).
     """
-    f, _ = cable_segments(robot, kin)
-    eta = contact_angles(f)
-    s = friction_sign(robot, friction)
-    if iterations is None:
-        return segment_tensions_exact(robot, applied, eta, s)
-    return segment_tensions_iterated(robot, applied, eta, s, iterations)
+    return cable_state(robot, kin, applied, friction_sign(robot, friction), iterations)[2]
 
 
 def cable_wrenches(

@@ -26,11 +26,10 @@ import math
 import equinox as eqx
 import numpy as np
 
-from ._cables import friction_sign
+from .._model import Robot, friction_sign
+from .._statics import StaticsSolution
+from .._validation import check_friction_iterations
 from ._derivatives import tip_jacobian
-from ._robot import Robot
-from ._statics import StaticsSolution
-from ._sweep import _check_iterations
 
 
 class InverseResult(eqx.Module):
@@ -126,7 +125,7 @@ def inverse_statics(
     is out of reach).
     """
     p_star, r_star = _check_target(robot, target_position, target_rotation)
-    iterations = _check_iterations(friction_iterations)
+    iterations = check_friction_iterations(friction_iterations)
     if not (math.isfinite(max_tension) and max_tension > 0):
         raise ValueError(f"max_tension must be > 0 N, got {max_tension}")
     for name, v in (("tol", tol), ("rotation_tol", rotation_tol)):

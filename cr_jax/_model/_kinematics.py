@@ -1,5 +1,5 @@
-"""Kinematics of the chain of constant-curvature subsegments (paper eqs. 5-20, as corrected in
-MODEL_NOTES §2).
+"""Kinematics of the chain of constant-curvature subsegments (paper eqs. 5-20, corrected as
+described in docs/model.md).
 
 Generalized coordinates `q` have shape (N, 3): per subsegment (β, γ, ε) — two curvatures in 1/m
 and the twist in rad. Subsegment i maps frame i-1 to frame i by
@@ -18,59 +18,12 @@ through the pivot p_k, and translates them by `joint_linear[k, :, c]`.
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from . import _vec3 as v3
-
-# Below this θ² (θ < 1 rad) the power series are used (10 terms: truncation < 1e-19); above it the
-# closed forms, whose cancellation there costs less than a factor 10. A switch at small θ² (1e-2)
-# cost 1e-10 relative in the derivatives of b = (1 - s)/θ².
-_SMALL_THETA2 = 1.0
-_TERMS = 10
-
-
-def _series(x: jax.Array, coefficients: list[float]) -> jax.Array:
-    out = jnp.zeros_like(x) + coefficients[-1]
-    for c in coefficients[-2::-1]:
-        out = out * x + c
-    return out
-
-
-_FACT = [float(math.factorial(k)) for k in range(2 * _TERMS + 6)]
-_S_COEF = [(-1) ** k / _FACT[2 * k + 1] for k in range(_TERMS)]
-_A_COEF = [(-1) ** k / _FACT[2 * k + 2] for k in range(_TERMS)]
-_B_COEF = [(-1) ** k / _FACT[2 * k + 3] for k in range(_TERMS)]
-_DA_COEF = [(-1) ** (k + 1) * (k + 1) / _FACT[2 * k + 4] for k in range(_TERMS)]
-
-
-def arc_coefficients(theta2: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """Entire functions of θ² >= 0 used by the arc kinematics.
-
-    **Returns:** s = sin θ/θ, a = (1 - cos θ)/θ², b = (θ - sin θ)/θ³ and a' = da/d(θ²).
-    (ds/d(θ²) = (b - a)/2.) Uses the "double where": the closed forms never see θ² < 1 and the
-    series never see large θ², so every derivative stays finite, including at θ = 0.
-    """
-    small = theta2 < _SMALL_THETA2
-    t2 = jnp.where(small, 1.0, theta2)
-    th = jnp.sqrt(t2)
-    sin_th = jnp.sin(th)
-    half = jnp.sin(0.5 * th)
-    s_big = sin_th / th
-    a_big = 2.0 * half * half / t2  # 1 - cos θ = 2 sin²(θ/2), no cancellation
-    b_big = (1.0 - s_big) / t2
-    da_big = (s_big - 2.0 * a_big) / (2.0 * t2)
-    x = jnp.where(small, theta2, 0.0)
-    return (
-        jnp.where(small, _series(x, _S_COEF), s_big),
-        jnp.where(small, _series(x, _A_COEF), a_big),
-        jnp.where(small, _series(x, _B_COEF), b_big),
-        jnp.where(small, _series(x, _DA_COEF), da_big),
-    )
-
+from ._arcs import arc_coefficients
 
 def hat(w: jax.Array) -> jax.Array:
     """Skew matrix of a vector, (..., 3) -> (..., 3, 3), with hat(w) x = w × x."""

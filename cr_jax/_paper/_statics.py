@@ -3,7 +3,7 @@
 `reproduce_statics(out_dir)` writes:
 
 - `table2.csv`, `table2.md` — Table II: the friction fixed-point error per iteration at the 10 N
-  cable-1 loading equilibrium, beside the paper's values (MODEL_NOTES §3, "Table II's definition":
+  cable-1 loading equilibrium, beside the paper's values (the definition of docs/model.md:
   error_j = max_k |T_k^(j) - T_k*| / T_k* in %, T^(j) = `segment_tensions_iterated(..., j)` at the
   fixed equilibrium geometry, iteration 1 = constant tension, T* = the exact limit);
 - `fig17_cable1_shapes.png` — cable 1 at 2.5, 5, 7.5, 10 N, frictionless / loading / unloading,
@@ -23,7 +23,6 @@ and evaluates Table II at that equilibrium; `quick=True` skips that.
 from __future__ import annotations
 
 import json
-import math
 import pathlib
 import time
 from typing import Any
@@ -33,11 +32,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._cables import cable_segments, contact_angles, friction_sign
-from ._cables import segment_tensions_exact, segment_tensions_iterated
-from ._kinematics import forward_kinematics
-from ._robot import Robot, paper_robot
-from ._statics import StaticsSolution, solve_statics
+from .._io import UNITS, solution_record, to_jsonable
+from .._model import (
+    Robot,
+    cable_state,
+    forward_kinematics,
+    friction_sign,
+    friction_tensions,
+    paper_robot,
+)
+from .._plots import (
+    draw_cables,
+    draw_shape,
+    fill_between_shapes,
+    new_figure,
+    save_figure,
+    setup_axes,
+)
+from .._statics import StaticsSolution, solve_statics
 
 #: Table II of the paper: maximum subsegment tension error (%) after iteration 1..9.
 PAPER_TABLE2 = (33.47, 5.059, 0.5028, 3.788e-2, 2.338e-3, 1.241e-4, 5.867e-6, 2.524e-7, 1.049e-8)
@@ -46,51 +58,6 @@ PAPER_TABLE2_SUBSEGMENT = 8
 FIG17_TENSIONS = (2.5, 5.0, 7.5, 10.0)
 FRICTION_MODES = ("none", "loading", "unloading")
 
-UNITS = {
-    "q": ["1/m", "1/m", "rad"],
-    "disk_positions": "m",
-    "tip_position": "m",
-    "tip_rotation": "1",
-    "disk_rotations": "1",
-    "segment_tensions": "N",
-    "tensions": "N",
-    "residual": "N m (max |Q| per radian of subsegment bend/twist)",
-    "frame": "base frame: z0 along the straight robot, gravity along -x0",
-}
-
-
-# -- records ---------------------------------------------------------------------------------
-def to_jsonable(obj: Any) -> Any:
-    """Arrays -> nested lists, numpy scalars -> Python; NaN/inf -> None (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, (jax.Array, np.ndarray, np.generic)):
-        return to_jsonable(np.asarray(obj).tolist())
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    return obj
-
-
-def solution_record(sol: StaticsSolution) -> dict[str, Any]:
-    """A `StaticsSolution` as a JSON-ready dict (SI units, base frame)."""
-    status = int(np.asarray(sol.status))
-    return to_jsonable(
-        {
-            "q": sol.q,
-            "disk_positions": sol.disk_positions,
-            "disk_rotations": sol.disk_rotations,
-            "tip_position": sol.tip_position,
-            "tip_rotation": sol.tip_rotation,
-            "segment_tensions": sol.segment_tensions,
-            "residual": float(np.asarray(sol.residual)),
-            "iterations": int(np.asarray(sol.iterations)),
-            "converged": status == 0,
-            "status": status,
-            "message": sol.message,
-        }
-    )
 
 
 def tip_bend_deg(sol: StaticsSolution) -> float:
@@ -111,10 +78,8 @@ def _twist_deg(sol: StaticsSolution) -> float:
 def _table2_tensions(robot, q, applied, s, iterations):
     """Contact angles, exact tensions and the iterates 1..`iterations`, in one compilation."""
     kin = forward_kinematics(q, robot.segment_length)
-    f, _ = cable_segments(robot, kin)
-    eta = contact_angles(f)
-    exact = segment_tensions_exact(robot, applied, eta, s)
-    estimates = jnp.stack([segment_tensions_iterated(robot, applied, eta, s, j)
+    _, eta, exact = cable_state(robot, kin, applied, s, None)
+    estimates = jnp.stack([friction_tensions(robot, applied, eta, s, j)
                            for j in range(1, iterations + 1)])
     return eta, exact, estimates
 
@@ -214,7 +179,6 @@ def _write_table2(out: pathlib.Path, rows: list[dict[str, Any]]) -> list[pathlib
 def _fig17(out, robot, shapes, gravity, disk_radius, dpi):
     from matplotlib.lines import Line2D
 
-    from ._plotting import draw_shape, fill_between_shapes, new_figure, save_figure, setup_axes
 
     fig, (ax,) = new_figure(1, width=8.0, height=6.0,
                             title="Cable 1 static equilibria with friction (cf. Fig. 17)")
@@ -242,7 +206,6 @@ def _fig17(out, robot, shapes, gravity, disk_radius, dpi):
 
 
 def _fig_cable2(out, robot, by_mode, gravity, disk_radius, dpi):
-    from ._plotting import draw_cables, draw_shape, new_figure, save_figure, setup_axes
 
     fig, axes = new_figure(2, title="Cable 2 at 5 N (out of plane)")
     colors = {"none": "tab:blue", "loading": "tab:orange", "unloading": "tab:green"}
@@ -261,7 +224,6 @@ def _fig_cable2(out, robot, by_mode, gravity, disk_radius, dpi):
 
 
 def _fig_gravity(out, robot, gravity, disk_radius, dpi):
-    from ._plotting import draw_cables, draw_shape, new_figure, save_figure, setup_axes
 
     fig, (ax,) = new_figure(1, width=7.0, height=4.0, title="Zero actuation: gravity only")
     straight = np.zeros((robot.n_disks, 3))

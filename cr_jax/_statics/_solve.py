@@ -22,10 +22,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._cables import friction_sign
-from ._forces import ExternalLoad, active_wrenches, elastic_forces
-from ._kinematics import forward_kinematics, generalized_forces_from_wrenches
-from ._robot import Robot
+from .._model import (
+    ExternalLoad,
+    Robot,
+    cable_state,
+    forward_kinematics,
+    friction_sign,
+    static_forces,
+)
+from .._validation import check_configuration, check_friction_iterations, check_tensions
 
 STATUS_MESSAGES = {
     0: "converged",
@@ -81,9 +86,7 @@ def _angle_scale(robot: Robot) -> jax.Array:
 
 def _residual(q, params, iterations):
     robot, tensions, s, load = params
-    kin = forward_kinematics(q, robot.segment_length)
-    forces, moments, _ = active_wrenches(robot, kin, tensions, s, iterations, load)
-    return elastic_forces(robot, q) + generalized_forces_from_wrenches(kin, forces, moments)
+    return static_forces(robot, q, tensions, s, iterations, load)[0]
 
 
 def _residual_and_jacobian(q, params, iterations):
@@ -302,7 +305,7 @@ def _solve(robot, tensions, s, load, q0, iterations, atol, rtol, max_steps, max_
     )
     q = _implicit_solution(q_raw, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
-    _, _, seg = active_wrenches(robot, kin, tensions, s, iterations, None)
+    _, _, seg = cable_state(robot, kin, tensions, s, iterations)
     return StaticsSolution(
         q=q,
         disk_positions=kin.positions[1:],
@@ -315,38 +318,6 @@ def _solve(robot, tensions, s, load, q0, iterations, atol, rtol, max_steps, max_
 
 
 _solve_jit = eqx.filter_jit(_solve)
-
-
-def check_tensions(robot: Robot, tensions) -> jax.Array:
-    """Validate applied tensions: shape (C,), finite, >= 0 (newtons)."""
-    if isinstance(tensions, jax.core.Tracer):
-        t = jnp.asarray(tensions, dtype=jnp.float64)
-    else:
-        t = np.asarray(tensions, dtype=np.float64)
-    if t.shape != (robot.n_cables,):
-        raise ValueError(
-            f"tensions: expected shape ({robot.n_cables},) (one per cable), got {t.shape}"
-        )
-    if isinstance(t, jax.core.Tracer):
-        return eqx.error_if(t, jnp.any(~jnp.isfinite(t) | (t < 0)),
-                            "tensions must be finite and >= 0 (cables cannot push)")
-    v = t
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"tensions must be finite, got {v}")
-    if np.any(v < 0):
-        raise ValueError(f"tensions must be >= 0 (cables cannot push), got {v}")
-    return t
-
-
-def _initial_guess(robot: Robot, q0) -> jax.Array | None:
-    if q0 is None:
-        return None
-    if isinstance(q0, StaticsSolution):
-        q0 = q0.q
-    q0 = jnp.asarray(q0, dtype=jnp.float64)
-    if q0.shape != (robot.n_disks, 3):
-        raise ValueError(f"q0: expected shape ({robot.n_disks}, 3), got {q0.shape}")
-    return q0
 
 
 def solve_statics(
@@ -379,11 +350,9 @@ def solve_statics(
     **Returns:** a `StaticsSolution`.
     """
     tensions = check_tensions(robot, tensions)
-    if friction_iterations is not None and int(friction_iterations) < 1:
-        raise ValueError(f"friction_iterations must be >= 1 or None, got {friction_iterations}")
+    iters = check_friction_iterations(friction_iterations)
     s = friction_sign(robot, friction)
-    q0 = _initial_guess(robot, q0)
-    iters = None if friction_iterations is None else int(friction_iterations)
+    q0 = check_configuration(robot, q0)
     # Tolerances and limits are traced (not static), so changing them does not recompile.
     options = (np.float64(atol), np.float64(rtol), np.int32(max_steps), np.float64(max_step))
     sol = _solve_jit(robot, tensions, s, load, q0, iters, *options)

@@ -51,7 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._dynamics import (
+from ._simulate import (
     _N_ENERGY,
     DEFAULT_SOLVER,
     ConstantTension,
@@ -68,11 +68,10 @@ from ._dynamics import (
     make_solver,
     output_times,
 )
-from ._forces import ExternalLoad
-from ._kinematics import forward_kinematics
-from ._robot import Robot
-from ._statics import solve_statics
-from ._sweep import Progress, _check_positive_int, any_tracer, check_tension_batch
+from .._batching import Progress
+from .._model import ExternalLoad, Robot, forward_kinematics
+from .._statics import solve_statics
+from .._validation import any_tracer, check_positive_int, check_tension_batch
 
 DEFAULT_CHUNK = 32
 #: First step (s) of `tip_trajectory_fn`. diffrax's automatic first step tries ~10 ms, whose
@@ -279,7 +278,7 @@ def _jump_times(batched: TensionProfile, b: int, t0: float, t1: float):
 def _arrays_vary_jumps(batched) -> bool:
     # Built-in profiles other than SampledTension keep their jump times in static fields
     # (shared by the batch); a custom profile may compute them from its leaves.
-    from ._dynamics import ConstantTension as _C, RampTension, StepTension
+    from ._simulate import ConstantTension as _C, RampTension, StepTension
 
     return not isinstance(batched, (_C, StepTension, RampTension))
 
@@ -433,7 +432,7 @@ def simulate_batch(
     traced = any_tracer(batched, robot, load, initial)
     if not traced:  # all checks before the (compiled) initial equilibrium
         _check_batch_values(batched, times)
-        chunk = min(_check_positive_int("chunk_size", chunk_size), b)
+        chunk = min(check_positive_int("chunk_size", chunk_size), b)
     q0, qd0 = _initial_traceable(robot, initial)
     y0 = _pack(robot, q0, qd0, jnp.zeros(setup.n_energy))
     if traced:
@@ -540,7 +539,7 @@ def tip_trajectory_fn(
     (e.g. over a batch of amplitudes) and compositions. Samples the solver did not reach are
     NaN in the value (check it; its derivative is then zero, not NaN).
     """
-    from ._dynamics import as_profile
+    from ._simulate import as_profile
 
     if not isinstance(robot, Robot):
         raise ValueError("tip_trajectory_fn: robot must be a cr_jax.Robot")
@@ -613,78 +612,3 @@ def tip_trajectory_fn(
                                setup.pid, setup.adjoint, index)
 
     return fn, params
-
-
-# ------------------------------------------------------------------------------------------
-# Output of a batch of step responses (used by `cr-jax sweep --dynamics`)
-# ------------------------------------------------------------------------------------------
-
-
-def dynamics_columns(n_cables: int) -> list[str]:
-    """CSV header of `write_dynamics_csv` (units in the names)."""
-    return (["step"] + [f"T{j + 1}_N" for j in range(n_cables)]
-            + ["duration_s", "tip_x_m", "tip_y_m", "tip_z_m", "peak_tip_displacement_m",
-               "peak_time_s", "steps", "rejected_steps", "status"])
-
-
-def _final_tips(result: BatchSimulationResult) -> np.ndarray:
-    """(B, 3) tip at the last output time (NaN where not reached)."""
-    return np.asarray(result.tip_position)[:, -1]
-
-
-def write_dynamics_csv(result: BatchSimulationResult, tensions, path, comment=None):
-    """One row per profile: its tensions (B, C) N, the duration, final tip position (m), peak tip
-    displacement from the start (m) and when, solver steps and status ("successful" or the
-    solver's message; a failed row keeps NaN where the solver did not get)."""
-    import csv
-    import pathlib
-
-    path = pathlib.Path(path)
-    tens = np.asarray(tensions, dtype=float)
-    ts = np.asarray(result.ts)[0]
-    tip = _final_tips(result)
-    disp = result.tip_displacement()
-    safe = np.where(np.isfinite(disp), disp, -np.inf)
-    peak_i = np.argmax(safe, axis=1)
-    steps = np.asarray(result.num_steps)
-    rejected = np.asarray(result.num_rejected_steps)
-    messages = result.messages
-    with path.open("w", newline="") as fh:
-        if comment:
-            for line in comment.splitlines():
-                fh.write(f"# {line}\n")
-        w = csv.writer(fh)
-        w.writerow(dynamics_columns(tens.shape[1]))
-        for k in range(tens.shape[0]):
-            row = [k] + [f"{x:.10g}" for x in tens[k]] + [f"{ts[-1] - ts[0]:.10g}"]
-            row += [f"{x:.12e}" for x in tip[k]]
-            row += [f"{disp[k, peak_i[k]]:.12e}", f"{ts[peak_i[k]]:.6g}", int(steps[k]),
-                    int(rejected[k]), messages[k]]
-            w.writerow(row)
-    return path
-
-
-def dynamics_sweep_figure(result: BatchSimulationResult, tensions, cable: int, title=None):
-    """Final tip x0, z0 (mm) and peak tip displacement (mm) of a batch of step responses against
-    the tension of `cable` (1-based); failed integrations marked x. Returns a `Figure`."""
-    from ._plotting import new_figure
-
-    t = np.asarray(tensions)[:, cable - 1]
-    tip = 1e3 * _final_tips(result)
-    peak = 1e3 * np.nanmax(np.where(np.isfinite(result.tip_displacement()),
-                                    result.tip_displacement(), np.nan), axis=1)
-    ok = result.success
-    duration = float(np.asarray(result.ts)[0, -1] - np.asarray(result.ts)[0, 0])
-    values = [(tip[:, 0], f"tip x0 at t = {duration:g} s (mm)"),
-              (tip[:, 2], f"tip z0 at t = {duration:g} s (mm)"),
-              (peak, "peak tip displacement (mm)")]
-    fig, axes = new_figure(3, width=4.6, height=4.0, title=title)
-    for ax, (y, name) in zip(axes, values):
-        ax.plot(t[ok], y[ok], "-o", ms=2.5, color="tab:blue", label="step response")
-        if not ok.all():
-            ax.plot(t[~ok], np.nan_to_num(y[~ok]), "kx", ms=7, label="integration failed")
-        ax.set_xlabel(f"step tension of cable {cable} (N)")
-        ax.set_ylabel(name)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small")
-    return fig

@@ -1,30 +1,15 @@
 """Identification: fit stiffness, friction and geometry parameters to measured static shapes.
 
-Measurement files (CSV, one row per measured equilibrium)
----------------------------------------------------------
-- Lines starting with `#` are comments (put the provenance there, e.g. "SYNTHETIC data").
-- Tension columns `T1_N, T2_N, ..., TC_N`: the applied base tension of every cable, N (all C
-  cables required, >= 0).
-- `friction` (optional): `loading`, `unloading` or `none` — the friction bound of the sample
-  (loading = the tension was increasing when the shape was recorded). Default: `loading`.
-- Positions in the robot's base frame (z0 along the straight robot, gravity along -x0):
-  `disk{i}_x_<u>, disk{i}_y_<u>, disk{i}_z_<u>` for any disks i in 1..N and/or
-  `tip_x_<u>, tip_y_<u>, tip_z_<u>` (= disk N), unit `<u>` in `m`, `mm` or `cm` (converted to m).
-  A disk needs all three components. Every row needs every listed value (no blanks, no NaN).
-- Any other column (e.g. `sample`, `residual_Nm`, `converged`) is ignored, so the CSV that
-  `cr-jax sweep` writes is itself a valid measurement file.
-
-Bad files raise `ValueError` naming the row and column. Positions that cannot belong to the
-robot (farther from the base than 1.5 robot lengths) raise a `ValueError` that suggests a unit
-mistake (mm labelled as m); a fit whose RMS residual exceeds 5 % of the robot length warns that
-the residual is implausible (wrong frame, units or model).
+The measurement format is that of `cr_jax._io` (`read_measurements`). A fit whose RMS residual
+exceeds 5 % of the robot length warns that the residual is implausible (wrong frame, units or
+model).
 
 Fitting
 -------
 `fit_parameters(robot, data, params=("E", "mu"))` minimises Σ |p_model + offset - p_measured|²
 over the chosen parameters (`FIT_PARAMETERS`): positive ones as log(value), so they stay positive;
 the base-frame offset linearly. Every model evaluation goes through the shared derivative kernel
-of `cr_jax._derivatives` (implicit derivatives of all disk positions), so residuals and the exact
+of `_derivatives.py` (implicit derivatives of all disk positions), so residuals and the exact
 Jacobian come together. Methods: "lm" (Levenberg-Marquardt with Marquardt scaling, host loop
 around the compiled kernel; default) and "adam" (optax, gradient Jᵀr from the same kernel).
 
@@ -35,12 +20,8 @@ scale), 95 % confidence intervals, and residuals per sample.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
 import math
-import pathlib
-import re
 import time
 import warnings
 
@@ -48,225 +29,13 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ._cables import FRICTION_MODES
+from .._io import Measurements, check_measurements
+from .._model import Robot
 from ._derivatives import derivative_kernel
-from ._robot import Robot
 
-UNITS_TO_M = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
-_TENSION = re.compile(r"^T(\d+)_(\w+)$")
-_POSITION = re.compile(r"^(tip|disk(\d+))_([xyz])_(\w+)$")
-#: A position farther than this many robot lengths from the base is rejected as a unit error.
-PLAUSIBLE_REACH = 1.5
 #: A fit whose RMS residual exceeds this fraction of the robot length gets a warning.
 IMPLAUSIBLE_RMS = 0.05
 Z95 = 1.959963984540054
-
-
-# -- measurements -------------------------------------------------------------------------------
-class Measurements(eqx.Module):
-    """Measured static shapes.
-
-    - `tensions` (S, C) N; `friction` (S,) friction factor s (-1 loading, +1 unloading, 0 none).
-    - `disks`: static tuple of the measured disks (1-based; -1 = the tip column, resolved to N
-      by `check_measurements`, which `fit_parameters` and `read_measurements(..., robot)` call);
-      `positions` (S, D, 3) m, base frame.
-    - `comments`: static tuple of the file's comment lines (provenance).
-    """
-
-    tensions: np.ndarray
-    friction: np.ndarray
-    positions: np.ndarray
-    disks: tuple[int, ...] = eqx.field(static=True)
-    comments: tuple[str, ...] = eqx.field(static=True, default=())
-
-    @property
-    def n_samples(self) -> int:
-        return int(self.tensions.shape[0])
-
-    @property
-    def friction_labels(self) -> list[str]:
-        names = {v: k for k, v in FRICTION_MODES.items()}
-        return [names[float(s)] for s in self.friction]
-
-    def subset(self, index) -> Measurements:
-        """Rows `index` (slice, indices or mask)."""
-        return Measurements(self.tensions[index], self.friction[index], self.positions[index],
-                            self.disks, self.comments)
-
-
-def _parse_float(text: str, row: int, col: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise ValueError(f"row {row}, column {col}: {text!r} is not a number") from None
-    if not math.isfinite(v):
-        raise ValueError(f"row {row}, column {col}: missing or non-finite value ({text!r})")
-    return v
-
-
-def read_measurements(path, robot: Robot | None = None,
-                      default_friction: str = "loading") -> Measurements:
-    """Read a measurement CSV (format in the module docstring). With `robot`, also check it
-    against the robot (`check_measurements`). Raises `ValueError` for any problem."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"measurement file not found: {path}")
-    if default_friction not in FRICTION_MODES:
-        raise ValueError(f"default friction must be one of {sorted(FRICTION_MODES)}")
-    comments, lines = [], []
-    with path.open(newline="") as fh:
-        for number, line in enumerate(fh, start=1):
-            stripped = line.strip()
-            if stripped.startswith("#"):
-                comments.append(stripped.lstrip("#").strip())
-            elif stripped:
-                lines.append((number, line))
-    if not lines:
-        raise ValueError(f"{path}: no header line (empty file?)")
-    reader = csv.reader([ln for _, ln in lines])
-    rows = list(reader)
-    header = [h.strip() for h in rows[0]]
-    if len(set(header)) != len(header):
-        dup = sorted({h for h in header if header.count(h) > 1})
-        raise ValueError(f"{path}: duplicate columns {dup}")
-    tension_cols: dict[int, int] = {}
-    pos_cols: dict[tuple[str, int], tuple[int, float]] = {}  # (disk key, axis) -> (col, scale)
-    friction_col = None
-    for k, name in enumerate(header):
-        if name == "friction":
-            friction_col = k
-            continue
-        m = _TENSION.match(name)
-        if m:
-            if m.group(2) != "N":
-                raise ValueError(f"{path}: column {name}: tensions must be in newtons "
-                                 f"(T{m.group(1)}_N), got unit {m.group(2)!r}")
-            tension_cols[int(m.group(1))] = k
-            continue
-        m = _POSITION.match(name)
-        if m:
-            unit = m.group(4)
-            if unit not in UNITS_TO_M:
-                raise ValueError(f"{path}: column {name}: unknown length unit {unit!r} "
-                                 f"(use one of {sorted(UNITS_TO_M)})")
-            key = "tip" if m.group(1) == "tip" else int(m.group(2))
-            axis = "xyz".index(m.group(3))
-            if (key, axis) in pos_cols:
-                raise ValueError(f"{path}: column {name} repeats a coordinate in another unit")
-            pos_cols[(key, axis)] = (k, UNITS_TO_M[unit])
-    if not tension_cols:
-        raise ValueError(f"{path}: no tension columns (expected T1_N, T2_N, ...)")
-    n_cables = max(tension_cols)
-    missing = [f"T{j}_N" for j in range(1, n_cables + 1) if j not in tension_cols]
-    if missing:
-        raise ValueError(f"{path}: missing tension columns {missing}")
-    keys = sorted({k for k, _ in pos_cols}, key=lambda k: (k == "tip", k if k != "tip" else 0))
-    if not keys:
-        raise ValueError(f"{path}: no position columns (expected tip_x_m, tip_y_m, tip_z_m "
-                         "and/or disk{i}_x_m, ...)")
-    for key in keys:
-        absent = [a for i, a in enumerate("xyz") if (key, i) not in pos_cols]
-        if absent:
-            label = "tip" if key == "tip" else f"disk{key}"
-            raise ValueError(f"{path}: {label} lacks the {', '.join(absent)} column(s); every "
-                             "measured disk needs x, y and z")
-    data_rows = rows[1:]
-    if not data_rows:
-        raise ValueError(f"{path}: no data rows")
-    tensions, friction, positions = [], [], []
-    for r, (row, (line_no, _)) in enumerate(zip(data_rows, lines[1:])):
-        if len(row) != len(header):
-            raise ValueError(f"{path}: line {line_no} has {len(row)} fields, the header "
-                             f"{len(header)}")
-        t = [_parse_float(row[tension_cols[j]], line_no, f"T{j}_N")
-             for j in range(1, n_cables + 1)]
-        if min(t) < 0:
-            raise ValueError(f"{path}: line {line_no}: negative tension {t} (cables cannot push)")
-        if friction_col is None:
-            mode = default_friction
-        else:
-            mode = row[friction_col].strip()
-            if mode not in FRICTION_MODES:
-                raise ValueError(f"{path}: line {line_no}, column friction: {mode!r} is not "
-                                 f"one of {sorted(FRICTION_MODES)}")
-        p = [[_parse_float(row[pos_cols[(key, a)][0]], line_no, header[pos_cols[(key, a)][0]])
-              * pos_cols[(key, a)][1] for a in range(3)] for key in keys]
-        tensions.append(t)
-        friction.append(FRICTION_MODES[mode])
-        positions.append(p)
-    positions = np.asarray(positions, dtype=np.float64)
-    disks = tuple(-1 if k == "tip" else k for k in keys)
-    data = Measurements(np.asarray(tensions, dtype=np.float64), np.asarray(friction),
-                        positions, disks, tuple(comments))
-    return data if robot is None else check_measurements(data, robot)
-
-
-def check_measurements(data: Measurements, robot: Robot) -> Measurements:
-    """Check measurements against a robot and resolve `tip` to disk N.
-
-    Raises `ValueError` for a cable-count mismatch, disks outside 1..N, a tip column that
-    disagrees with disk N, non-finite values, or positions farther from the base than
-    1.5 x the robot length (almost always mm or cm labelled as m).
-    """
-    c, n = robot.n_cables, robot.n_disks
-    t = np.asarray(data.tensions, dtype=np.float64)
-    p = np.asarray(data.positions, dtype=np.float64)
-    if t.ndim != 2 or t.shape[1] != c:
-        raise ValueError(f"measurements have {t.shape[-1]} tension columns, the robot has "
-                         f"{c} cables")
-    if p.ndim != 3 or p.shape[:2] != (t.shape[0], len(data.disks)) or p.shape[2] != 3:
-        raise ValueError(f"measured positions: expected shape ({t.shape[0]}, "
-                         f"{len(data.disks)}, 3), got {p.shape}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
-        raise ValueError("measurements contain NaN or infinite values")
-    if np.any(t < 0):
-        raise ValueError("measured tensions must be >= 0 N")
-    fr = np.asarray(data.friction, dtype=np.float64)
-    if fr.shape != (t.shape[0],) or not np.all(np.isin(fr, list(FRICTION_MODES.values()))):
-        raise ValueError("friction must be -1 (loading), 0 (none) or +1 (unloading) per sample")
-    disks = [n if d == -1 else int(d) for d in data.disks]
-    bad = [d for d in disks if not 1 <= d <= n]
-    if bad:
-        raise ValueError(f"measured disks {bad} do not exist: the robot has disks 1..{n}")
-    # A tip column and a disk-N column may both be present (the sweep CSV has both): must agree.
-    keep, seen = [], {}
-    for k, d in enumerate(disks):
-        if d in seen:
-            if np.max(np.abs(p[:, k] - p[:, seen[d]])) > 1e-9:
-                raise ValueError(f"tip and disk{d} columns disagree (both are disk {d})")
-            continue
-        seen[d] = k
-        keep.append(k)
-    p = p[:, keep]
-    disks = [disks[k] for k in keep]
-    length = float(np.sum(np.asarray(robot.segment_length)))
-    reach = float(np.max(np.linalg.norm(p, axis=-1)))
-    if reach > PLAUSIBLE_REACH * length:
-        raise ValueError(
-            f"measured positions reach {reach:.4g} m from the base, but the robot is only "
-            f"{length:.4g} m long: are the positions in mm or cm but labelled _m? (use column "
-            f"names like tip_x_mm for millimetres)")
-    return Measurements(t, fr, p, tuple(disks), data.comments)
-
-
-def measurement_columns(n_cables: int, disks) -> list[str]:
-    """Header of `write_measurements`: tensions, friction, disk positions in m."""
-    cols = [f"T{j + 1}_N" for j in range(n_cables)] + ["friction"]
-    return cols + [f"disk{d}_{a}_m" for d in disks for a in "xyz"]
-
-
-def write_measurements(path, data: Measurements, comments=None) -> pathlib.Path:
-    """Write measurements in the CSV format of this module (positions in m)."""
-    path = pathlib.Path(path)
-    lines = list(data.comments if comments is None else comments)
-    with path.open("w", newline="") as fh:
-        for line in lines:
-            fh.write(f"# {line}\n")
-        w = csv.writer(fh)
-        w.writerow(measurement_columns(data.tensions.shape[1], data.disks))
-        for t, s, p in zip(data.tensions, data.friction_labels, data.positions):
-            w.writerow([f"{x:.10g}" for x in t] + [s] + [f"{x:.9e}" for x in p.reshape(-1)])
-    return path
 
 
 # -- parameters ---------------------------------------------------------------------------------
@@ -713,53 +482,3 @@ def fit_parameters(
         evaluations=model.evaluations, converged=bool(converged), message=message,
         method=method, seconds=seconds, disks=tuple(data.disks),
     )
-
-
-def fit_figure(result: FitResult, data: Measurements, robot: Robot | None = None,
-               max_samples: int = 12, title: str | None = None):
-    """Measured (markers) and fitted (lines) shapes, side (x-z) and top (y-z) views, plus the
-    per-sample RMS error. Returns a `Figure`."""
-    from ._plotting import new_figure
-
-    fig, axes = new_figure(3, width=4.6, height=4.2, title=title)
-    pred = 1e3 * np.asarray(result.predicted)
-    meas = 1e3 * np.asarray(data.positions)
-    order = np.argsort(np.asarray(data.disks))
-    shown = np.linspace(0, data.n_samples - 1, min(max_samples, data.n_samples)).astype(int)
-    import matplotlib
-
-    cmap = matplotlib.colormaps["viridis"]
-    for ax, (h, v, name) in zip(axes[:2], ((2, 0, "x"), (2, 1, "y"))):
-        for idx, k in enumerate(shown):
-            color = cmap(idx / max(len(shown) - 1, 1))
-            off = 1e3 * np.asarray(result.offset)
-            line_p = np.concatenate([off[None], pred[k, order]])
-            ax.plot(line_p[:, h], line_p[:, v], "-", color=color, lw=1.2,
-                    label="fitted" if idx == 0 else None)
-            ax.plot(meas[k, order, h], meas[k, order, v], "o", mfc="none", color=color, ms=4,
-                    label="measured" if idx == 0 else None)
-        ax.set_xlabel("z0 (mm)")
-        ax.set_ylabel(f"{name}0 (mm)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small")
-    axes[2].bar(np.arange(data.n_samples), 1e3 * np.asarray(result.sample_rms),
-                color=["tab:blue" if s < 0 else "tab:red" if s > 0 else "tab:gray"
-                       for s in data.friction])
-    axes[2].axhline(1e3 * result.sigma * math.sqrt(3), color="k", lw=0.8, ls="--",
-                    label="sqrt(3) sigma (noise level)")
-    axes[2].set_xlabel("sample (blue loading, red unloading, grey none)")
-    axes[2].set_ylabel("RMS disk position error (mm)")
-    axes[2].legend(fontsize="small")
-    axes[2].grid(True, alpha=0.3)
-    return fig
-
-
-def fit_json(result: FitResult, data_path=None, extra=None) -> str:
-    """`FitResult.to_dict()` (plus `data`, `extra`) as strict JSON text."""
-    out = result.to_dict()
-    if data_path is not None:
-        out["data"] = str(data_path)
-    if extra:
-        out.update(extra)
-    return json.dumps(out, indent=2, allow_nan=False)

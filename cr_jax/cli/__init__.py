@@ -24,6 +24,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from .._config import enable_compilation_cache
+
 EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_NOT_CONVERGED = 3
@@ -65,7 +67,8 @@ def add_robot_argument(parser: argparse.ArgumentParser) -> None:
 
 def robot_from_args(args):
     """(robot, description dict) from `--robot`; `ValueError` with a readable message if bad."""
-    from ._robot import load_robot, paper_robot
+    from .._io import load_robot
+    from .._model import paper_robot
 
     if args.robot is None:
         robot, source = paper_robot(), "paper_robot()"
@@ -142,7 +145,7 @@ def _friction_label(friction: str, k: int | None) -> str:
 
 
 def _statics_plot(path: pathlib.Path, robot, sol, tensions, friction, k) -> None:
-    from ._plotting import save_figure, shape_figure
+    from .._plots import save_figure, shape_figure
 
     pulled = [j for j, t in enumerate(tensions) if t > 0] or None
     fig = shape_figure(
@@ -156,8 +159,8 @@ def _statics_plot(path: pathlib.Path, robot, sol, tensions, friction, k) -> None
 
 
 def _run_statics(args) -> int:
-    from ._paper_statics import UNITS, solution_record
-    from ._statics import solve_statics
+    from .._io import UNITS, solution_record
+    from .._statics import solve_statics
 
     robot, info = robot_from_args(args)
     tensions = parse_tensions(robot, args.tensions)
@@ -251,7 +254,7 @@ def _run_paper(args) -> int:
 
 
 def _paper_dynamics_part(out, args, settle) -> int:
-    from ._paper_dynamics import reproduce_dynamics
+    from .._paper import reproduce_dynamics
 
     summary = reproduce_dynamics(out, settle_duration=settle, dpi=args.dpi, log=print)
     z, c1 = summary["zero_actuation"], summary["cable1_step"]
@@ -272,7 +275,7 @@ def _paper_dynamics_part(out, args, settle) -> int:
 
 
 def _paper_statics_part(out, args) -> int:
-    from ._paper_statics import reproduce_statics
+    from .._paper import reproduce_statics
 
     summary = reproduce_statics(out, quick=args.quick, dpi=args.dpi)
     print(f"paper statics reproduction written to {out}/")
@@ -317,16 +320,16 @@ SUBCOMMANDS: list[Subcommand] = [
     ("paper", "reproduce the paper's results (statics: Table II, Fig. 17; dynamics: Figs. 6-19)",
      _configure_paper, _run_paper),
     ("simulate", "integrate the dynamics for given cable tensions",
-     _lazy("_cli_simulate", "configure"), _lazy("_cli_simulate", "run")),
+     _lazy("cli._simulate", "configure"), _lazy("cli._simulate", "run")),
     ("sweep", "static equilibria along a tension sweep (with hysteresis for --friction cycle)",
-     _lazy("_cli_workflows", "configure_sweep"), _lazy("_cli_workflows", "run_sweep")),
+     _lazy("cli._workflows", "configure_sweep"), _lazy("cli._workflows", "run_sweep")),
     ("fit", "identify stiffness/friction parameters from measured static shapes",
-     _lazy("_cli_workflows", "configure_fit"), _lazy("_cli_workflows", "run_fit")),
+     _lazy("cli._workflows", "configure_fit"), _lazy("cli._workflows", "run_fit")),
 ]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .._config import __version__
 
     parser = _Parser(prog=PROG, description="cr_jax: cable-driven continuum robot simulator "
                      "(Rone & Ben-Tzvi 2014 virtual-power model, corrected)")
@@ -339,31 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _enable_compilation_cache() -> None:
-    """Keep compiled solvers on disk, so a second `cr-jax` run skips the multi-second compile.
-
-    Location: $CR_JAX_CACHE_DIR, else ~/.cache/cr_jax/xla; set CR_JAX_CACHE_DIR="" to disable.
-    """
-    import os
-
-    import jax
-
-    path = os.environ.get("CR_JAX_CACHE_DIR")
-    if path is None:
-        path = os.path.join(os.path.expanduser("~"), ".cache", "cr_jax", "xla")
-    if not path:
-        return
-    try:
-        os.makedirs(path, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    except (OSError, AttributeError):  # read-only home or an older jax: just compile
-        pass
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 2 bad input, 3 not converged)."""
-    _enable_compilation_cache()
+    enable_compilation_cache()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

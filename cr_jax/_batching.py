@@ -1,0 +1,80 @@
+"""Running a batched (vmapped, compiled) function over a large batch in equal chunks, with a
+text progress bar on stderr. Shared by the statics sweeps, the derivative kernel and the
+batched dynamics."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._validation import check_positive_int
+
+# Above this many items (or when asked) a batch prints a progress bar on stderr.
+PROGRESS_THRESHOLD = 20_000
+
+
+class Progress:
+    """A minimal text progress bar on stderr (no dependency); updates at most every 0.2 s."""
+
+    def __init__(self, total: int, label: str = "sweep", enabled: bool = True, stream=None):
+        self.total, self.label, self.enabled = int(total), label, bool(enabled)
+        self.stream = sys.stderr if stream is None else stream
+        self.start = time.perf_counter()
+        self.last = -1.0
+        self.done = 0
+
+    def update(self, done: int) -> None:
+        self.done = done
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if done < self.total and now - self.last < 0.2:
+            return
+        self.last = now
+        frac = done / max(self.total, 1)
+        bar = "#" * int(30 * frac)
+        elapsed = now - self.start
+        rate = done / elapsed if elapsed > 0 else 0.0
+        self.stream.write(f"\r{self.label}: [{bar:<30}] {done}/{self.total} "
+                          f"({100 * frac:3.0f}%) {elapsed:6.1f} s, {rate:,.0f}/s")
+        if done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def progress_enabled(progress, total: int, threshold: float = PROGRESS_THRESHOLD) -> bool:
+    """`progress` if given, else whether `total` reaches `threshold`."""
+    if progress is None:
+        return total >= threshold
+    return bool(progress)
+
+
+def concatenate(parts: list, n: int):
+    """Concatenate a list of pytrees of numpy arrays along axis 0 and keep the first n rows."""
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
+
+
+def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: str = "sweep"):
+    """Apply a batched function `fn(chunk (chunk_size, ...)) -> pytree` over `batch` (B, ...)
+    in equal chunks (the last one padded by repeating the last row), then concatenate and trim.
+
+    Equal chunk shapes mean one compilation for any B; results come back as numpy arrays.
+    """
+    chunk_size = check_positive_int("chunk_size", chunk_size)
+    n = batch.shape[0]
+    n_chunks = -(-n // chunk_size)
+    bar = Progress(n, label, progress_enabled(progress, n))
+    parts = []
+    for k in range(n_chunks):
+        piece = batch[k * chunk_size:(k + 1) * chunk_size]
+        if piece.shape[0] < chunk_size:
+            pad = np.repeat(piece[-1:], chunk_size - piece.shape[0], axis=0)
+            piece = np.concatenate([piece, pad])
+        out = fn(jnp.asarray(piece))
+        parts.append(jax.tree_util.tree_map(np.asarray, out))
+        bar.update(min((k + 1) * chunk_size, n))
+    return concatenate(parts, n)

@@ -1,0 +1,17 @@
+"""Files: robot descriptions (JSON/TOML), measurement CSVs, result tables and JSON records."""
+
+from ._json import UNITS as UNITS
+from ._json import fit_json as fit_json
+from ._json import solution_record as solution_record
+from ._json import to_jsonable as to_jsonable
+from ._measurements import Measurements as Measurements
+from ._measurements import check_measurements as check_measurements
+from ._measurements import measurement_columns as measurement_columns
+from ._measurements import read_measurements as read_measurements
+from ._measurements import write_measurements as write_measurements
+from ._robot_files import load_robot as load_robot
+from ._robot_files import save_robot as save_robot
+from ._tables import dynamics_columns as dynamics_columns
+from ._tables import sweep_columns as sweep_columns
+from ._tables import write_dynamics_csv as write_dynamics_csv
+from ._tables import write_sweep_csv as write_sweep_csv

@@ -1,0 +1,91 @@
+"""CSV tables of sweep results: one row per equilibrium (`write_sweep_csv`) or per simulated
+step response (`write_dynamics_csv`), units in the column names."""
+
+from __future__ import annotations
+
+import csv
+import pathlib
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .._dynamics import BatchSimulationResult
+    from .._workflows import SweepResult
+
+
+def sweep_columns(n_cables: int, n_disks: int) -> list[str]:
+    """CSV header of `write_sweep_csv` (units in the names; matches the measurement format)."""
+    cols = ["step"] + [f"T{j + 1}_N" for j in range(n_cables)] + ["friction"]
+    cols += ["tip_x_m", "tip_y_m", "tip_z_m"]
+    cols += [f"disk{i + 1}_{a}_m" for i in range(n_disks) for a in "xyz"]
+    return cols + ["residual_Nm", "iterations", "converged"]
+
+
+def write_sweep_csv(result: SweepResult, path, comment: str | None = None) -> pathlib.Path:
+    """One row per equilibrium: step, tensions, friction mode, tip and every disk position (m),
+    residual (N m per rad), solver steps and converged (true/false). Non-converged rows keep the
+    solver's last iterate and say `converged=false`."""
+    path = pathlib.Path(path)
+    pos = np.asarray(result.disk_positions)
+    b, n, _ = pos.shape
+    c = np.asarray(result.tensions).shape[1]
+    labels = result.friction_labels
+    with path.open("w", newline="") as fh:
+        if comment:
+            for line in comment.splitlines():
+                fh.write(f"# {line}\n")
+        w = csv.writer(fh)
+        w.writerow(sweep_columns(c, n))
+        tens = np.asarray(result.tensions)
+        res = np.asarray(result.residual)
+        its = np.asarray(result.iterations)
+        conv = np.asarray(result.converged)
+        for k in range(b):
+            row = [k] + [f"{x:.10g}" for x in tens[k]] + [labels[k]]
+            row += [f"{x:.12e}" for x in pos[k, -1]]
+            row += [f"{x:.12e}" for x in pos[k].reshape(-1)]
+            row += [f"{res[k]:.3e}", int(its[k]), "true" if conv[k] else "false"]
+            w.writerow(row)
+    return path
+
+
+def dynamics_columns(n_cables: int) -> list[str]:
+    """CSV header of `write_dynamics_csv` (units in the names)."""
+    return (["step"] + [f"T{j + 1}_N" for j in range(n_cables)]
+            + ["duration_s", "tip_x_m", "tip_y_m", "tip_z_m", "peak_tip_displacement_m",
+               "peak_time_s", "steps", "rejected_steps", "status"])
+
+
+def _final_tips(result: BatchSimulationResult) -> np.ndarray:
+    """(B, 3) tip at the last output time (NaN where not reached)."""
+    return np.asarray(result.tip_position)[:, -1]
+
+
+def write_dynamics_csv(result: BatchSimulationResult, tensions, path, comment=None):
+    """One row per profile: its tensions (B, C) N, the duration, final tip position (m), peak tip
+    displacement from the start (m) and when, solver steps and status ("successful" or the
+    solver's message; a failed row keeps NaN where the solver did not get)."""
+    path = pathlib.Path(path)
+    tens = np.asarray(tensions, dtype=float)
+    ts = np.asarray(result.ts)[0]
+    tip = _final_tips(result)
+    disp = result.tip_displacement()
+    safe = np.where(np.isfinite(disp), disp, -np.inf)
+    peak_i = np.argmax(safe, axis=1)
+    steps = np.asarray(result.num_steps)
+    rejected = np.asarray(result.num_rejected_steps)
+    messages = result.messages
+    with path.open("w", newline="") as fh:
+        if comment:
+            for line in comment.splitlines():
+                fh.write(f"# {line}\n")
+        w = csv.writer(fh)
+        w.writerow(dynamics_columns(tens.shape[1]))
+        for k in range(tens.shape[0]):
+            row = [k] + [f"{x:.10g}" for x in tens[k]] + [f"{ts[-1] - ts[0]:.10g}"]
+            row += [f"{x:.12e}" for x in tip[k]]
+            row += [f"{disp[k, peak_i[k]]:.12e}", f"{ts[peak_i[k]]:.6g}", int(steps[k]),
+                    int(rejected[k]), messages[k]]
+            w.writerow(row)
+    return path

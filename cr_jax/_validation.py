@@ -1,0 +1,112 @@
+"""Checks of user input at the boundary of the package, in one place.
+
+Each check raises `ValueError` with a one-line message that names the argument (the command
+line turns it into exit code 2). Traced values (under `jit`, `vmap`, `grad`) cannot be checked
+on the host; where that matters the check is done with `eqx.error_if` instead.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def is_tracer(x) -> bool:
+    """True for a value being traced by `jit`, `vmap` or `grad`."""
+    return isinstance(x, jax.core.Tracer)
+
+
+def any_tracer(*trees) -> bool:
+    """True if any array leaf of the pytrees is being traced (under jit/vmap/grad)."""
+    return any(is_tracer(leaf) for tree in trees for leaf in jax.tree_util.tree_leaves(tree))
+
+
+def check_positive_int(name: str, value) -> int:
+    """`value` as an int >= 1 (bools and floats are rejected)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def check_friction_iterations(value) -> int | None:
+    """None (the exact friction limit) or the paper's number of friction rounds, an int >= 1."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"friction_iterations must be >= 1 (an integer) or None, got {value!r}")
+    return int(value)
+
+
+def check_tensions(robot, tensions, name: str = "tensions"):
+    """Applied tensions (C,) N: finite and >= 0. Returns numpy float64 (a checked jax array
+    when traced)."""
+    if is_tracer(tensions):
+        t = jnp.asarray(tensions, dtype=jnp.float64)
+    else:
+        try:
+            t = np.asarray(tensions, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{name}: expected numbers, got {tensions!r}") from err
+    if t.shape != (robot.n_cables,):
+        raise ValueError(
+            f"{name}: expected shape ({robot.n_cables},) (one per cable), got {t.shape}"
+        )
+    if is_tracer(t):
+        return eqx.error_if(t, jnp.any(~jnp.isfinite(t) | (t < 0)),
+                            f"{name} must be finite and >= 0 (cables cannot push)")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"{name} must be finite, got {t}")
+    if np.any(t < 0):
+        raise ValueError(f"{name} must be >= 0 (cables cannot push), got {t}")
+    return t
+
+
+def check_tension_batch(robot, tensions, name: str = "tensions") -> np.ndarray:
+    """A batch (B, C) of applied tensions N: finite, >= 0, float64 numpy."""
+    try:
+        t = np.asarray(tensions, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name}: expected numbers, got {tensions!r}") from err
+    if t.ndim != 2 or t.shape[1] != robot.n_cables or t.shape[0] < 1:
+        raise ValueError(f"{name}: expected shape (B, {robot.n_cables}) with B >= 1 (one row "
+                         f"per equilibrium, one column per cable), got {t.shape}")
+    bad = ~np.isfinite(t)
+    if bad.any():
+        row = int(np.argwhere(bad)[0][0])
+        raise ValueError(f"{name}: row {row} is not finite: {t[row].tolist()}")
+    if np.any(t < 0):
+        row = int(np.argwhere(t < 0)[0][0])
+        raise ValueError(f"{name}: row {row} has a negative tension {t[row].tolist()} "
+                         "(cables cannot push)")
+    return t
+
+
+def check_configuration(robot, q, name: str = "q0"):
+    """Coordinates (N, 3) (β, γ [1/m], ε [rad]) as float64, or None. Anything with a `.q`
+    (a `StaticsSolution`) gives its q."""
+    if q is None:
+        return None
+    q = getattr(q, "q", q)
+    if is_tracer(q):
+        q = jnp.asarray(q, dtype=jnp.float64)
+    else:
+        try:
+            q = np.asarray(q, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{name}: expected numbers, got {q!r}") from err
+    if q.shape != (robot.n_disks, 3):
+        raise ValueError(f"{name}: expected shape ({robot.n_disks}, 3), got {q.shape}")
+    if not is_tracer(q) and not np.all(np.isfinite(q)):
+        raise ValueError(f"{name} must be finite")
+    return jnp.asarray(q)
+
+
+def check_friction_factors(s) -> None:
+    """Friction factors s (any shape) must be finite and in [-1, 1]."""
+    if is_tracer(s):
+        return
+    s = np.asarray(s, dtype=np.float64)
+    if not np.all(np.isfinite(s)) or np.any(np.abs(s) > 1):
+        raise ValueError("friction factors must be finite and in [-1, 1]")

@@ -1,0 +1,176 @@
+"""The package's layout, checked: layers that import only downwards, no private names across
+modules, modules of readable length, tests and scripts on the public API, every imported
+package declared. Reads source files only (no jax).
+
+The layers, bottom to top (`LAYERS`): a module may import from its own layer and the layers
+below it, never from a layer above (imports under `if TYPE_CHECKING:` are annotations only and
+do not count). Across subpackages it imports through the subpackage's `__init__`
+(`from .._statics import solve_statics`), never a private module of another subpackage.
+"""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+import re
+import tomllib
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "cr_jax"
+
+#: Bottom to top. Top-level modules and subpackages of cr_jax.
+LAYERS = ("_config", "_validation", "_batching", "_model", "_statics", "_dynamics", "_io",
+          "_workflows", "_plots", "_paper", "cli")
+MAX_LINES = 400
+#: Modules allowed past MAX_LINES, with the reason.
+LONG_MODULES: dict[str, str] = {
+    # Pending the split of their areas (architecture issue, in progress): to empty.
+    "_dynamics/_batch.py": "pending split",
+    "_dynamics/_simulate.py": "pending split",
+    "_paper/_dynamics.py": "pending split",
+    "_paper/_statics.py": "pending split",
+    "_workflows/_identify.py": "pending split",
+}
+#: Modules whose imports are pending the move of their areas (to empty).
+IMPORTS_PENDING = {"cr_jax/_dynamics/_batch.py", "cr_jax/cli/_workflows.py"}
+#: Test and script files still on private names while their area is being moved (to empty).
+PRIVATE_USERS_PENDING = {"tests/test_dynamics.py", "tests/test_paper_dynamics.py",
+                         "tests/test_identify.py", "tests/test_cli_workflows.py",
+                         "tests/test_cli.py", "scripts/bench_dynamics.py",
+                         "scripts/bench_dynamics_batch.py", "scripts/bench_statics.py",
+                         "scripts/bench_workflows.py"}
+#: Import name -> distribution name in pyproject.toml, for third-party packages.
+DISTRIBUTIONS = {"jax": "jax", "equinox": "equinox", "diffrax": "diffrax", "optax": "optax",
+                 "numpy": "numpy", "matplotlib": "matplotlib", "lineax": "lineax",
+                 "optimistix": "optimistix"}
+
+
+def _modules():
+    return sorted(PACKAGE.rglob("*.py"))
+
+
+def _unit(path: pathlib.Path) -> str:
+    """The layer a module belongs to ('' for cr_jax/__init__.py)."""
+    rel = path.relative_to(PACKAGE)
+    return "" if rel.parts == ("__init__.py",) else rel.parts[0].removesuffix(".py")
+
+
+def _type_checking_nodes(tree) -> set[int]:
+    skip = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            skip.update(id(n) for n in ast.walk(node))
+    return skip
+
+
+def _imports(path: pathlib.Path):
+    """(node, absolute target module parts within cr_jax or None, names) of each import."""
+    tree = ast.parse(path.read_text())
+    skip = _type_checking_nodes(tree)
+    package = list(path.relative_to(ROOT).with_suffix("").parts)
+    if package[-1] != "__init__":
+        package = package[:-1]
+    else:
+        package = package[:-1]
+    for node in ast.walk(tree):
+        if id(node) in skip or not isinstance(node, ast.ImportFrom):
+            continue
+        if node.level:
+            base = package[: len(package) - node.level + 1]
+            target = base + (node.module.split(".") if node.module else [])
+        elif node.module and node.module.split(".")[0] == "cr_jax":
+            target = node.module.split(".")
+        else:
+            continue
+        yield node, target, [a.name for a in node.names]
+
+
+def test_no_private_names_across_modules():
+    bad = []
+    for path in _modules():
+        if str(path.relative_to(ROOT)) in IMPORTS_PENDING:
+            continue
+        for node, target, names in _imports(path):
+            # `from . import _vec3 as v3` names a module of the same subpackage, not a private
+            # name of another module.
+            folder = ROOT.joinpath(*target)
+            private = [n for n in names if n.startswith("_") and not n.startswith("__")
+                       and not (folder / f"{n}.py").exists() and not (folder / n).is_dir()]
+            if private:
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno} imports {private}")
+    assert not bad, "private names imported from another module:\n" + "\n".join(bad)
+
+
+def test_layers_import_downwards_through_package_interfaces():
+    bad = []
+    for path in _modules():
+        if str(path.relative_to(ROOT)) in IMPORTS_PENDING:
+            continue
+        unit = _unit(path)
+        for node, target, names in _imports(path):
+            if len(target) < 2:  # `from cr_jax import x`: only the public __init__ may do that
+                if unit:
+                    bad.append(f"{path.relative_to(ROOT)}:{node.lineno} imports the public "
+                               "cr_jax package from inside")
+                continue
+            other = target[1]
+            if other == unit or not unit:
+                continue
+            if other not in LAYERS or unit not in LAYERS:
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: unknown layer {other!r}")
+                continue
+            if LAYERS.index(other) > LAYERS.index(unit):
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: layer {unit} imports the "
+                           f"higher layer {other}")
+            if len(target) > 2 and (PACKAGE / other).is_dir():
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: reaches into "
+                           f"{'.'.join(target)}; import from cr_jax.{other} instead")
+    assert not bad, "\n".join(bad)
+
+
+def test_modules_have_readable_length():
+    long = {str(p.relative_to(PACKAGE)): n for p in _modules()
+            if (n := p.read_text().count("\n")) > MAX_LINES}
+    unexplained = {k: v for k, v in long.items() if k not in LONG_MODULES}
+    assert not unexplained, f"modules over {MAX_LINES} lines: {unexplained}"
+
+
+def test_tests_and_scripts_use_public_names():
+    pattern = re.compile(r"(from\s+cr_jax\.(?!cli\b)\w+|import\s+cr_jax\.\w+|cr_jax\._\w+"
+                         r"|\bcr\._\w+|from\s+cr_jax(\.cli)?\s+import\s+(\w+\s*,\s*)*_)")
+    bad = []
+    for folder in ("tests", "scripts", "examples"):
+        for path in sorted((ROOT / folder).glob("*.py")):
+            if str(path.relative_to(ROOT)) in PRIVATE_USERS_PENDING:
+                continue
+            for k, line in enumerate(path.read_text().splitlines(), 1):
+                code = line.split("#")[0]
+                if pattern.search(code) and not code.lstrip().startswith(('"', "'", "`")):
+                    bad.append(f"{path.relative_to(ROOT)}:{k}: {line.strip()}")
+    assert not bad, "non-public cr_jax names:\n" + "\n".join(bad)
+
+
+def test_every_imported_package_is_declared():
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {re.split(r"[<>=!~\[; ]", d)[0].lower() for d in meta["dependencies"]}
+    for extra in meta.get("optional-dependencies", {}).values():
+        declared |= {re.split(r"[<>=!~\[; ]", d)[0].lower() for d in extra}
+    imported = set()
+    for path in _modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                imported.add(node.module.split(".")[0])
+    third_party = {m for m in imported if m in DISTRIBUTIONS or m not in _stdlib()}
+    third_party.discard("cr_jax")
+    unknown = sorted(m for m in third_party if m not in DISTRIBUTIONS)
+    assert not unknown, f"imports without a known distribution: {unknown}"
+    missing = sorted(DISTRIBUTIONS[m] for m in third_party if DISTRIBUTIONS[m] not in declared)
+    assert not missing, f"imported but not declared in pyproject.toml: {missing}"
+
+
+def _stdlib() -> set[str]:
+    import sys
+
+    return set(sys.stdlib_module_names) | {"__future__"}
