@@ -1,7 +1,7 @@
 """Test helpers: independent reference formulas (numpy), finite differences, a small Newton
 minimiser, and module-level jitted wrappers so that every test module shares one compilation.
 
-Nothing here reuses cr_jax's solver; the references are written from the paper/MODEL_NOTES.
+Nothing here reuses cr_jax's solver; the references are written from the paper and docs/model.md.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Cables (eqs. 28-40, MODEL_NOTES §3): routing geometry, contact angles, belt friction, the
+"""Cables (eqs. 28-40, docs/model.md §4): routing geometry, contact angles, belt friction, the
 friction fixed point (Table II) and the sign of friction."""
 
 from __future__ import annotations
@@ -232,7 +232,7 @@ segment_length_rates_jit = jax.jit(segment_length_rates)
 @pytest.mark.parametrize("robot_name", ["paper_robot", "two_segment_robot"])
 def test_friction_power_is_never_positive(request, robot_name):
     """Dynamic friction s = sat(ḋ_dsk/ḋ_sat): the friction part of the cable's generalized force
-    does power −Σ_m |F_fr,m| sat(ḋ_dsk,m/ḋ_sat) ḋ_dsk,m <= 0 on every motion (MODEL_NOTES §3)."""
+    does power −Σ_m |F_fr,m| sat(ḋ_dsk,m/ḋ_sat) ḋ_dsk,m <= 0 on every motion (docs/model.md §4.3, §6.5)."""
     robot = request.getfixturevalue(robot_name)
     n, c = robot.n_disks, robot.n_cables
     mask = np.asarray(robot.segment_mask, dtype=float)

@@ -1,4 +1,4 @@
-"""Generalized active forces (eq. 51, MODEL_NOTES §3): each term against an independent
+"""Generalized active forces (eq. 51, docs/model.md §3): each term against an independent
 derivation — potentials by autodiff, cables as −T ∂ℓ/∂q, external loads by the Jacobian."""
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def test_elastic_and_gravity_forces_are_minus_gradients(request, robot_name):
         np.testing.assert_allclose(fe, ge, rtol=1e-14, atol=0)
         # Gravity through the O(N) wrench sum vs reverse-mode autodiff of Σ m g·p.
         np.testing.assert_allclose(fg, gg, rtol=0, atol=1e-13 * np.max(np.abs(gg)))
-        # The energies themselves, written out (V_el of MODEL_NOTES §3; V_g = −Σ m g·p).
+        # The energies themselves, written out (V_el of docs/model.md §3.2; V_g = −Σ m g·p).
         length = np.asarray(robot.segment_length)
         ei = np.asarray(robot.youngs_modulus * robot.area_moment)
         gj = np.asarray(robot.shear_modulus * robot.polar_moment)

@@ -1,4 +1,4 @@
-"""Kinematics (eqs. 5-20, MODEL_NOTES §2): closed forms, the corrected eq. (9), smoothness at zero
+"""Kinematics (eqs. 5-20, docs/model.md §2): closed forms, the corrected eq. (9), smoothness at zero
 curvature, and the partial velocities against finite differences."""
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def test_local_transform_matches_closed_forms():
 
 
 def test_local_transform_exponential_form_and_straight_limit():
-    # R_lcl = exp(hat(L0 (-γ, β, 0))) Rz(ε) (MODEL_NOTES §2), Rodrigues formula in numpy.
+    # R_lcl = exp(hat(L0 (-γ, β, 0))) Rz(ε) (docs/model.md §2.3), Rodrigues formula in numpy.
     rng = np.random.default_rng(4)
     q = random_local(rng, 6)
     lengths = np.full(6, 0.03)
@@ -280,7 +280,7 @@ def test_partial_velocities_match_finite_differences(which):
 
 
 def test_angular_velocity_differs_from_eq_12_out_of_plane_only():
-    """ω·t = ε̇ (eq. 11) holds in the plane but not out of it (MODEL_NOTES §2): the true partial
+    """ω·t = ε̇ (eq. 11) holds in the plane but not out of it (docs/model.md §2.5): the true partial
     angular velocity of ε is R_lcl's exp-factor applied to ẑ, and the φ̇ part adds (1 − cos θ)."""
     q = jnp.array([[20.0, 15.0, 0.2]])
     length = jnp.array([0.03])

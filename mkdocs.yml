@@ -1,0 +1,57 @@
+site_name: cr_jax
+site_description: A differentiable JAX simulator of cable-driven continuum robots
+docs_dir: docs
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+
+nav:
+  - Home: index.md
+  - Model: model.md
+  - API: api.md
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            # Read the source statically (griffe): building the docs needs neither jax nor
+            # an importable package.
+            allow_inspection: false
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            members_order: source
+            heading_level: 3
+
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.arithmatex:
+      generic: true
+
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+validation:
+  links:
+    # docs/model.md links each deviation to its test (../tests/...) and docs/index.md to the
+    # README: files of the repository outside the docs tree, on purpose. Anchors inside the
+    # docs are still validated.
+    not_found: info
+    anchors: warn
