@@ -25,6 +25,7 @@ import pytest  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 import cr_jax  # noqa: E402
+
 cr_jax.enable_compilation_cache()
 
 

@@ -226,7 +226,7 @@ def minimise_potential(robot, tensions, q0=None, max_iter=100):
 # Statics on the paper robot, cached (one compilation of solve_statics for all 8-disk robots).
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def paper_solution(tensions=(0.0, 0.0, 0.0), friction="loading", gravity=True):
     robot = cr_jax.paper_robot() if gravity else cr_jax.paper_robot(gravity=(0.0, 0.0, 0.0))
     return cr_jax.solve_statics(robot, jnp.asarray(tensions, dtype=jnp.float64), friction=friction)

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 
+import helpers
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cr_jax
-import helpers
 from cr_jax import friction_sign
 
 MU = 0.15
@@ -232,7 +232,8 @@ segment_length_rates_jit = jax.jit(segment_length_rates)
 @pytest.mark.parametrize("robot_name", ["paper_robot", "two_segment_robot"])
 def test_friction_power_is_never_positive(request, robot_name):
     """Dynamic friction s = sat(ḋ_dsk/ḋ_sat): the friction part of the cable's generalized force
-    does power −Σ_m |F_fr,m| sat(ḋ_dsk,m/ḋ_sat) ḋ_dsk,m <= 0 on every motion (docs/model.md §4.3, §6.5)."""
+    does power −Σ_m |F_fr,m| sat(ḋ_dsk,m/ḋ_sat) ḋ_dsk,m <= 0 on every motion (docs/model.md
+    §4.3, §6.5)."""
     robot = request.getfixturevalue(robot_name)
     n, c = robot.n_disks, robot.n_cables
     mask = np.asarray(robot.segment_mask, dtype=float)

@@ -3,13 +3,13 @@ derivation — potentials by autodiff, cables as −T ∂ℓ/∂q, external load
 
 from __future__ import annotations
 
+import helpers
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cr_jax
-import helpers
 from cr_jax import friction_sign
 
 

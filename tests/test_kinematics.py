@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 
+import helpers
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cr_jax
-import helpers
 from cr_jax import arc_coefficients, generalized_forces_from_wrenches, hat, vee
 
 LENGTHS = jnp.array([0.030, 0.025, 0.035, 0.020])  # 4 subsegments, non-uniform on purpose
@@ -205,7 +205,7 @@ def test_second_derivatives_finite_and_continuous_at_zero():
 
 # -- arc_coefficients ---------------------------------------------------------------------------
 
-from cr_jax import SERIES_SWITCH_THETA2 as _SWITCH  # θ² where series give way to closed forms
+_SWITCH = cr_jax.SERIES_SWITCH_THETA2  # θ² where series give way to closed forms
 
 
 def _arc_derivative(order):

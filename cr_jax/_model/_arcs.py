@@ -63,7 +63,8 @@ def arc_coefficients(theta2: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array
 
 # Series of b' = db/dθ² and a'' = d²a/d(θ²)² (see `arc_coefficients`), same switch and length.
 _DB_COEF = [(-1) ** (k + 1) * (k + 1) / math.factorial(2 * k + 5) for k in range(SERIES_TERMS)]
-_DDA_COEF = [(-1) ** (k + 2) * (k + 2) * (k + 1) / math.factorial(2 * k + 6) for k in range(SERIES_TERMS)]
+_DDA_COEF = [(-1) ** (k + 2) * (k + 2) * (k + 1) / math.factorial(2 * k + 6)
+             for k in range(SERIES_TERMS)]
 
 
 def arc_second_derivatives(theta2: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -37,7 +37,8 @@ class ExternalLoad(eqx.Module):
         n = robot.n_disks
         index = n if disk == -1 else disk
         if not isinstance(index, (int, np.integer)) or not 1 <= index <= n:
-            raise ValueError(f"external load: disk must be in 1..{n} (or -1 for the tip), got {disk}")
+            raise ValueError(f"external load: disk must be in 1..{n} (or -1 for the tip), "
+                             f"got {disk}")
         f = jnp.asarray(force, dtype=jnp.float64)
         m = jnp.asarray(moment, dtype=jnp.float64)
         if f.shape != (3,) or m.shape != (3,):

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from . import _vec3 as v3
 from ._arcs import arc_coefficients
 
+
 def hat(w: jax.Array) -> jax.Array:
     """Skew matrix of a vector, (..., 3) -> (..., 3, 3), with hat(w) x = w × x."""
     z = jnp.zeros_like(w[..., 0])
@@ -120,7 +121,8 @@ class Kinematics(eqx.Module):
 
 
 def forward_kinematics(q: jax.Array, length: jax.Array) -> Kinematics:
-    """Disk poses and partial velocities for coordinates q (N, 3) and lengths (N,) m (eqs. 13-14)."""
+    """Disk poses and partial velocities for coordinates q (N, 3) and lengths (N,) m
+    (eqs. 13-14)."""
     rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(q, length)
     n = q.shape[0]
     # The serial product is unrolled: N is static and small, and XLA fuses the 3x3 products

@@ -74,12 +74,13 @@ def chain_motion(q: jax.Array, qd: jax.Array, length: jax.Array):
 
     With u_k = R_{k-1} w_k q̇_k (the relative angular velocity of subsegment k) and
     s_k = R_{k-1} p_lcl,k: ω_i = Σ_{k<=i} u_k, p_i = Σ s_k, and at q̈ = 0
-    α⁰_i = Σ ω_{k-1} × u_k + R_{k-1} ẇ_k q̇_k, ṗ_i = Σ ṡ_k with ṡ_k = ω_{k-1} × s_k + R_{k-1} ṗ_lcl,k,
+    α⁰_i = Σ ω_{k-1} × u_k + R_{k-1} ẇ_k q̇_k, ṗ_i = Σ ṡ_k with
+    ṡ_k = ω_{k-1} × s_k + R_{k-1} ṗ_lcl,k,
     p̈⁰_i = Σ α⁰_{k-1} × s_k + ω_{k-1} × (ṡ_k + R_{k-1} ṗ_lcl,k) + R_{k-1} p̈⁰_lcl,k, where only
     the local terms (ẇ_k q̇_k, ṗ_lcl, p̈⁰_lcl: derivatives of the subsegment's own arc along q̇)
-    need derivatives of the arc (`local_rates`). Equal to the second directional derivative of the pose chain
-    along q̇ (what nested `jax.jvp` of `forward_kinematics` gives) without differentiating
-    the serial product of rotations, which was most of the cost of `kane_state`.
+    need derivatives of the arc (`local_rates`). Equal to the second directional derivative of
+    the pose chain along q̇ (what nested `jax.jvp` of `forward_kinematics` gives) without
+    differentiating the serial product of rotations, which was most of the cost of `kane_state`.
     """
 
     rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(q, length)

@@ -73,8 +73,8 @@ class Robot(eqx.Module):
     """A cable-driven continuum robot: N disks on an elastic core, C cables.
 
     Disk 0 is the fixed base (identity pose). Disk i (1..N) sits at the distal end of subsegment i.
-    Cable j runs through holes at radius `hole_radius[j]` and angle `hole_angle[j]` (measured in each
-    disk's frame from its x axis) and is tied to disk `tie_disk[j]` (1-based).
+    Cable j runs through holes at radius `hole_radius[j]` and angle `hole_angle[j]` (measured in
+    each disk's frame from its x axis) and is tied to disk `tie_disk[j]` (1-based).
 
     **Fields** (float64 arrays; `(N,)` per subsegment/disk, `(C,)` per cable):
 
@@ -136,7 +136,8 @@ class Robot(eqx.Module):
             tie_disk = (n,) * c
         tie = tuple(int(t) for t in np.atleast_1d(np.asarray(tie_disk)))
         if len(tie) != c:
-            raise ValueError(f"Robot.tie_disk: expected {c} entries (one per cable), got {len(tie)}")
+            raise ValueError(f"Robot.tie_disk: expected {c} entries (one per cable), "
+                             f"got {len(tie)}")
         for j, t in enumerate(tie):
             if not 1 <= t <= n:
                 raise ValueError(
@@ -240,7 +241,8 @@ class Robot(eqx.Module):
         known = {"n_disks", "tie_disk", "gravity", *_PER_DISK, *_PER_CABLE, *_SCALARS}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"Robot description: unknown keys {unknown}; known keys: {sorted(known)}")
+            raise ValueError(f"Robot description: unknown keys {unknown}; known keys: "
+                             f"{sorted(known)}")
         missing = sorted({"n_disks", *_PER_DISK, *_PER_CABLE} - set(data))
         if missing:
             raise ValueError(f"Robot description: missing keys {missing}")
