@@ -140,9 +140,11 @@ from ._workflows import (
 )
 
 # -- figures and the paper's reproduction ---------------------------------------------------------
+from . import _paper as paper  # noqa: F401 (the namespace cr_jax.paper: reproduction, analysis)
 from ._plots import drawing as plotting  # noqa: F401 (the module cr_jax.plotting)
 from ._plots import fit_figure as fit_figure
 from ._plots import sweep_figure as sweep_figure
 from ._paper import PAPER_TABLE2 as PAPER_TABLE2
+from ._paper import reproduce_dynamics as reproduce_dynamics
 from ._paper import reproduce_statics as reproduce_statics
 from ._paper import table2_errors as table2_errors

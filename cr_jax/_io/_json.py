@@ -57,10 +57,11 @@ def solution_record(sol) -> dict[str, Any]:
 
 
 def fit_json(result, data_path=None, extra=None) -> str:
-    """`FitResult.to_dict()` (plus `data`, `extra`) as strict JSON text."""
+    """`FitResult.to_dict()` (plus `data`, `extra`) as strict JSON text (through `to_jsonable`:
+    NaN/inf become null)."""
     out = result.to_dict()
     if data_path is not None:
         out["data"] = str(data_path)
     if extra:
         out.update(extra)
-    return json.dumps(out, indent=2, allow_nan=False)
+    return json.dumps(to_jsonable(out), indent=2, allow_nan=False)

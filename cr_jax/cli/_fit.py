@@ -1,0 +1,115 @@
+"""`cr-jax fit`: identify stiffness/friction parameters from measured static shapes.
+
+    cr-jax fit DATA.csv [--params E,mu] [--robot FILE] [--method lm|adam] [--max-steps N]
+               [--friction-iterations K] [--default-friction MODE] [--noise-mm S]
+               --out fit.json [--plot FILE] [--save-robot FILE]
+
+Writes the fitted values, errors, 95 % intervals and residuals as JSON; the library's warnings
+(model mismatch, poorly determined parameters) are printed and saved. A fit that does not
+converge still writes its outputs and gives exit code 3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import warnings
+
+from .._io import fit_json, read_measurements, save_robot
+from .._plots import fit_figure, save_figure
+from .._workflows import FIT_PARAMETERS, fit_parameters
+from ._common import (
+    EXIT_NOT_CONVERGED,
+    EXIT_OK,
+    PLOT_SUFFIXES,
+    add_friction_iterations_argument,
+    add_robot_argument,
+    check_at_least,
+    friction_iterations_from_args,
+    optional_output_path,
+    output_path,
+    robot_from_args,
+    warn,
+)
+
+HELP = "fit stiffness/friction parameters to measured static shapes (CSV)"
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    """Add the `fit` arguments to a parser."""
+    p.add_argument("data", metavar="DATA.csv",
+                   help="measurements: T1_N..TC_N, friction (optional), tip_x_m.. and/or "
+                        "disk{i}_x_m.. (units m, mm or cm in the column names)")
+    p.add_argument("--params", default="E,mu",
+                   help="comma-separated parameters to fit, from: "
+                        + ", ".join(sorted(FIT_PARAMETERS)) + " (default E,mu)")
+    add_robot_argument(p)
+    p.add_argument("--method", choices=("lm", "adam"), default="lm",
+                   help="Levenberg-Marquardt (default) or Adam (optax)")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="iteration limit (default 50 for lm, 500 for adam)")
+    add_friction_iterations_argument(p)
+    p.add_argument("--default-friction", choices=("loading", "unloading", "none"),
+                   default="loading", help="friction bound for files without a friction column")
+    p.add_argument("--noise-mm", type=float, default=None,
+                   help="known measurement noise per coordinate, mm: warn if the fit's noise "
+                        "estimate is more than 3 times larger (model mismatch)")
+    p.add_argument("--out", metavar="FILE", required=True,
+                   help="JSON with the fitted values, errors, 95%% intervals, residuals")
+    p.add_argument("--plot", metavar="FILE", default=None,
+                   help="measured vs fitted shapes and per-sample errors (PNG/PDF/SVG)")
+    p.add_argument("--save-robot", metavar="FILE", default=None,
+                   help="write the fitted robot description (.json or .toml)")
+
+
+def _noise_std(noise_mm: float | None) -> float | None:
+    """`--noise-mm` in m (None when not given)."""
+    if noise_mm is None:
+        return None
+    if not (math.isfinite(noise_mm) and noise_mm > 0):
+        raise ValueError(f"--noise-mm must be > 0, got {noise_mm}")
+    return 1e-3 * noise_mm
+
+
+def run(args) -> int:
+    """Run `cr-jax fit`; returns the exit code (0 ok, 3 the fit did not converge)."""
+    robot, info = robot_from_args(args)
+    data_path = pathlib.Path(args.data)
+    if data_path.suffix.lower() != ".csv":
+        raise ValueError(f"{data_path}: expected a .csv measurement file")
+    out = output_path("--out", args.out, (".json",))
+    plot = optional_output_path("--plot", args.plot, PLOT_SUFFIXES)
+    save = optional_output_path("--save-robot", args.save_robot, (".json", ".toml"))
+    if args.max_steps is not None:
+        check_at_least("--max-steps", args.max_steps, 1)
+    noise = _noise_std(args.noise_mm)
+    k = friction_iterations_from_args(args)
+    data = read_measurements(data_path, robot, default_friction=args.default_friction)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = fit_parameters(robot, data, args.params, method=args.method,
+                                max_steps=args.max_steps, friction_iterations=k,
+                                noise_std=noise)
+    notes = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+    try:
+        out.write_text(fit_json(result, data_path, {"command": "fit", "robot_source": info,
+                                                    "warnings": notes}) + "\n")
+        if plot is not None:
+            title = f"fit of {', '.join(result.names)} to {data_path.name}"
+            save_figure(fit_figure(result, data, robot, title=title), plot)
+        if save is not None:
+            save_robot(result.robot, save)
+    except OSError as err:
+        raise ValueError(f"cannot write the fit results: {err}") from err
+    print(f"robot: {info['source']}; data: {data_path} ({data.n_samples} samples, disks "
+          f"{', '.join(map(str, data.disks))})")
+    print(result.table())
+    print(f"json: {out}" + ("" if plot is None else f"; plot: {plot}")
+          + ("" if save is None else f"; robot: {save}"))
+    for note in notes:
+        warn(note)
+    if not result.converged:
+        warn(f"the fit did not converge: {result.message}")
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
