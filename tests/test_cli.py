@@ -1,6 +1,6 @@
 """The `cr-jax` command line: JSON output, physics of what it prints, errors and exit codes.
 
-Most tests call `cr_jax._cli.main([...])` in-process, so they share the compiled statics solver;
+Most tests call `cr_jax.cli.main([...])` in-process, so they share the compiled statics solver;
 one test runs the installed `cr-jax` console script to check the entry point.
 """
 
@@ -154,36 +154,24 @@ def test_robot_file_json_and_toml_agree(capsys, small_robot_files):
     np.testing.assert_allclose(tips[0], tips[1], rtol=0, atol=1e-12)
 
 
-def test_non_convergence_is_reported(capsys, monkeypatch):
-    """A solve that stops short is printed with converged false and exit code 3, never silently.
-
-    The failed solve is a real solution of the compiled solver with its status set to "step
-    limit" (a genuinely failing case would cost a compilation, or depend on solver details).
-    """
-    import equinox as eqx
-    import jax.numpy as jnp
-
-    import cr_jax._statics as statics
-
-    real = statics.solve_statics
-    calls = []
-
-    def failing(*args, **kwargs):
-        calls.append(kwargs)
-        sol = real(*args, **kwargs)
-        return eqx.tree_at(lambda s: (s.status, s.residual), sol,
-                           (jnp.asarray(1), jnp.asarray(0.25)))
-
-    monkeypatch.setattr(statics, "solve_statics", failing)
-    code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0, "--json")
-    assert calls and calls[0]["throw"] is False
+def test_non_convergence_is_reported(capsys):
+    """A solve that stops short (one quasi-Newton step: `--max-steps 1`; the limit is traced, so
+    this reuses the compiled solver) is printed with converged false and exit code 3."""
+    code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0, "--max-steps", 1, "--json")
     assert code == 3
     data = json.loads(out)
-    assert data["converged"] is False and data["status"] == 1 and data["residual"] == 0.25
-    assert data["message"] == statics.STATUS_MESSAGES[1]
-    assert "did not converge" in err and "Traceback" not in err
-    code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0)
-    assert code == 3 and "converged: NO" in out and "did not converge" in err
+    lib = cr_jax.solve_statics(cr_jax.paper_robot(), np.array([5.0, 0.0, 0.0]), max_steps=1,
+                               throw=False)
+    assert data["converged"] is False and data["status"] == 1 and data["iterations"] == 1
+    assert data["message"] == lib.message == "step limit reached without meeting the tolerance"
+    assert data["residual"] == pytest.approx(float(lib.residual), rel=1e-12)
+    assert data["residual"] > 1e-3  # far from the equilibrium after one step
+    np.testing.assert_allclose(data["q"], np.asarray(lib.q), rtol=1e-12, atol=0)
+    assert err.strip() == ("cr-jax: warning: statics did not converge: step limit reached "
+                           "without meeting the tolerance")
+    code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0, "--max-steps", 1)
+    assert code == 3 and "converged: NO (step limit" in out and "did not converge" in err
+    assert "Traceback" not in err
 
 
 def _bad_files(tmp_path):
@@ -219,6 +207,8 @@ def _bad_files(tmp_path):
         (["paper"], "--out"),
         (["paper", "--out", "x", "--parts", "statics,kinetics"], "--parts"),
         (["paper", "--out", "x", "--parts", "dynamics", "--settle", "0.5"], "--settle"),
+        (["paper", "--out", "x", "--dpi", "5"], "--dpi must be >= 10"),
+        (["statics", "--tensions", "1", "0", "0", "--plot", "."], "is a directory"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):

@@ -1,6 +1,6 @@
-"""`cr-jax sweep` and `cr-jax fit` (cr_jax._cli_workflows), run in-process through
-`cr_jax._cli.main`: outputs, exit codes (0 ok, 2 bad input with a one-line error, 3 not
-converged) and the agreement of the CSV/JSON with the library.
+"""`cr-jax sweep` and `cr-jax fit`, run in-process through `cr_jax.cli.main`: outputs, exit
+codes (0 ok, 2 bad input with a one-line error, 3 not converged) and the agreement of the
+CSV/JSON with the library.
 
 Compile budget: the paper robot and the example data, so the sweep reuses the compiled
 continuation block and the fit the derivative kernel of the other workflow tests.
@@ -16,28 +16,24 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import cli as _cli
-from cr_jax.cli import _workflows as wf  # moved to public names by the app work
+from cr_jax.cli import main
 
 EXAMPLES = pathlib.Path(__file__).parents[1] / "examples"
 
 
-@pytest.fixture(autouse=True)
-def registered(monkeypatch):
-    """Register the subcommands as the lead does in _cli.SUBCOMMANDS, if not done yet."""
-    names = {entry[0] for entry in _cli.SUBCOMMANDS}
-    extra = []
-    if "sweep" not in names:
-        extra.append(("sweep", wf.SWEEP_HELP, wf.configure_sweep, wf.run_sweep))
-    if "fit" not in names:
-        extra.append(("fit", wf.FIT_HELP, wf.configure_fit, wf.run_fit))
-    monkeypatch.setattr(_cli, "SUBCOMMANDS", list(_cli.SUBCOMMANDS) + extra)
-
-
 def run(capsys, *argv):
-    code = _cli.main([str(a) for a in argv])
+    code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def test_help_lists_every_subcommand(capsys):
+    code, out, err = run(capsys, "--help")
+    assert code == 0 and err == ""
+    for name in ("statics", "paper", "simulate", "sweep", "fit"):
+        assert f"    {name} " in out, name
+    code, out, _ = run(capsys, "sweep", "--help")
+    assert code == 0 and "--dynamics DURATION" in out and "--friction-iterations K" in out
 
 
 def read_rows(path):

@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from cr_jax._paper import _dynamics as pd  # moved to public names by the app work
+from cr_jax import paper
 from cr_jax.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -105,23 +105,23 @@ def test_cable_steps_symmetry_and_energy(run):
 def test_fft_of_a_sinusoid_peaks_in_its_bin():
     ts = np.linspace(0.0, 1.0, 1001)
     f = 7.0  # whole cycles over 1 s: the mean is exactly 0.5
-    freqs, mag, n = pd.fft_magnitude(ts, 0.5 + np.sin(2 * np.pi * f * ts))
+    freqs, mag, n = paper.fft_magnitude(ts, 0.5 + np.sin(2 * np.pi * f * ts))
     assert n == 30_001 and freqs[1] == pytest.approx(30_000 / 2**15)
-    peak = pd.spectral_peaks(freqs, mag, count=1)[0][0]
+    peak = paper.spectral_peaks(freqs, mag, count=1)[0][0]
     assert abs(peak - f) < freqs[1]
     assert mag[0] == pytest.approx(0.5, rel=0.02)  # the mean
     with pytest.raises(ValueError, match="do not fit"):
-        pd.fft_magnitude(np.linspace(0.0, 2.0, 11), np.zeros(11))
+        paper.fft_magnitude(np.linspace(0.0, 2.0, 11), np.zeros(11))
 
 
 def test_timings_and_errors_on_known_signals():
     ts = np.linspace(0.0, 1.0, 10_001)
     x = -np.sin(2 * np.pi * 2.0 * ts)  # first minimum at 0.125 s, next maximum at 0.375 s
-    t = pd.zero_actuation_timings(ts, x)
+    t = paper.zero_actuation_timings(ts, x)
     assert t["drop_s"] == pytest.approx(0.125, abs=2e-4)
     assert t["spring_up_s"] == pytest.approx(0.25, abs=2e-4)
     ref = np.array([[0.0, 0.0, 1.0], [0.0, 3.0, 4.0]])
-    err = pd.disk_errors_percent(ref + np.array([[0.0, 0.01, 0.0], [0.05, 0.0, 0.0]]), ref)
+    err = paper.disk_errors_percent(ref + np.array([[0.0, 0.01, 0.0], [0.05, 0.0, 0.0]]), ref)
     np.testing.assert_allclose(err, [1.0, 1.0])
     with pytest.raises(ValueError, match="no local max"):
-        pd.first_extremum(ts, ts, "max")
+        paper.first_extremum(ts, ts, "max")

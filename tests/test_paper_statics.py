@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
+from cr_jax import PAPER_TABLE2
 from cr_jax import plotting as _plotting
 from cr_jax.cli import main
-from cr_jax import PAPER_TABLE2
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FIGURES = ("fig17_cable1_shapes.png", "cable2_5N.png", "gravity_only.png")

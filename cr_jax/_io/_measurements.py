@@ -26,6 +26,7 @@ import csv
 import math
 import pathlib
 import re
+from typing import NamedTuple
 
 import equinox as eqx
 import numpy as np
@@ -80,15 +81,8 @@ def _parse_float(text: str, row: int, col: str) -> float:
     return v
 
 
-def read_measurements(path, robot: Robot | None = None,
-                      default_friction: str = "loading") -> Measurements:
-    """Read a measurement CSV (format in the module docstring). With `robot`, also check it
-    against the robot (`check_measurements`). Raises `ValueError` for any problem."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"measurement file not found: {path}")
-    if default_friction not in FRICTION_MODES:
-        raise ValueError(f"default friction must be one of {sorted(FRICTION_MODES)}")
+def _read_lines(path: pathlib.Path) -> tuple[list[str], list[tuple[int, str]]]:
+    """The comment lines (without `#`) and the other non-blank lines with their line numbers."""
     comments, lines = [], []
     with path.open(newline="") as fh:
         for number, line in enumerate(fh, start=1):
@@ -99,14 +93,27 @@ def read_measurements(path, robot: Robot | None = None,
                 lines.append((number, line))
     if not lines:
         raise ValueError(f"{path}: no header line (empty file?)")
-    reader = csv.reader([ln for _, ln in lines])
-    rows = list(reader)
-    header = [h.strip() for h in rows[0]]
+    return comments, lines
+
+
+class _Columns(NamedTuple):
+    """Where the values are in a measurement CSV: `tension` (cable j, 1-based) -> column,
+    `position` (disk key, axis) -> (column, scale to m), `friction` column or None, and the
+    measured disk keys in order (disk numbers, then "tip")."""
+
+    tension: dict[int, int]
+    position: dict[tuple, tuple[int, float]]
+    friction: int | None
+    keys: list
+
+
+def _header_columns(path: pathlib.Path, header: list[str]) -> _Columns:
+    """Read the header: which column holds which tension, position coordinate, friction."""
     if len(set(header)) != len(header):
         dup = sorted({h for h in header if header.count(h) > 1})
         raise ValueError(f"{path}: duplicate columns {dup}")
     tension_cols: dict[int, int] = {}
-    pos_cols: dict[tuple[str, int], tuple[int, float]] = {}  # (disk key, axis) -> (col, scale)
+    pos_cols: dict[tuple, tuple[int, float]] = {}  # (disk key, axis) -> (col, scale)
     friction_col = None
     for k, name in enumerate(header):
         if name == "friction":
@@ -130,48 +137,75 @@ def read_measurements(path, robot: Robot | None = None,
             if (key, axis) in pos_cols:
                 raise ValueError(f"{path}: column {name} repeats a coordinate in another unit")
             pos_cols[(key, axis)] = (k, UNITS_TO_M[unit])
-    if not tension_cols:
+    keys = sorted({k for k, _ in pos_cols}, key=lambda k: (k == "tip", k if k != "tip" else 0))
+    return _Columns(tension_cols, pos_cols, friction_col, keys)
+
+
+def _check_columns(path: pathlib.Path, cols: _Columns) -> int:
+    """Every cable has a tension column and every measured disk x, y and z; returns C."""
+    if not cols.tension:
         raise ValueError(f"{path}: no tension columns (expected T1_N, T2_N, ...)")
-    n_cables = max(tension_cols)
-    missing = [f"T{j}_N" for j in range(1, n_cables + 1) if j not in tension_cols]
+    n_cables = max(cols.tension)
+    missing = [f"T{j}_N" for j in range(1, n_cables + 1) if j not in cols.tension]
     if missing:
         raise ValueError(f"{path}: missing tension columns {missing}")
-    keys = sorted({k for k, _ in pos_cols}, key=lambda k: (k == "tip", k if k != "tip" else 0))
-    if not keys:
+    if not cols.keys:
         raise ValueError(f"{path}: no position columns (expected tip_x_m, tip_y_m, tip_z_m "
                          "and/or disk{i}_x_m, ...)")
-    for key in keys:
-        absent = [a for i, a in enumerate("xyz") if (key, i) not in pos_cols]
+    for key in cols.keys:
+        absent = [a for i, a in enumerate("xyz") if (key, i) not in cols.position]
         if absent:
             label = "tip" if key == "tip" else f"disk{key}"
             raise ValueError(f"{path}: {label} lacks the {', '.join(absent)} column(s); every "
                              "measured disk needs x, y and z")
-    data_rows = rows[1:]
-    if not data_rows:
+    return n_cables
+
+
+def _parse_row(path, row, line_no, header, cols: _Columns, n_cables, default_friction):
+    """One data row: (tensions (C,) N, friction factor, positions (D, 3) m)."""
+    if len(row) != len(header):
+        raise ValueError(f"{path}: line {line_no} has {len(row)} fields, the header "
+                         f"{len(header)}")
+    t = [_parse_float(row[cols.tension[j]], line_no, f"T{j}_N") for j in range(1, n_cables + 1)]
+    if min(t) < 0:
+        raise ValueError(f"{path}: line {line_no}: negative tension {t} (cables cannot push)")
+    if cols.friction is None:
+        mode = default_friction
+    else:
+        mode = row[cols.friction].strip()
+        if mode not in FRICTION_MODES:
+            raise ValueError(f"{path}: line {line_no}, column friction: {mode!r} is not "
+                             f"one of {sorted(FRICTION_MODES)}")
+    pos = cols.position
+    p = [[_parse_float(row[pos[(key, a)][0]], line_no, header[pos[(key, a)][0]])
+          * pos[(key, a)][1] for a in range(3)] for key in cols.keys]
+    return t, FRICTION_MODES[mode], p
+
+
+def read_measurements(path, robot: Robot | None = None,
+                      default_friction: str = "loading") -> Measurements:
+    """Read a measurement CSV (format in the module docstring). With `robot`, also check it
+    against the robot (`check_measurements`). Raises `ValueError` for any problem."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"measurement file not found: {path}")
+    if default_friction not in FRICTION_MODES:
+        raise ValueError(f"default friction must be one of {sorted(FRICTION_MODES)}")
+    comments, lines = _read_lines(path)
+    rows = list(csv.reader([ln for _, ln in lines]))
+    header = [h.strip() for h in rows[0]]
+    cols = _header_columns(path, header)
+    n_cables = _check_columns(path, cols)
+    if not rows[1:]:
         raise ValueError(f"{path}: no data rows")
     tensions, friction, positions = [], [], []
-    for r, (row, (line_no, _)) in enumerate(zip(data_rows, lines[1:])):
-        if len(row) != len(header):
-            raise ValueError(f"{path}: line {line_no} has {len(row)} fields, the header "
-                             f"{len(header)}")
-        t = [_parse_float(row[tension_cols[j]], line_no, f"T{j}_N")
-             for j in range(1, n_cables + 1)]
-        if min(t) < 0:
-            raise ValueError(f"{path}: line {line_no}: negative tension {t} (cables cannot push)")
-        if friction_col is None:
-            mode = default_friction
-        else:
-            mode = row[friction_col].strip()
-            if mode not in FRICTION_MODES:
-                raise ValueError(f"{path}: line {line_no}, column friction: {mode!r} is not "
-                                 f"one of {sorted(FRICTION_MODES)}")
-        p = [[_parse_float(row[pos_cols[(key, a)][0]], line_no, header[pos_cols[(key, a)][0]])
-              * pos_cols[(key, a)][1] for a in range(3)] for key in keys]
+    for row, (line_no, _) in zip(rows[1:], lines[1:]):
+        t, s, p = _parse_row(path, row, line_no, header, cols, n_cables, default_friction)
         tensions.append(t)
-        friction.append(FRICTION_MODES[mode])
+        friction.append(s)
         positions.append(p)
     positions = np.asarray(positions, dtype=np.float64)
-    disks = tuple(-1 if k == "tip" else k for k in keys)
+    disks = tuple(-1 if k == "tip" else k for k in cols.keys)
     data = Measurements(np.asarray(tensions, dtype=np.float64), np.asarray(friction),
                         positions, disks, tuple(comments))
     return data if robot is None else check_measurements(data, robot)
