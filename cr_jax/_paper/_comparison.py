@@ -18,11 +18,14 @@ def _worst(errors: list[float]) -> tuple[float, int]:
 
 
 def _err(n: dict[str, Any], window: str, mode: str) -> str:
+    """"E % (disk D)": the largest disk error of a cable step for an averaging window and the
+    static reference of friction `mode`."""
     e, d = _worst(n[window][mode])
     return f"{e:.2f} % (disk {d})"
 
 
 def _zero_actuation_rows(summary: dict[str, Any]) -> list[Row]:
+    """Drop and spring-up times, FFT peaks, energy and mean shape of the zero-actuation run."""
     z, p = summary["zero_actuation"], summary["paper"]
     dur = summary["options"]["duration_s"]
     bins = ", ".join(f"{b['hz']:.4f}" for b in z["fft_bins_around_first_mode"]) + " Hz"
@@ -62,6 +65,7 @@ def _zero_actuation_rows(summary: dict[str, Any]) -> list[Row]:
 
 
 def _cable_step_rows(summary: dict[str, Any]) -> list[Row]:
+    """First motions and settling of the 5 N steps in cables 1 and 2, and cable 2's twist."""
     c1, c2, p = summary["cable1_step"], summary["cable2_step"], summary["paper"]
     dur = summary["options"]["duration_s"]
     settle = summary["options"]["settle_duration_s"]

@@ -58,6 +58,15 @@ def warn(message: str) -> None:
     print(f"{PROG}: warning: {one_line(message)}", file=sys.stderr)
 
 
+def exit_code(problem: str | None) -> int:
+    """`EXIT_OK`, or for a result that did not converge (`problem` says what) a warning and
+    `EXIT_NOT_CONVERGED`."""
+    if problem is None:
+        return EXIT_OK
+    warn(problem)
+    return EXIT_NOT_CONVERGED
+
+
 def print_json(record: dict[str, Any]) -> None:
     """Print `record` as one line of strict JSON on stdout (arrays as lists, NaN/inf as null)."""
     print(json.dumps(to_jsonable(record), allow_nan=False))

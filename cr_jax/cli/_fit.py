@@ -20,12 +20,11 @@ from .._io import fit_json, read_measurements, save_robot
 from .._plots import fit_figure, save_figure
 from .._workflows import FIT_PARAMETERS, fit_parameters
 from ._common import (
-    EXIT_NOT_CONVERGED,
-    EXIT_OK,
     PLOT_SUFFIXES,
     add_friction_iterations_argument,
     add_robot_argument,
     check_at_least,
+    exit_code,
     friction_iterations_from_args,
     optional_output_path,
     output_path,
@@ -109,7 +108,4 @@ def run(args) -> int:
           + ("" if save is None else f"; robot: {save}"))
     for note in notes:
         warn(note)
-    if not result.converged:
-        warn(f"the fit did not converge: {result.message}")
-        return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    return exit_code(None if result.converged else f"the fit did not converge: {result.message}")

@@ -14,7 +14,7 @@ import math
 import pathlib
 
 from .._paper import reproduce_dynamics, reproduce_statics
-from ._common import EXIT_NOT_CONVERGED, EXIT_OK, check_at_least, warn
+from ._common import EXIT_OK, check_at_least, exit_code, warn
 
 HELP = "reproduce the paper's results (statics: Table II, Fig. 17; dynamics: Figs. 6-19)"
 PARTS = ("statics", "dynamics")
@@ -101,7 +101,5 @@ def _dynamics_part(out: pathlib.Path, args, settle: float) -> int:
 def _files_and_failures(summary, what: str) -> int:
     """Print the files written and the total time; warn about failures (exit code 3)."""
     print(f"files: {', '.join(summary['files'])}; total {summary['timings_s']['total_s']:.1f} s")
-    if summary["failures"]:
-        warn(f"{len(summary['failures'])} {what}: " + "; ".join(summary["failures"]))
-        return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    failures = summary["failures"]
+    return exit_code(f"{len(failures)} {what}: " + "; ".join(failures) if failures else None)

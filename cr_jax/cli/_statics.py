@@ -19,17 +19,15 @@ from .._io import UNITS, solution_record
 from .._plots import save_figure, shape_figure
 from .._statics import StaticsSolution, solve_statics
 from ._common import (
-    EXIT_NOT_CONVERGED,
-    EXIT_OK,
     add_friction_iterations_argument,
     add_robot_argument,
     check_at_least,
+    exit_code,
     friction_iterations_from_args,
     optional_output_path,
     parse_tensions,
     print_json,
     robot_from_args,
-    warn,
     write_or_fail,
 )
 
@@ -111,7 +109,5 @@ def run(args) -> int:
                     "plot": None if plot is None else str(plot)})
     else:
         _print_summary(info, robot, sol, record, tensions, friction_text, plot)
-    if not record["converged"]:
-        warn(f"statics did not converge: {record['message']}")
-        return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    return exit_code(None if record["converged"]
+                     else f"statics did not converge: {record['message']}")

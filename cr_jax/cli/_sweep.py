@@ -26,21 +26,19 @@ from .._io import write_dynamics_csv, write_sweep_csv
 from .._plots import dynamics_sweep_figure, save_figure, sweep_figure
 from .._workflows import continuation, cycle_path, loop_area, tension_path, tip_bend_angles
 from ._common import (
-    EXIT_NOT_CONVERGED,
-    EXIT_OK,
     PLOT_SUFFIXES,
     add_friction_iterations_argument,
     add_robot_argument,
     check_at_least,
     check_rtol,
     check_sample_rate,
+    exit_code,
     friction_iterations_from_args,
     optional_output_path,
     output_path,
     parse_tensions,
     print_json,
     robot_from_args,
-    warn,
     write_or_fail,
 )
 
@@ -137,12 +135,9 @@ def run(args) -> int:
         print_json(summary)
     else:
         _print_static(args, robot, info, result, summary, out, plot)
-    conv = np.asarray(result.converged)
-    if not conv.all():
-        warn(f"{int((~conv).sum())} of {len(result)} equilibria did not converge (rows with "
-             "converged=false)")
-        return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    failed = int((~np.asarray(result.converged)).sum())
+    return exit_code(f"{failed} of {len(result)} equilibria did not converge (rows with "
+                     "converged=false)" if failed else None)
 
 
 def _static_summary(args, info, k, result, out, plot) -> dict:
@@ -230,11 +225,9 @@ def _run_dynamic(args, robot, info, base, k, out, plot) -> int:
         })
     else:
         _print_dynamic(args, robot, info, result, out, plot)
-    if not ok.all():
-        warn(f"{int((~ok).sum())} of {len(result)} integrations failed (rows with a status "
-             "other than successful)")
-        return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    failed = int((~ok).sum())
+    return exit_code(f"{failed} of {len(result)} integrations failed (rows with a status "
+                     "other than successful)" if failed else None)
 
 
 def _print_dynamic(args, robot, info, result, out, plot) -> None:
