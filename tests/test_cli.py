@@ -174,6 +174,26 @@ def test_non_convergence_is_reported(capsys):
     assert "Traceback" not in err
 
 
+def test_simulate_json_and_plot(capsys, small_robot_files, tmp_path):
+    """`cr-jax simulate` on the small robot: the JSON is the library's `simulate`."""
+    plot = tmp_path / "motion.png"
+    code, out, err = run_cli(capsys, "simulate", "--tensions", 2, 1, "--duration", 0.02,
+                             "--robot", small_robot_files["json"], "--json", "--quiet",
+                             "--plot", plot)
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["command"] == "simulate" and data["success"] is True
+    assert data["robot"]["n_disks"] == 4 and data["units"]["t"] == "s"
+    robot = cr_jax.load_robot(small_robot_files["json"])
+    lib = cr_jax.simulate(robot, np.array([2.0, 1.0]), 0.02, sample_rate=1000.0)
+    np.testing.assert_allclose(data["t"], np.asarray(lib.ts), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(data["tip_position"], np.asarray(lib.tip_position), rtol=1e-12,
+                               atol=1e-15)
+    assert np.array(data["q"]).shape == (21, 4, 3)
+    assert data["energy_balance_error_max"] < 1e-6
+    assert plot.read_bytes()[:8] == PNG_MAGIC
+
+
 def _bad_files(tmp_path):
     bad_json = tmp_path / "bad.json"
     bad_json.write_text("{not json")
@@ -208,6 +228,9 @@ def _bad_files(tmp_path):
         (["paper", "--out", "x", "--parts", "statics,kinetics"], "--parts"),
         (["paper", "--out", "x", "--parts", "dynamics", "--settle", "0.5"], "--settle"),
         (["paper", "--out", "x", "--dpi", "5"], "--dpi must be >= 10"),
+        (["simulate", "--tensions", "1", "0", "0", "--duration", "0"], "--duration"),
+        (["simulate", "--tensions", "1", "0", "--duration", "1"], "expected 3 tensions"),
+        (["simulate", "--tensions", "1", "0", "0", "--duration", "1", "--rtol", "2"], "--rtol"),
         (["statics", "--tensions", "1", "0", "0", "--plot", "."], "is a directory"),
     ],
 )
