@@ -66,8 +66,10 @@ from ._model import (
 
 # -- statics ------------------------------------------------------------------------------------
 from ._statics import (
+    STATUS_MESSAGES as STATUS_MESSAGES,
     NonConvergenceError as NonConvergenceError,
     StaticsSolution as StaticsSolution,
+    StaticsSolver as StaticsSolver,
     solve_statics as solve_statics,
 )
 

@@ -1,6 +1,16 @@
-"""Static equilibria: the globalised quasi-Newton solve and its implicit derivatives."""
+"""Static equilibria: the options object, the globalised quasi-Newton solve and its implicit
+derivatives.
 
-from ._solve import STATUS_MESSAGES as STATUS_MESSAGES
-from ._solve import NonConvergenceError as NonConvergenceError
-from ._solve import StaticsSolution as StaticsSolution
+`_options` (StaticsSolver) -> `_solution` (StaticsSolution, status codes) -> `_residual` (Q and
+its scale) -> `_broyden` (quasi-Newton) and `_implicit` (implicit JVP) -> `_solve`
+(solve_statics).
+"""
+
+from ._options import StaticsSolver as StaticsSolver
+from ._options import resolve_solver as resolve_solver
+from ._solution import STATUS_MESSAGES as STATUS_MESSAGES
+from ._solution import NonConvergenceError as NonConvergenceError
+from ._solution import StaticsSolution as StaticsSolution
+from ._solution import check_converged as check_converged
 from ._solve import solve_statics as solve_statics
+from ._solve import statics_arguments as statics_arguments

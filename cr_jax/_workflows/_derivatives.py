@@ -30,15 +30,16 @@ import numpy as np
 
 from .._batching import chunked_map
 from .._model import ExternalLoad, Robot, friction_sign
-from .._statics import NonConvergenceError, StaticsSolution, solve_statics
-from .._validation import (
-    any_tracer,
-    check_configuration,
-    check_friction_iterations,
-    check_tension_batch,
-    check_tensions,
+from .._statics import (
+    StaticsSolution,
+    StaticsSolver,
+    check_converged,
+    resolve_solver,
+    solve_statics,
+    statics_arguments,
 )
-from ._sweep import per_step_friction
+from .._validation import any_tracer, check_friction_iterations, check_tension_batch, check_tensions
+from ._paths import per_step_friction
 
 #: Robot leaves whose derivatives `parameter_jacobian` returns, with their units.
 PARAMETER_LEAVES = {
@@ -102,10 +103,10 @@ def manipulability(jacobian, rows=None) -> jax.Array:
 
 
 # -- the tip Jacobian (forward mode over the tensions) ------------------------------------------
-def _tip_jacobian(robot, tensions, s, load, q0, iterations):
+def _tip_jacobian(robot, tensions, s, load, q0, iterations, solver):
     def f(t):
         sol = solve_statics(robot, t, friction=s, friction_iterations=iterations, load=load,
-                            q0=q0, throw=False)
+                            q0=q0, solver=solver, throw=False)
         return (sol.tip_position, sol.tip_rotation), sol
 
     (d_pos, d_rot), sol = jax.jacfwd(f, has_aux=True)(tensions)
@@ -113,50 +114,29 @@ def _tip_jacobian(robot, tensions, s, load, q0, iterations):
                        rotation=d_rot, solution=sol)
 
 
-_tip_jacobian_jit = eqx.filter_jit(_tip_jacobian)
+_tip_jacobian_compiled = eqx.filter_jit(_tip_jacobian)
 
-
-def _raise_if_failed(status, residual, what: str):
-    if isinstance(status, jax.core.Tracer):
-        return
-    st = np.asarray(status)
-    if np.any(st != 0):
-        worst = float(np.max(np.asarray(residual)))
-        raise NonConvergenceError(
-            f"{what}: the statics solve did not converge (status {int(np.max(st))}, residual "
-            f"{worst:.3e} N m); derivatives at a non-equilibrium are meaningless")
+#: Appended to the error of a derivative at an equilibrium that was not found.
+_AT_NON_EQUILIBRIUM = "; derivatives at a non-equilibrium are meaningless"
 
 
 def tip_jacobian(
-    robot: Robot,
-    tensions,
-    *,
-    friction="loading",
-    friction_iterations: int | None = None,
-    load: ExternalLoad | None = None,
-    q0=None,
+    robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
+    load: ExternalLoad | None = None, q0=None, solver: StaticsSolver | None = None,
     throw: bool = True,
 ) -> TipJacobian:
     """Jacobians of the tip position (3, C) m/N and orientation (3, C) rad/N with respect to the
     applied tensions (C,) N, at the equilibrium `solve_statics` finds (implicit differentiation).
 
-    Arguments as in `solve_statics`. With `throw=True` a failed solve raises
-    `NonConvergenceError`; with `throw=False` read `result.solution.status`.
+    Arguments as in `solve_statics` (`friction` is the friction bound; `solver` a
+    `StaticsSolver`). With `throw=True` a failed solve raises `NonConvergenceError`; with
+    `throw=False` read `result.solution.status`.
     Pure: usable under `jit`, `vmap` (use `throw=False`) and differentiable again.
     """
-    tensions = check_tensions(robot, tensions)
-    iterations = check_friction_iterations(friction_iterations)
-    s = jnp.asarray(friction_sign(robot, friction), dtype=jnp.float64)
-    q0 = check_configuration(robot, q0)
-    out = _tip_jacobian_jit(robot, jnp.asarray(tensions, dtype=jnp.float64), s, load, q0,
-                            iterations)
-    if throw:
-        if isinstance(out.solution.status, jax.core.Tracer):
-            out = eqx.error_if(out, out.solution.status != 0,
-                               "tip_jacobian: the statics solve did not converge")
-        else:
-            _raise_if_failed(out.solution.status, out.solution.residual, "tip_jacobian")
-    return out
+    tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
+                                                    friction_iterations, q0)
+    out = _tip_jacobian_compiled(robot, tensions, s, load, q0, iterations, resolve_solver(solver))
+    return check_converged(out, out.solution, "tip_jacobian", _AT_NON_EQUILIBRIUM) if throw else out
 
 
 # -- the parameter-derivative kernel ------------------------------------------------------------
@@ -193,14 +173,15 @@ def _leaf_list(robot: Robot):
     return [getattr(robot, name) for name in PARAMETER_LEAVES]
 
 
-def _full_derivatives(robot, tensions, s, iterations):
+def _full_derivatives(robot, tensions, s, iterations, solver):
     """One equilibrium and jacfwd of all disk poses w.r.t. (tensions, PARAMETER_LEAVES)."""
     names = tuple(PARAMETER_LEAVES)
 
     def f(z):
         t, leaves = z
         r = eqx.tree_at(_leaf_list, robot, list(leaves))
-        sol = solve_statics(r, t, friction=s, friction_iterations=iterations, throw=False)
+        sol = solve_statics(r, t, friction=s, friction_iterations=iterations, solver=solver,
+                            throw=False)
         return (sol.disk_positions, sol.disk_rotations), sol
 
     leaves = tuple(_leaf_list(robot))
@@ -211,81 +192,77 @@ def _full_derivatives(robot, tensions, s, iterations):
 
 
 @eqx.filter_jit
-def _kernel(robot, tensions, s, iterations):
-    return jax.vmap(lambda t, f: _full_derivatives(robot, t, f, iterations))(tensions, s)
+def _kernel(robot, tensions, s, iterations, solver):
+    return jax.vmap(lambda t, f: _full_derivatives(robot, t, f, iterations, solver))(tensions, s)
 
 
-def derivative_kernel(robot: Robot, tensions, s, friction_iterations=None, progress=None):
+def derivative_kernel(robot: Robot, tensions, s, friction_iterations=None, progress=None,
+                      solver: StaticsSolver | None = None) -> ParameterJacobian:
     """The shared kernel: `ParameterJacobian` for a batch (B, C) of tensions with per-sample
-    friction factors s (B, N-1, C), evaluated in chunks of `KERNEL_CHUNK` (numpy results).
+    friction factors s (B, N-1, C), evaluated in chunks of `KERNEL_CHUNK` (numpy results), with
+    the statics solver settings `solver` (a `StaticsSolver`, default `StaticsSolver()`).
 
     Runs eagerly (host loop over chunks); under a trace use `jax.vmap` of `tip_jacobian` or of
     `jax.jacfwd` of `solve_statics` directly."""
-    if any_tracer(robot, tensions, s):
+    if any_tracer(robot, tensions, s, solver):
         raise ValueError("the batched derivative helpers run eagerly; under jit/vmap/grad use "
                          "jax.vmap(tip_jacobian) or jax.jacfwd(solve_statics) directly")
     iterations = check_friction_iterations(friction_iterations)
+    solver = resolve_solver(solver)
     t = np.asarray(tensions, dtype=np.float64)
     both = np.concatenate([t, np.asarray(s, dtype=np.float64).reshape(t.shape[0], -1)], axis=1)
     c = robot.n_cables
     shape = (robot.n_disks - 1, c)
 
     def run(chunk):
-        return _kernel(robot, chunk[:, :c], chunk[:, c:].reshape(-1, *shape), iterations)
+        return _kernel(robot, chunk[:, :c], chunk[:, c:].reshape(-1, *shape), iterations, solver)
 
     return chunked_map(run, both, KERNEL_CHUNK, progress, "derivatives")
 
 
-def _batch_inputs(robot, tensions, friction):
-    t = check_tension_batch(robot, tensions)
-    s = np.asarray(per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
-    return t, s
-
-
 def parameter_jacobians(
     robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
-    throw: bool = True, progress=None,
+    solver: StaticsSolver | None = None, throw: bool = True, progress=None,
 ) -> ParameterJacobian:
     """`ParameterJacobian` for a batch of tensions (B, C) N (leading batch axis B).
 
-    `friction`: one mode for all, or one per sample (list of B modes, or (B,) factors).
+    `friction`: one friction bound for all, or one per sample (a list of B mode names, or (B,)
+    factors); `friction_iterations`, `solver`: as in `solve_statics`; `progress`: a progress
+    bar on stderr (default: for B >= 20,000).
     """
-    t, s = _batch_inputs(robot, tensions, friction)
-    out = derivative_kernel(robot, t, s, friction_iterations, progress)
+    t = check_tension_batch(robot, tensions)
+    s = np.asarray(per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
+    out = derivative_kernel(robot, t, s, friction_iterations, progress, solver)
     if throw:
-        _raise_if_failed(out.solution.status, out.solution.residual, "parameter_jacobians")
+        check_converged(out, out.solution, "parameter_jacobians", _AT_NON_EQUILIBRIUM)
     return out
 
 
-def parameter_jacobian(
-    robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
-    throw: bool = True,
-) -> ParameterJacobian:
+def parameter_jacobian(robot: Robot, tensions, *, friction="loading", **kwargs
+                       ) -> ParameterJacobian:
     """Derivatives of all disk positions (N, 3) and rotations at the equilibrium for tensions (C,)
     N with respect to the tensions and to `PARAMETER_LEAVES`: Young's and shear moduli (N,) Pa,
     friction coefficient (), disk masses (N,) kg, hole radii (C,) m and gravity (3,) m/s².
+
+    `friction` is the friction bound (as in `solve_statics`); `kwargs` go to
+    `parameter_jacobians` (`friction_iterations`, `solver`, `throw`).
 
     Example: `parameter_jacobian(robot, T).tip("youngs_modulus")` is (3, N) m/Pa.
     """
     s = np.asarray(friction_sign(robot, friction), dtype=np.float64)
     out = parameter_jacobians(robot, np.asarray(check_tensions(robot, tensions))[None],
-                              friction=s[None], friction_iterations=friction_iterations,
-                              throw=throw)
+                              friction=s[None], **kwargs)
     return jax.tree_util.tree_map(lambda x: x[0], out)
 
 
-def tip_jacobians(
-    robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
-    throw: bool = False, progress=None,
-) -> TipJacobian:
+def tip_jacobians(robot: Robot, tensions, *, throw: bool = False, **kwargs) -> TipJacobian:
     """`TipJacobian`s for a batch of tensions (B, C) N (e.g. a workspace map), leading axis B.
 
-    Evaluated by the shared derivative kernel (chunks of `KERNEL_CHUNK`); default `throw=False`:
-    read `result.solution.status`.
+    Evaluated by the shared derivative kernel (chunks of `KERNEL_CHUNK`); `kwargs` go to
+    `parameter_jacobians` (`friction`, `friction_iterations`, `solver`, `progress`). Default
+    `throw=False`: read `result.solution.status`.
     """
-    out = parameter_jacobians(robot, tensions, friction=friction,
-                              friction_iterations=friction_iterations, throw=throw,
-                              progress=progress)
+    out = parameter_jacobians(robot, tensions, throw=throw, **kwargs)
     rot = out.solution.disk_rotations[:, -1]
     d_rot = out.rotations["tensions"][:, -1]
     return TipJacobian(position=out.positions["tensions"][:, -1],

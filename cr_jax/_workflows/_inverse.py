@@ -21,13 +21,14 @@ with `tip_jacobian`, for any target). To batch targets, loop over them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
 import numpy as np
 
 from .._model import Robot, friction_sign
-from .._statics import StaticsSolution
+from .._statics import StaticsSolution, StaticsSolver, resolve_solver
 from .._validation import check_friction_iterations
 from ._derivatives import tip_jacobian
 
@@ -93,39 +94,9 @@ def _check_target(robot, position, rotation):
     return p, r
 
 
-def inverse_statics(
-    robot: Robot,
-    target_position,
-    target_rotation=None,
-    *,
-    friction="loading",
-    friction_iterations: int | None = None,
-    initial_tensions=None,
-    max_tension: float = 20.0,
-    tol: float = 1e-4,
-    rotation_tol: float = 1e-2,
-    rotation_weight: float | None = None,
-    regularization: float = 1e-6,
-    max_iterations: int = 60,
-) -> InverseResult:
-    """Tensions (C,) N in [0, max_tension] that bring the tip to `target_position` (3,) m (base
-    frame) and, if given, to `target_rotation` (3, 3).
-
-    **Arguments:**
-    - `friction`, `friction_iterations`: the friction model of the statics (as in
-      `solve_statics`).
-    - `initial_tensions` (C,): start (default 0.5 N in every cable).
-    - `tol` m, `rotation_tol` rad: the target counts as reached within these.
-    - `rotation_weight` m/rad: weight of orientation errors against position errors (default:
-      the robot length).
-    - `regularization` ρ m/N: adds ρ T to the residual (prefers low tensions; at the default a
-      10 N solution moves the optimum by ~1e-9 m).
-
-    **Returns:** an `InverseResult` (`reached=False` with the remaining distance when the target
-    is out of reach).
-    """
-    p_star, r_star = _check_target(robot, target_position, target_rotation)
-    iterations = check_friction_iterations(friction_iterations)
+def _check_options(robot, initial_tensions, max_tension, tol, rotation_tol, rotation_weight,
+                   regularization, max_iterations):
+    """The checked numeric options; **returns** `(start tensions (C,) N, rotation weight m/rad)`."""
     if not (math.isfinite(max_tension) and max_tension > 0):
         raise ValueError(f"max_tension must be > 0 N, got {max_tension}")
     for name, v in (("tol", tol), ("rotation_tol", rotation_tol)):
@@ -140,87 +111,164 @@ def inverse_statics(
     w_rot = length if rotation_weight is None else float(rotation_weight)
     if not (math.isfinite(w_rot) and w_rot > 0):
         raise ValueError(f"rotation_weight must be > 0 m/rad, got {rotation_weight}")
-    s = np.asarray(friction_sign(robot, friction), dtype=np.float64)
     t = np.full(c, 0.5) if initial_tensions is None else np.asarray(initial_tensions, float)
     if t.shape != (c,) or not np.all(np.isfinite(t)) or np.any(t < 0):
         raise ValueError(f"initial_tensions must be {c} finite numbers >= 0 N, got {t}")
-    t = np.clip(t, 0.0, max_tension)
+    return np.clip(t, 0.0, max_tension), w_rot
 
-    def evaluate(tensions):
-        jac = tip_jacobian(robot, tensions, friction=s, friction_iterations=iterations,
-                           throw=False)
-        sol = jac.solution
-        ok = int(np.asarray(sol.status)) == 0
-        p = np.asarray(sol.tip_position)
-        res = [p - p_star]
-        rows = [np.asarray(jac.position)]
-        ang = 0.0
-        if r_star is not None:
-            rv = rotation_vector(np.asarray(sol.tip_rotation) @ r_star.T)
-            ang = float(np.linalg.norm(rv))
-            res.append(w_rot * rv)
-            rows.append(w_rot * np.asarray(jac.orientation))
-        res.append(regularization * tensions)
-        rows.append(regularization * np.eye(c))
-        r = np.concatenate(res)
-        return ok, r, np.concatenate(rows), sol, float(np.linalg.norm(p - p_star)), ang
 
-    def is_reached(dist, ang):
-        return dist <= tol and (r_star is None or ang <= rotation_tol)
+@dataclasses.dataclass(frozen=True)
+class _Target:
+    """The least-squares problem: the statics model and the target with its weights."""
 
-    ok, r, jm, sol, dist, ang = evaluate(t)
-    if not ok:
+    robot: Robot
+    s: np.ndarray  # friction factors (N-1, C)
+    iterations: int | None
+    solver: StaticsSolver
+    position: np.ndarray  # p* (3,) m
+    rotation: np.ndarray | None  # R* (3, 3)
+    rotation_weight: float  # w m/rad
+    regularization: float  # ρ m/N
+
+
+@dataclasses.dataclass(frozen=True)
+class _Point:
+    """The residual r (m) and its Jacobian (m/N) at tensions T, with the equilibrium there."""
+
+    tensions: np.ndarray
+    ok: bool  # the statics solve converged
+    residual: np.ndarray
+    jacobian: np.ndarray
+    solution: StaticsSolution
+    distance: float  # |p_tip - p*| m
+    angle: float  # angle of R_tip R*ᵀ, rad (0 without a target rotation)
+
+    @property
+    def cost(self) -> float:
+        return 0.5 * float(self.residual @ self.residual) if self.ok else math.inf
+
+
+def _evaluate(target: _Target, tensions: np.ndarray) -> _Point:
+    jac = tip_jacobian(target.robot, tensions, friction=target.s,
+                       friction_iterations=target.iterations, solver=target.solver, throw=False)
+    sol = jac.solution
+    p = np.asarray(sol.tip_position)
+    res = [p - target.position]
+    rows = [np.asarray(jac.position)]
+    ang = 0.0
+    if target.rotation is not None:
+        rv = rotation_vector(np.asarray(sol.tip_rotation) @ target.rotation.T)
+        ang = float(np.linalg.norm(rv))
+        res.append(target.rotation_weight * rv)
+        rows.append(target.rotation_weight * np.asarray(jac.orientation))
+    res.append(target.regularization * tensions)
+    rows.append(target.regularization * np.eye(tensions.size))
+    return _Point(tensions, int(np.asarray(sol.status)) == 0, np.concatenate(res),
+                  np.concatenate(rows), sol, float(np.linalg.norm(p - target.position)), ang)
+
+
+def _damped_step(target, point: _Point, g, free, lam: float, max_tension: float):
+    """Trial steps on the free tensions along the gradient g = Jᵀr, damped by λ diag(JᵀJ) with
+    λ raised 4x until the cost decreases (20 tries).
+
+    **Returns:** `(the accepted point or None, the new λ)`.
+    """
+    jf = point.jacobian[:, free]
+    jtj = jf.T @ jf
+    d = np.maximum(np.diag(jtj), 1e-12 * max(float(np.max(np.diag(jtj))), 1e-300))
+    for _ in range(20):
+        step = np.zeros(point.tensions.size)
+        step[free] = -np.linalg.solve(jtj + lam * np.diag(d), g[free])
+        trial = _evaluate(target, np.clip(point.tensions + step, 0.0, max_tension))
+        if trial.cost < point.cost:
+            return trial, max(lam / 3.0, 1e-9)
+        lam *= 4.0
+    return None, lam
+
+
+_NO_DECREASE = "no further decrease (closest point found)"
+
+
+def _projected_lm(target, point: _Point, max_tension, max_iterations, reached):
+    """Projected Levenberg-Marquardt from `point`; **returns** `(point, iterations, message)`."""
+    lam = 1e-3
+    for k in range(1, max_iterations + 1):
+        if reached(point):
+            return point, k - 1, "target reached"
+        g = point.jacobian.T @ point.residual
+        # Tensions at a bound whose gradient pushes them out of the box stay there.
+        held = ((point.tensions <= 0.0) & (g > 0)) | ((point.tensions >= max_tension) & (g < 0))
+        if held.all():
+            return point, k, "every tension is held at a bound (target out of reach)"
+        trial, lam = _damped_step(target, point, g, ~held, lam, max_tension)
+        if trial is None:
+            return point, k, _NO_DECREASE
+        change = point.cost - trial.cost
+        point = trial
+        if change <= 1e-15 * max(point.cost, 1e-30):
+            return point, k, _NO_DECREASE
+    return point, max_iterations, "iteration limit reached"
+
+
+def inverse_statics(
+    robot: Robot,
+    target_position,
+    target_rotation=None,
+    *,
+    friction="loading",
+    friction_iterations: int | None = None,
+    solver: StaticsSolver | None = None,
+    initial_tensions=None,
+    max_tension: float = 20.0,
+    tol: float = 1e-4,
+    rotation_tol: float = 1e-2,
+    rotation_weight: float | None = None,
+    regularization: float = 1e-6,
+    max_iterations: int = 60,
+) -> InverseResult:
+    """Tensions (C,) N in [0, max_tension] that bring the tip to `target_position` (3,) m (base
+    frame) and, if given, to `target_rotation` (3, 3).
+
+    **Arguments:**
+    - `friction` (the friction bound), `friction_iterations`, `solver` (a `StaticsSolver`): the
+      statics model and its solver settings, as in `solve_statics`.
+    - `initial_tensions` (C,): start (default 0.5 N in every cable).
+    - `tol` m, `rotation_tol` rad: the target counts as reached within these.
+    - `rotation_weight` m/rad: weight of orientation errors against position errors (default:
+      the robot length).
+    - `regularization` ρ m/N: adds ρ T to the residual (prefers low tensions; at the default a
+      10 N solution moves the optimum by ~1e-9 m).
+    - `max_iterations`: Levenberg-Marquardt iterations at most.
+
+    **Returns:** an `InverseResult` (`reached=False` with the remaining distance when the target
+    is out of reach).
+    """
+    p_star, r_star = _check_target(robot, target_position, target_rotation)
+    iterations = check_friction_iterations(friction_iterations)
+    t, w_rot = _check_options(robot, initial_tensions, max_tension, tol, rotation_tol,
+                              rotation_weight, regularization, max_iterations)
+    s = np.asarray(friction_sign(robot, friction), dtype=np.float64)
+    target = _Target(robot, s, iterations, resolve_solver(solver), p_star, r_star, w_rot,
+                     regularization)
+
+    def reached(point):
+        return point.distance <= tol and (r_star is None or point.angle <= rotation_tol)
+
+    start = _evaluate(target, t)
+    if not start.ok:
         raise ValueError("inverse statics: the statics solve fails at the initial tensions "
                          f"{t.tolist()}")
-    cost = 0.5 * float(r @ r)
-    lam = 1e-3
-    message = "iteration limit reached"
-    k = 0
-    for k in range(1, max_iterations + 1):
-        if is_reached(dist, ang):
-            message = "target reached"
-            k -= 1
-            break
-        g = jm.T @ r
-        # Tensions at a bound whose gradient pushes them out of the box stay there.
-        held = ((t <= 0.0) & (g > 0)) | ((t >= max_tension) & (g < 0))
-        free = ~held
-        if not free.any():
-            message = "every tension is held at a bound (target out of reach)"
-            break
-        jf = jm[:, free]
-        jtj = jf.T @ jf
-        d = np.maximum(np.diag(jtj), 1e-12 * max(float(np.max(np.diag(jtj))), 1e-300))
-        accepted = False
-        for _ in range(20):
-            step = np.zeros(c)
-            step[free] = -np.linalg.solve(jtj + lam * np.diag(d), g[free])
-            t_new = np.clip(t + step, 0.0, max_tension)
-            ok_n, r_n, jm_n, sol_n, dist_n, ang_n = evaluate(t_new)
-            cost_n = 0.5 * float(r_n @ r_n) if ok_n else math.inf
-            if cost_n < cost:
-                accepted = True
-                lam = max(lam / 3.0, 1e-9)
-                break
-            lam *= 4.0
-        if not accepted:
-            message = "no further decrease (closest point found)"
-            break
-        change = cost - cost_n
-        t, r, jm, sol, dist, ang, cost = t_new, r_n, jm_n, sol_n, dist_n, ang_n, cost_n
-        if change <= 1e-15 * max(cost, 1e-30):
-            message = "no further decrease (closest point found)"
-            break
-    reached = is_reached(dist, ang)
-    if reached:
+    point, k, message = _projected_lm(target, start, max_tension, max_iterations, reached)
+    if reached(point):
         message = "target reached"
-    elif "reached" not in message:
-        message = (f"target out of reach: closest tip is {1e3 * dist:.3g} mm away "
+    elif "reached" not in message:  # (the iteration limit keeps its own message)
+        message = (f"target out of reach: closest tip is {1e3 * point.distance:.3g} mm away "
                    f"(tolerance {1e3 * tol:.3g} mm)") + (
-            f", orientation error {math.degrees(ang):.3g} deg" if r_star is not None else "") + (
-            f"; {message}")
+            f", orientation error {math.degrees(point.angle):.3g} deg"
+            if r_star is not None else "") + f"; {message}"
+    sol = point.solution
     return InverseResult(
-        tensions=t, solution=sol, tip_position=np.asarray(sol.tip_position),
-        target_position=p_star, position_error=dist, orientation_error=ang, reached=reached,
-        iterations=k, converged=int(np.asarray(sol.status)) == 0, message=message,
+        tensions=point.tensions, solution=sol, tip_position=np.asarray(sol.tip_position),
+        target_position=p_star, position_error=point.distance, orientation_error=point.angle,
+        reached=reached(point), iterations=k, converged=point.ok, message=message,
     )

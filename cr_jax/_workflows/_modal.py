@@ -29,7 +29,7 @@ from .._model import (
     mass_matrix,
     static_forces,
 )
-from .._statics import solve_statics
+from .._statics import StaticsSolver, solve_statics
 from .._validation import check_configuration, check_tensions
 
 MODE_KINDS = ("in-plane bending", "out-of-plane bending", "torsion")
@@ -66,7 +66,9 @@ class ModalResult(eqx.Module):
 
 def static_stiffness(robot: Robot, q: jax.Array, tensions: jax.Array, friction="none",
                      load: ExternalLoad | None = None) -> jax.Array:
-    """K = −∂Q_static/∂q (3N, 3N) at q, with the friction factor s held fixed."""
+    """K = −∂Q_static/∂q (3N, 3N) at q (N, 3) for tensions (C,) N, with the friction bound
+    `friction` (a mode or the factor s, as in `solve_statics`) held fixed; units of Q per unit
+    of each coordinate."""
     s = friction_sign(robot, friction)
 
     def force(x):
@@ -88,23 +90,28 @@ def modal_analysis(
     q=None,
     friction="none",
     load: ExternalLoad | None = None,
+    solver: StaticsSolver | None = None,
 ) -> ModalResult:
     """Natural frequencies and mode shapes about a static equilibrium.
 
     **Arguments:**
     - `tensions` (C,) N applied at the base (default zero).
     - `q`: the equilibrium (N, 3) or a `StaticsSolution`; default: `solve_statics(robot,
-      tensions, friction=friction, load=load)`. Any q is accepted (the linearisation is then
-      about a non-equilibrium point, which the caller vouches for).
-    - `friction`: friction factor frozen in the stiffness ("none", "loading", "unloading" or s);
-      "none" — the dynamics' own equilibrium, since dynamic friction vanishes at rest.
+      tensions, friction=friction, load=load, solver=solver)`. Any q is accepted (the
+      linearisation is then about a non-equilibrium point, which the caller vouches for).
+    - `friction`: the friction bound (as in `solve_statics`: "none", "loading", "unloading" or
+      a factor s), frozen in the stiffness; default "none" — the dynamics' own equilibrium,
+      since dynamic friction vanishes at rest.
     - `load`: optional `ExternalLoad`.
+    - `solver`: the `StaticsSolver` settings of the equilibrium solve (when `q` is not given).
+
+    **Returns:** a `ModalResult`.
     """
     if tensions is None:
         tensions = np.zeros(robot.n_cables)
     tensions = check_tensions(robot, tensions)
     if q is None:
-        q = solve_statics(robot, tensions, friction=friction, load=load).q
+        q = solve_statics(robot, tensions, friction=friction, load=load, solver=solver).q
     q = check_configuration(robot, q, "q")
     s = friction_sign(robot, friction)
     mass, stiff = (np.asarray(a) for a in _linearise(robot, q, tensions, s, load))

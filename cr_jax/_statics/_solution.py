@@ -1,0 +1,83 @@
+"""What a statics solve returns: `StaticsSolution`, its status codes, and the one check that
+turns a failed solve into `NonConvergenceError` (shared by every entry point with `throw`)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from .._validation import is_tracer
+
+#: `StaticsSolution.status` codes and what they mean.
+STATUS_MESSAGES = {
+    0: "converged",
+    1: "step limit reached without meeting the tolerance",
+    2: "non-finite residual (the robot folded onto itself or the input is non-physical)",
+}
+
+
+class NonConvergenceError(RuntimeError):
+    """Raised when a solver does not reach its tolerance (and `throw=True`)."""
+
+
+class StaticsSolution(eqx.Module):
+    """A static equilibrium (a batch of them, with a leading batch axis on every field, from
+    `vmap` or inside a `SweepResult`).
+
+    - `q` (N, 3): (β [1/m], γ [1/m], ε [rad]) per subsegment.
+    - `disk_positions` (N, 3) m and `disk_rotations` (N, 3, 3) of disks 1..N, base frame.
+    - `segment_tensions` (N, C) N: tension in every cable segment (0 past the tie disk).
+    - `residual` (): max |Q| scaled to N m per radian of subsegment bend/twist.
+    - `num_steps` (): quasi-Newton steps taken (`iterations` is the older name; not to be
+      confused with `friction_iterations`, the rounds of the friction fixed point).
+    - `status` (): 0 converged, 1 step limit, 2 non-finite (`STATUS_MESSAGES`).
+    """
+
+    q: jax.Array
+    disk_positions: jax.Array
+    disk_rotations: jax.Array
+    segment_tensions: jax.Array
+    residual: jax.Array
+    num_steps: jax.Array
+    status: jax.Array
+
+    @property
+    def iterations(self) -> jax.Array:
+        """Quasi-Newton steps taken: the older name of `num_steps`."""
+        return self.num_steps
+
+    @property
+    def converged(self) -> jax.Array:
+        return self.status == 0
+
+    @property
+    def tip_position(self) -> jax.Array:
+        """(3,) m (leading batch axes if batched)."""
+        return self.disk_positions[..., -1, :]
+
+    @property
+    def tip_rotation(self) -> jax.Array:
+        """(3, 3) (leading batch axes if batched)."""
+        return self.disk_rotations[..., -1, :, :]
+
+    @property
+    def message(self) -> str:
+        """The meaning of `status` (of the worst one in a batch)."""
+        return STATUS_MESSAGES[int(np.max(np.asarray(self.status)))]
+
+
+def check_converged(result, solution: StaticsSolution, what: str, consequence: str = ""):
+    """`result` unchanged if every equilibrium of `solution` converged, else raise
+    `NonConvergenceError` naming `what` (and, after it, `consequence`). Under a trace the check
+    is attached to `result` with `eqx.error_if` (a runtime error) and the checked `result` is
+    returned."""
+    status = solution.status
+    if is_tracer(status):
+        return eqx.error_if(result, status != 0, f"{what}: the statics solve did not converge")
+    if int(np.max(np.asarray(status))) != 0:
+        raise NonConvergenceError(
+            f"{what}: the statics solve did not converge ({solution.message} after "
+            f"{int(np.max(np.asarray(solution.num_steps)))} steps, residual "
+            f"{float(np.max(np.asarray(solution.residual))):.3e} N m){consequence}")
+    return result

@@ -1,0 +1,102 @@
+"""The optimisers of `fit_parameters`: host loops around the fit's model (`FitModel`), which
+gives residuals and the exact Jacobian together."""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._fit_specs import FitModel
+
+
+def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
+    """Levenberg-Marquardt (Marquardt's diagonal scaling, gain-ratio damping update) from u0.
+
+    **Returns:** `(u, cost history (½|r|² m² per accepted step), steps, converged, message)`.
+    """
+    u = np.asarray(u0, dtype=np.float64)
+    res, jac, ok, *_ = model(u)
+    if not ok.all():
+        raise ValueError(f"fit: the statics solve fails at the starting parameters for samples "
+                         f"{np.flatnonzero(~ok).tolist()}")
+    r, j = res.reshape(-1), jac.reshape(-1, u.size)
+    cost = 0.5 * float(r @ r)
+    history = [cost]
+    lam, nu = 1e-3, 2.0
+    message, converged, steps = "step limit reached", False, 0
+    for steps in range(1, max_steps + 1):
+        jtj, g = j.T @ j, j.T @ r
+        if not np.any(g):
+            message, converged = "gradient is zero", True
+            break
+        # Decrease predicted by the undamped Gauss-Newton model: at the noise floor it falls
+        # below what the solver tolerance (~1e-10 relative) can resolve, so stop there.
+        predicted_gn = 0.5 * float(g @ np.linalg.lstsq(jtj, g, rcond=None)[0])
+        if predicted_gn <= 1e-10 * cost:
+            message, converged = "converged (predicted decrease below tolerance)", True
+            break
+        d = np.maximum(np.diag(jtj), 1e-12 * max(np.max(np.diag(jtj)), 1e-300))
+        accepted = False
+        for _ in range(12):
+            try:
+                step = -np.linalg.solve(jtj + lam * np.diag(d), g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            res_t, jac_t, ok_t, *_ = model(u + step)
+            r_t = res_t.reshape(-1)
+            cost_t = 0.5 * float(r_t @ r_t) if ok_t.all() else math.inf
+            predicted = -(g @ step) - 0.5 * step @ jtj @ step
+            rho = (cost - cost_t) / predicted if predicted > 0 else -1.0
+            if math.isfinite(cost_t) and cost_t < cost:
+                accepted = True
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                break
+            lam *= nu
+            nu *= 2.0
+        if not accepted:
+            message, converged = "no further decrease of the cost (at a minimum)", True
+            break
+        decrease = cost - cost_t
+        u, r, j, cost = u + step, r_t, jac_t.reshape(-1, u.size), cost_t
+        history.append(cost)
+        if verbose:
+            print(f"  LM step {steps}: cost {cost:.6e} m^2, max |du| {np.max(np.abs(step)):.2e}")
+        if np.max(np.abs(step)) < tol or decrease <= 1e-14 * cost:
+            message, converged = "converged (step below tolerance)", True
+            break
+    return u, history, steps, converged, message
+
+
+def adam(model: FitModel, u0, max_steps, tol, verbose, learning_rate):
+    """Adam (optax) on the gradient Jᵀr from the model; the best point seen is returned.
+
+    **Returns:** `(u, cost history per step, steps, converged, message)`.
+    """
+    import optax
+
+    u = np.asarray(u0, dtype=np.float64)
+    opt = optax.adam(learning_rate)
+    state = opt.init(jnp.asarray(u))
+    history = []
+    best = (math.inf, u)
+    message, converged, k = "step limit reached", False, 0
+    for k in range(1, max_steps + 1):
+        res, jac, ok, *_ = model(u)
+        r = res.reshape(-1)
+        cost = 0.5 * float(r @ r) if ok.all() else math.inf
+        history.append(cost)
+        if cost < best[0]:
+            best = (cost, u)
+        g = jac.reshape(-1, u.size).T @ r
+        updates, state = opt.update(jnp.asarray(g), state)
+        if np.max(np.abs(np.asarray(updates))) < tol:
+            message, converged = "converged (update below tolerance)", True
+            break
+        u = u + np.asarray(updates)
+        if verbose and k % 25 == 0:
+            print(f"  adam step {k}: cost {cost:.6e} m^2")
+    return best[1], history, k, converged, message

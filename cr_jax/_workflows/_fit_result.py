@@ -1,0 +1,157 @@
+"""What `fit_parameters` reports: the Gauss-Newton covariance of the unknowns, the fitted values
+with standard errors and 95 % confidence intervals in physical units, and `FitResult`."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import numpy as np
+
+from .._model import Robot
+from ._fit_specs import OFFSET_SCALE, reported_value
+
+Z95 = 1.959963984540054  # the two-sided 95 % quantile of the standard normal distribution
+
+
+def covariance(j: np.ndarray, sigma2: float):
+    """Gauss-Newton covariance σ² (JᵀJ)⁻¹ of the unknowns, computed on the column-scaled normal
+    matrix (so that a tiny column means a huge error, not a dropped one), and a flag per unknown
+    that is not determined (zero column, singular direction, or standard error > 1 on the log
+    scale, i.e. > 100 %)."""
+    jtj = j.T @ j
+    d = np.sqrt(np.diag(jtj))
+    zero = d <= 1e-300
+    ds = np.where(zero, 1.0, d)
+    a = jtj / np.outer(ds, ds)
+    w, v = np.linalg.eigh(a)
+    singular = w <= 1e-12 * max(float(w[-1]), 1e-300)
+    inv_w = np.where(singular, 0.0, 1.0 / np.where(singular, 1.0, w))
+    cov = sigma2 * (v * inv_w) @ v.T / np.outer(ds, ds)
+    # Unknowns with a weight in a singular direction have an unbounded error.
+    undetermined = zero | (np.abs(v[:, singular]) > 1e-3).any(axis=1)
+    var = np.where(undetermined, np.inf, np.diag(cov))
+    cov = cov.copy()
+    cov[np.diag_indices_from(cov)] = var
+    return cov, undetermined | (np.sqrt(var) > 1.0)
+
+
+def parameter_estimates(specs, robot: Robot, fitted: Robot, offset, cov_u, std_u) -> dict:
+    """The fitted values in physical units from the unknowns' covariance `cov_u` (P, P) and
+    standard errors `std_u` (P,): positive parameters on the log scale (value = value0 exp(u),
+    so their intervals stay positive), the offset linearly (in mm).
+
+    **Returns:** a dict of the `FitResult` fields `values`, `initial`, `std`, `ci_low`,
+    `ci_high` (P,), `units`, `covariance` and `correlation` (P, P).
+    """
+    values, initial, std, lo, hi, units, jac_value = [], [], [], [], [], [], []
+    for k, (name, spec) in enumerate(specs):
+        units.append(spec.unit)
+        if spec.kind == "offset":
+            val, val0 = float(offset[spec.index]), 0.0
+            d = OFFSET_SCALE
+            values.append(val)
+            std.append(d * std_u[k])
+            lo.append(val - Z95 * d * std_u[k])
+            hi.append(val + Z95 * d * std_u[k])
+        else:
+            val, val0 = reported_value(fitted, name, spec), reported_value(robot, name, spec)
+            d = val  # d value / d u for value = value0 exp(u)
+            values.append(val)
+            std.append(val * std_u[k])
+            spread = min(Z95 * std_u[k], 700.0)  # exp overflows past ~709
+            lo.append(val * math.exp(-spread))
+            hi.append(val * math.exp(spread) if np.isfinite(std_u[k]) else math.inf)
+        initial.append(val0)
+        jac_value.append(d)
+    dv = np.asarray(jac_value)
+    cov = cov_u * np.outer(dv, dv)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov_u / np.outer(std_u, std_u)
+    corr = np.where(np.isfinite(corr), corr, 0.0)
+    np.fill_diagonal(corr, 1.0)
+    return dict(values=np.asarray(values), initial=np.asarray(initial), std=np.asarray(std),
+                ci_low=np.asarray(lo), ci_high=np.asarray(hi), units=tuple(units),
+                covariance=cov, correlation=corr)
+
+
+class FitResult(eqx.Module):
+    """Result of `fit_parameters` (SI units; see `to_dict` for a JSON-ready summary).
+
+    - `names`, `units`: the fitted parameters; `values`, `initial` (P,).
+    - `std` (P,): standard errors from the Gauss-Newton covariance; `ci_low`, `ci_high` (P,): 95 %
+      confidence intervals (on the log scale for positive parameters, so they stay positive).
+    - `covariance`, `correlation` (P, P), in the units of `values`.
+    - `robot`: the fitted `Robot`; `offset` (3,) m.
+    - `predicted`, `residuals` (S, D, 3) m (model - measurement); `sample_rms` (S,) m: RMS disk
+      position error of each sample; `rms` m over all; `sigma` m: noise estimate
+      sqrt(|r|²/(M - P)).
+    - `cost_history`: ½|r|² (m²) per accepted step; `iterations`, `evaluations`, `converged`,
+      `message`, `method`, `seconds`.
+    """
+
+    names: tuple[str, ...] = eqx.field(static=True)
+    units: tuple[str, ...] = eqx.field(static=True)
+    values: np.ndarray
+    initial: np.ndarray
+    std: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    covariance: np.ndarray
+    correlation: np.ndarray
+    robot: Robot
+    offset: np.ndarray
+    predicted: np.ndarray
+    residuals: np.ndarray
+    sample_rms: np.ndarray
+    rms: float
+    sigma: float
+    cost_history: np.ndarray
+    iterations: int
+    evaluations: int
+    converged: bool
+    message: str = eqx.field(static=True)
+    method: str = eqx.field(static=True)
+    seconds: float
+    disks: tuple[int, ...] = eqx.field(static=True)
+
+    def table(self) -> str:
+        """The fitted values as a text table."""
+        lines = [f"{'parameter':<12} {'value':>13} {'std':>11} {'95% CI':>27}  unit"]
+        for k, name in enumerate(self.names):
+            lines.append(f"{name:<12} {self.values[k]:13.6g} {self.std[k]:11.3g} "
+                         f"[{self.ci_low[k]:12.6g}, {self.ci_high[k]:12.6g}]  {self.units[k]}")
+        lines.append(f"RMS residual {1e3 * self.rms:.4g} mm, noise estimate sigma "
+                     f"{1e3 * self.sigma:.4g} mm, {self.iterations} steps ({self.message})")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (floats and lists, SI units)."""
+        def num(x):
+            x = float(x)
+            return x if math.isfinite(x) else None  # strict JSON: unbounded -> null
+
+        params = {
+            name: {"value": num(self.values[k]), "initial": num(self.initial[k]),
+                   "std": num(self.std[k]), "ci95": [num(self.ci_low[k]), num(self.ci_high[k])],
+                   "unit": self.units[k]}
+            for k, name in enumerate(self.names)
+        }
+        return {
+            "parameters": params,
+            "correlation": np.asarray(self.correlation).tolist(),
+            "offset_m": np.asarray(self.offset).tolist(),
+            "rms_m": float(self.rms),
+            "sigma_m": float(self.sigma),
+            "sample_rms_m": np.asarray(self.sample_rms).tolist(),
+            "residuals_m": np.asarray(self.residuals).tolist(),
+            "disks": list(self.disks),
+            "cost_history_m2": np.asarray(self.cost_history).tolist(),
+            "iterations": int(self.iterations),
+            "evaluations": int(self.evaluations),
+            "converged": bool(self.converged),
+            "message": self.message,
+            "method": self.method,
+            "seconds": float(self.seconds),
+            "robot": self.robot.to_dict(),
+        }
