@@ -24,7 +24,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax._statics import _solve as _statics  # moved to public names by the statics work
 from cr_jax import friction_sign
 
 
@@ -44,13 +43,20 @@ def first_call(fn, *args) -> float:
 
 
 def dense_newton_baseline(robot, s):
-    """Newton with a dense jacfwd Jacobian at every one of 8 fixed steps (no line search)."""
+    """Newton with a dense jacfwd Jacobian at every one of 8 fixed steps (no line search), on the
+    residual the solver drives to zero, Q(q) = `generalized_forces` (N, 3)."""
 
     def solve(tensions):
-        params = (robot, tensions, s, None)
+        def residual_and_jacobian(q):
+            def f(x):
+                r = cr.generalized_forces(robot, x, tensions, friction=s)
+                return r, r
+
+            jac, r = jax.jacfwd(f, has_aux=True)(q)
+            return r, jac.reshape(q.size, q.size)
 
         def step(_, q):
-            r, jac = _statics._residual_and_jacobian(q, params, None)
+            r, jac = residual_and_jacobian(q)
             return q - jnp.linalg.solve(jac, r.reshape(-1)).reshape(q.shape)
 
         return jax.lax.fori_loop(0, 8, step, jnp.zeros((robot.n_disks, 3)))

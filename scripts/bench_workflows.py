@@ -119,12 +119,14 @@ def bench_jacobian(robot, repeats):
                   "ratio": jac_j / solve_j, "solve_compile_s": c1 - solve_j,
                   "tip_jacobian_compile_s": c2 - jac_j}
     # Where the derivative's time goes: the exact 3N x 3N Jacobian of the residual at q*.
-    from cr_jax import _statics
-
     q_star = cr.solve_statics(robot, tensions[0]).q
-    params = (robot, jnp.asarray(tensions[0]), s, None)
-    f_res = jax.jit(lambda q: _statics._residual(q, params, None))
-    f_dres = jax.jit(lambda q: _statics._residual_and_jacobian(q, params, None)[1])
+    t_star = jnp.asarray(tensions[0])
+
+    def residual(q):  # Q(q), what the solver drives to zero (N, 3)
+        return cr.generalized_forces(robot, q, t_star, friction=s)
+
+    f_res = jax.jit(residual)
+    f_dres = jax.jit(lambda q: jax.jacfwd(residual)(q).reshape(q.size, q.size))
     timed(f_res, q_star)
     timed(f_dres, q_star)
     t_res, t_dres = interleaved(f_res, f_dres, [q_star] * (3 * repeats))

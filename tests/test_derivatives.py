@@ -1,5 +1,5 @@
-"""Derivatives of equilibria (cr_jax._derivatives): the tip Jacobian w.r.t. the tensions, and
-the sensitivities to the robot parameters, each against central differences of the solver;
+"""Derivatives of equilibria (`tip_jacobian(s)`, `parameter_jacobian(s)`): the tip Jacobian
+w.r.t. the tensions, and the sensitivities to the robot parameters, each against central differences of the solver;
 forward against reverse mode, vmap of jacfwd against single Jacobians, grad of vmap.
 
 Step sizes and tolerances: the solver converges to a relative accuracy of ~1e-10 in q, so a
@@ -175,3 +175,26 @@ def test_non_converged_derivatives_raise_or_report():
         cr_jax.tip_jacobian(ROBOT, [1.0, 2.0])
     with pytest.raises(ValueError, match=">= 0"):
         cr_jax.tip_jacobian(ROBOT, [1.0, -2.0, 0.0])
+
+
+def test_solver_settings_reach_every_derivative_entry_point():
+    """`solver=` is used by the solve of every Jacobian: the default given explicitly changes
+    nothing, and a step limit too tight for T0 is reported (or raised)."""
+    default = cr_jax.StaticsSolver()
+    tight = cr_jax.StaticsSolver(max_steps=2)
+    jac = cr_jax.tip_jacobian(ROBOT, T0, solver=default)
+    np.testing.assert_array_equal(np.asarray(jac.position),
+                                  np.asarray(cr_jax.tip_jacobian(ROBOT, T0).position))
+    short = cr_jax.tip_jacobian(ROBOT, T0, solver=tight, throw=False)
+    assert int(short.solution.status) == 1 and int(short.solution.num_steps) == 2
+    with pytest.raises(cr_jax.NonConvergenceError, match="2 steps"):
+        cr_jax.tip_jacobian(ROBOT, T0, solver=tight)
+    out = cr_jax.parameter_jacobian(ROBOT, T0, friction="loading", solver=default)
+    np.testing.assert_array_equal(np.asarray(out.positions["youngs_modulus"]),
+                                  np.asarray(kernel_at_t0().positions["youngs_modulus"]))
+    short = cr_jax.parameter_jacobian(ROBOT, T0, solver=tight, throw=False)
+    assert int(short.solution.status) == 1
+    batch = cr_jax.tip_jacobians(ROBOT, np.stack([T0, 2 * T0]), solver=tight)
+    np.testing.assert_array_equal(np.asarray(batch.solution.status), [1, 1])
+    with pytest.raises(cr_jax.NonConvergenceError, match="parameter_jacobians"):
+        cr_jax.parameter_jacobians(ROBOT, np.stack([T0, 2 * T0]), solver=tight)

@@ -1,4 +1,4 @@
-"""Identification (cr_jax._identify): the measurement CSV format and its error messages, recovery
+"""Identification (`fit_parameters`): the measurement CSV format and its error messages, recovery
 of known parameters from the shipped SYNTHETIC example within the reported confidence
 intervals, the exact standard error of a linear parameter, behaviour under model mismatch
 (tilted gravity, a different friction law), implausible residuals and the Adam variant.
@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import _io  # moved to public names by the statics work
 
 ROBOT = cr_jax.paper_robot()
 EXAMPLES = pathlib.Path(__file__).parents[1] / "examples"
@@ -79,7 +78,7 @@ def test_fit_recovers_the_true_parameters_within_the_confidence_intervals():
     np.testing.assert_allclose(np.diag(c), 1.0)
     assert np.all(np.abs(c) <= 1.0 + 1e-12) and np.all(np.linalg.eigvalsh(c) > 0)
     # The JSON summary is strict JSON with every parameter.
-    out = json.loads(_io.fit_json(fit, "x.csv"))
+    out = json.loads(json.dumps(fit.to_dict(), allow_nan=False))
     assert set(out["parameters"]) == {"E", "G", "mu"} and len(out["sample_rms_m"]) == 20
 
 
@@ -182,6 +181,17 @@ def test_adam_reduces_the_cost_but_lm_is_far_faster():
 # -- the CSV format and bad data ------------------------------------------------------------------
 GOOD_HEADER = ["T1_N", "T2_N", "T3_N", "friction", "tip_x_m", "tip_y_m", "tip_z_m"]
 GOOD_ROW = [2.0, 0.0, 0.0, "loading", 0.01, 0.0, 0.23]
+
+
+def test_solver_settings_reach_the_derivative_kernel():
+    """`solver=` sets the statics solves of the fit (its own `max_steps` is the LM's)."""
+    data = example()
+    one_step = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), max_steps=1)
+    explicit = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), max_steps=1,
+                                     solver=cr_jax.StaticsSolver())
+    np.testing.assert_array_equal(explicit.values, one_step.values)
+    with pytest.raises(ValueError, match="statics solve fails at the starting parameters"):
+        cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), solver=cr_jax.StaticsSolver(max_steps=1))
 
 
 def test_units_in_column_names_are_converted(tmp_path):

@@ -1,4 +1,4 @@
-"""Inverse statics (cr_jax._inverse): reachable targets are reached with admissible tensions
+"""Inverse statics (`inverse_statics`): reachable targets are reached with admissible tensions
 (checked by an independent forward solve), targets out of reach are reported with their
 distance, tension bounds are respected, and bad input raises.
 
@@ -65,6 +65,16 @@ def test_tension_bounds_are_respected():
     result = inverse_statics(ROBOT, target.tip_position, max_tension=2.0, tol=TOL)
     assert not result.reached and np.all(result.tensions <= 2.0 + 1e-12)
     assert np.any(np.isclose(result.tensions, 2.0))  # held at the bound
+
+
+def test_solver_settings_reach_the_statics_solves():
+    target = forward([4.0, 1.0, 0.5])
+    default = inverse_statics(ROBOT, target.tip_position, tol=TOL)
+    explicit = inverse_statics(ROBOT, target.tip_position, tol=TOL,
+                               solver=cr_jax.StaticsSolver())
+    np.testing.assert_array_equal(explicit.tensions, default.tensions)
+    with pytest.raises(ValueError, match="fails at the initial tensions"):
+        inverse_statics(ROBOT, target.tip_position, solver=cr_jax.StaticsSolver(max_steps=1))
 
 
 def test_rotation_vector():

@@ -1,4 +1,4 @@
-"""Modal analysis (cr_jax._modal): eigenproblem properties, mode classification, and the first
+"""Modal analysis (`modal_analysis`): eigenproblem properties, mode classification, and the first
 frequency against the FFT of a simulated free response (the paper's Fig. 13 procedure)."""
 
 from __future__ import annotations
@@ -79,6 +79,13 @@ def test_paper_robot_first_mode_between_paper_fft_bins():
     modes = cr_jax.modal_analysis(cr_jax.paper_robot())
     f1 = float(modes.of_kind("in-plane bending")[0])
     assert 3.6621 < f1 < 4.5776
+
+
+def test_solver_settings_reach_the_equilibrium_solve(robot, modes):
+    same = cr_jax.modal_analysis(robot, solver=cr_jax.StaticsSolver())
+    np.testing.assert_array_equal(np.asarray(same.frequencies), np.asarray(modes.frequencies))
+    with pytest.raises(cr_jax.NonConvergenceError, match="1 steps"):
+        cr_jax.modal_analysis(robot, solver=cr_jax.StaticsSolver(max_steps=1))
 
 
 def test_bad_input(robot):

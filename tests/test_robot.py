@@ -192,6 +192,13 @@ def test_solve_statics_rejects_bad_q0(paper_robot, shape):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), q0=np.zeros(shape))
 
 
+@pytest.mark.parametrize("settings", [dict(max_steps=0), dict(atol=-1.0), dict(max_step=0.0),
+                                      dict(rtol=math.nan)])
+def test_solve_statics_rejects_bad_solver_keywords(paper_robot, settings):
+    with pytest.raises(ValueError, match=rf"StaticsSolver: {next(iter(settings))}"):
+        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), **settings)
+
+
 def test_segment_tensions_iterated_rejects_zero_iterations(small_robot):
     eta = jnp.zeros((3, 3))
     with pytest.raises(ValueError, match=r"friction iterations must be >= 1"):

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 
+import helpers
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cr_jax
-import helpers
 from cr_jax import friction_sign
 
 MODES = ("none", "loading", "unloading")
@@ -295,7 +295,8 @@ def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
     def potential(q):
         kin = cr_jax.forward_kinematics(q, robot.segment_length)
         return (cr_jax.elastic_energy(robot, q) + cr_jax.gravity_energy(robot, kin)
-                + jnp.dot(tensions, cr_jax.cable_lengths(robot, kin)) - jnp.dot(force, kin.positions[-1]))
+                + jnp.dot(tensions, cr_jax.cable_lengths(robot, kin))
+                - jnp.dot(force, kin.positions[-1]))
 
     length = robot.segment_length
     per_radian = jnp.stack([length, length, jnp.ones_like(length)], -1)  # q -> rad of bend/twist
@@ -304,3 +305,84 @@ def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
     # solver tolerance (1e-10 N m per radian, ~1e-8 of the 1e-2 N m load moments).
     assert float(sol.tip_position[1]) > 1e-3
     assert float(jnp.max(jnp.abs(grad))) < 1e-9
+
+
+# -- solver settings (StaticsSolver) ------------------------------------------------------------
+
+
+def test_solver_object_equals_the_keywords(paper_robot):
+    settings = dict(atol=1e-13, rtol=1e-11, max_steps=50, max_step=0.3)
+    by_keywords = solve((6.0, 1.0, 0.0), **settings)
+    by_object = solve((6.0, 1.0, 0.0), solver=cr_jax.StaticsSolver(**settings))
+    for field in ("q", "disk_positions", "residual", "num_steps", "status"):
+        np.testing.assert_array_equal(np.asarray(getattr(by_object, field)),
+                                      np.asarray(getattr(by_keywords, field)))
+    # The defaults are StaticsSolver's, and `iterations` is the older name of `num_steps`.
+    default = solve((6.0, 1.0, 0.0))
+    explicit = solve((6.0, 1.0, 0.0), solver=cr_jax.StaticsSolver())
+    np.testing.assert_array_equal(np.asarray(explicit.q), np.asarray(default.q))
+    assert int(default.iterations) == int(default.num_steps) > 0
+
+
+@pytest.mark.parametrize(
+    ("settings", "match"),
+    [
+        (dict(atol=-1e-12), "atol"),
+        (dict(rtol=math.nan), "rtol"),
+        (dict(atol=0.0, rtol=0.0), "both be 0"),
+        (dict(max_steps=0), "max_steps"),
+        (dict(max_steps=2.5), "max_steps"),
+        (dict(max_steps=True), "max_steps"),
+        (dict(max_steps=2**31), "max_steps"),
+        (dict(max_step=0.0), "max_step"),
+        (dict(max_step=math.inf), "max_step"),
+        (dict(atol="tight"), "atol"),
+    ],
+)
+def test_invalid_solver_settings_raise(settings, match):
+    with pytest.raises(ValueError, match=match):
+        cr_jax.StaticsSolver(**settings)
+
+
+def test_solver_and_keywords_together_raise(paper_robot):
+    with pytest.raises(ValueError, match="not both"):
+        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), solver=cr_jax.StaticsSolver(),
+                             atol=1e-10)
+    with pytest.raises(ValueError, match="StaticsSolver"):
+        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), solver={"atol": 1e-10})
+    with pytest.raises(ValueError, match="StaticsSolver"):
+        cr_jax.sweep_statics(paper_robot, [[1.0, 0.0, 0.0]], solver=1e-10)
+
+
+class count_traces:
+    """Counts the functions JAX traces (to compile them) inside a `with` block."""
+
+    EVENT = "/jax/core/compile/jaxpr_trace_duration"
+
+    def __enter__(self):
+        self.count = 0
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._listen)
+
+    def _listen(self, event, duration, **kwargs):
+        self.count += event == self.EVENT
+
+
+def test_other_solver_settings_do_not_recompile(paper_robot):
+    """The settings are traced: a second solve with other tolerances and limits reuses the
+    compiled programs of `solve_statics`, the sweeps and the tip Jacobian."""
+    tensions = np.array([[4.0, 1.0, 0.0], [0.0, 2.0, 3.0]])
+    calls = (
+        lambda solver: cr_jax.solve_statics(paper_robot, tensions[0], solver=solver),
+        lambda solver: cr_jax.sweep_statics(paper_robot, tensions, solver=solver),
+        lambda solver: cr_jax.tip_jacobian(paper_robot, tensions[0], solver=solver),
+    )
+    for call in calls:
+        call(cr_jax.StaticsSolver())  # compiles (or finds) the program
+        with count_traces() as traces:
+            out = call(cr_jax.StaticsSolver(atol=1e-13, rtol=1e-11, max_steps=80, max_step=0.4))
+            jax.block_until_ready(out)
+        assert traces.count == 0

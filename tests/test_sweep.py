@@ -1,6 +1,7 @@
-"""Sweeps (cr_jax._sweep): batched equilibria against single solves, warm-started continuation
-against cold starts, the friction hysteresis loop, mirror symmetry over a grid, non-convergence
-reporting and input validation.
+"""Sweeps (`sweep_statics`, `sweep_grid`, `continuation`, `hysteresis_loop`): batched equilibria
+against single solves, warm-started continuation against cold starts, the friction hysteresis
+loop, mirror symmetry over a grid, non-convergence reporting (also under a tighter
+`StaticsSolver`) and input validation.
 
 Compile budget: every test uses the paper robot with the default chunk (256) and block (64)
 sizes, so the whole module compiles the batched solver and the continuation block once each
@@ -42,7 +43,8 @@ def cycle():
 
 @functools.cache
 def frictionless_up():
-    return cr_jax.continuation(ROBOT, cr_jax.tension_path(ROBOT, 1, 0.0, 10.0, STEPS), friction="none")
+    return cr_jax.continuation(ROBOT, cr_jax.tension_path(ROBOT, 1, 0.0, 10.0, STEPS),
+                               friction="none")
 
 
 def test_batched_sweep_matches_single_solves():
@@ -138,6 +140,30 @@ def test_non_converged_solves_are_reported_and_continuation_recovers():
     cold = cr_jax.solve_statics(ROBOT, path[2])
     np.testing.assert_allclose(np.asarray(result.disk_positions[2]),
                                np.asarray(cold.disk_positions), atol=SAME_EQUILIBRIUM_M)
+
+
+def test_tighter_step_limit_is_reported_truthfully_through_a_sweep():
+    """A sweep with `StaticsSolver(max_steps=2)` stops every solve after at most 2 steps and
+    reports status 1 exactly for the equilibria that need more (the first steps do not depend on
+    the limit); `sweep_grid` and continuation take the same solver."""
+    tensions, full = random_sweep()
+    tight_solver = cr_jax.StaticsSolver(max_steps=2)
+    tight = cr_jax.sweep_statics(ROBOT, tensions[:40], friction="loading", solver=tight_solver)
+    steps, status = np.asarray(tight.num_steps), np.asarray(tight.status)
+    assert np.all(steps <= 2) and np.any(status == 1)
+    np.testing.assert_array_equal(status == 1, np.asarray(full.num_steps)[:40] > 2)
+    np.testing.assert_array_equal(np.asarray(tight.iterations), steps)
+    assert "not" in tight.summary()
+    grid, _ = cr_jax.sweep_grid(ROBOT, [0.0, 6.0], [0.0], [0.0], solver=tight_solver)
+    assert np.all(np.asarray(grid.num_steps) <= 2) and np.asarray(grid.status)[1] == 1
+    # Continuation: warm starts, but the first solve (from straight) needs more than one step.
+    path = cr_jax.tension_path(ROBOT, 1, 0.0, 10.0, STEPS)
+    warm = cr_jax.continuation(ROBOT, path, friction="none",
+                               solver=cr_jax.StaticsSolver(max_steps=1))
+    assert np.all(np.asarray(warm.num_steps) <= 1) and np.asarray(warm.status)[0] == 1
+    # The default solver given explicitly is the default.
+    same = cr_jax.hysteresis_loop(ROBOT, 1, 10.0, STEPS, solver=cr_jax.StaticsSolver())
+    np.testing.assert_array_equal(np.asarray(same.q), np.asarray(cycle().q))
 
 
 def test_sweep_csv_is_a_valid_measurement_file(tmp_path):
