@@ -1,6 +1,7 @@
 """Derivatives of equilibria (`tip_jacobian(s)`, `parameter_jacobian(s)`): the tip Jacobian
-w.r.t. the tensions, and the sensitivities to the robot parameters, each against central differences of the solver;
-forward against reverse mode, vmap of jacfwd against single Jacobians, grad of vmap.
+w.r.t. the tensions, and the sensitivities to the robot parameters, each against central
+differences of the solver; forward against reverse mode, vmap of jacfwd against single
+Jacobians, grad of vmap; the solver settings through every entry point.
 
 Step sizes and tolerances: the solver converges to a relative accuracy of ~1e-10 in q, so a
 central difference with relative step h has a round-off error of ~1e-10/h and a truncation error
