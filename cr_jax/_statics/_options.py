@@ -51,7 +51,7 @@ def _shown(x) -> str:
 class StaticsSolver(eqx.Module):
     """Settings of the globalised quasi-Newton statics solver.
 
-    **Fields:**
+    **Arguments:**
     - `atol` N m per rad, `rtol` (1): the solve stops when max|Q| <= atol + rtol · max|K q|,
       with Q (the generalized static force) and K q (its elastic part) scaled to N m per radian
       of subsegment bend or twist. Both >= 0, not both 0.

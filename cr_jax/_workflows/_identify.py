@@ -60,7 +60,7 @@ def _warn_if_implausible(robot, sigma2: float, rms: float, noise_std) -> None:
             f"fit: the residual noise estimate {1e3 * math.sqrt(sigma2):.3g} mm is "
             f"{math.sqrt(sigma2) / noise_std:.1f} x the stated measurement noise "
             f"{1e3 * noise_std:.3g} mm: the model does not explain the data (model mismatch: "
-            "gravity direction, friction law, unmodelled parameters) or the noise is "
+            "gravity direction, friction model, unmodelled parameters) or the noise is "
             "underestimated", stacklevel=3)
     if rms > IMPLAUSIBLE_RMS * length:
         warnings.warn(

@@ -67,8 +67,8 @@ class ModalResult(eqx.Module):
 def static_stiffness(robot: Robot, q: jax.Array, tensions: jax.Array, friction="none",
                      load: ExternalLoad | None = None) -> jax.Array:
     """K = −∂Q_static/∂q (3N, 3N) at q (N, 3) for tensions (C,) N, with the friction bound
-    `friction` (a mode or the factor s, as in `solve_statics`) held fixed; units of Q per unit
-    of each coordinate."""
+    `friction` (as in `solve_statics`: a mode name or the factor s) held fixed; units of Q per
+    unit of each coordinate."""
     s = friction_sign(robot, friction)
 
     def force(x):
