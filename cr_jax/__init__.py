@@ -73,11 +73,18 @@ from ._statics import (
 
 # -- dynamics -----------------------------------------------------------------------------------
 from ._dynamics import (
+    DERIVATIVE_DT0 as DERIVATIVE_DT0,
+    DERIVATIVE_DTMAX as DERIVATIVE_DTMAX,
+    DERIVATIVE_INTEGRATOR as DERIVATIVE_INTEGRATOR,
+    FRICTION_LAWS as FRICTION_LAWS,
+    SOLVERS as SOLVERS,
     BatchSimulationResult as BatchSimulationResult,
     ConstantTension as ConstantTension,
     Energies as Energies,
+    FrictionLaw as FrictionLaw,
     FunctionTension as FunctionTension,
     IntegrationError as IntegrationError,
+    Integrator as Integrator,
     KaneChord as KaneChord,
     ModelOptions as ModelOptions,
     RampTension as RampTension,
@@ -85,6 +92,8 @@ from ._dynamics import (
     SimulationResult as SimulationResult,
     StepTension as StepTension,
     TensionProfile as TensionProfile,
+    as_profile as as_profile,
+    friction_law as friction_law,
     initial_state as initial_state,
     make_solver as make_solver,
     output_times as output_times,

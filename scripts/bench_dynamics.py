@@ -32,7 +32,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax._dynamics import _simulate as dyn  # moved to public names by the dynamics work
 
 CASES = {
     "zero": dict(tensions=[0.0, 0.0, 0.0], initial="straight", damping=False),
@@ -45,8 +44,8 @@ TARGET_S, TARGET_COMPILE_S = 0.08, 10.0
 def run_once(robot, case, solver, rtol):
     c = CASES[case]
     t = time.perf_counter()
-    res = dyn.simulate(robot, c["tensions"], 1.0, initial=c["initial"], damping=c["damping"],
-                       solver=solver, rtol=rtol)
+    res = cr.simulate(robot, c["tensions"], 1.0, initial=c["initial"], damping=c["damping"],
+                      solver=solver, rtol=rtol)
     jax.block_until_ready(res.q)
     return time.perf_counter() - t, res
 
@@ -89,7 +88,7 @@ def main(argv=None) -> int:
     robot = cr.paper_robot()
 
     t = time.perf_counter()
-    dyn.initial_state(robot, "equilibrium")
+    cr.initial_state(robot, "equilibrium")
     statics_compile = time.perf_counter() - t
     print(f"# jax {jax.__version__}, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.1f}; statics (initial equilibrium) first call "

@@ -32,7 +32,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax._dynamics import _batch as db  # moved to public names by the dynamics work
 
 OPTIONS = dict(friction="sat", damping=True, rtol=1e-6, sample_rate=100.0)
 
@@ -59,7 +58,7 @@ def bench_batch(robot, tensions, duration, chunks):
         chunk = min(chunk, n)
 
         def run(t, chunk=chunk):
-            return db.simulate_batch(robot, t, duration, chunk_size=chunk, progress=False,
+            return cr.simulate_batch(robot, t, duration, chunk_size=chunk, progress=False,
                                      **OPTIONS)
 
         first, _ = timed(run, tensions[:chunk])
@@ -98,8 +97,8 @@ def bench_sequential(robot, tensions, duration, count):
 
 def bench_gradient(robot, amplitudes, duration):
     out = {}
-    for label, dtmax in (("dtmax 1e-4 (default)", db.DERIVATIVE_DTMAX), ("dtmax None", None)):
-        fn, p = db.tip_trajectory_fn(robot, cr.ConstantTension(amplitudes), ts=[0.0, duration],
+    for label, dtmax in (("dtmax 1e-4 (default)", cr.DERIVATIVE_DTMAX), ("dtmax None", None)):
+        fn, p = cr.tip_trajectory_fn(robot, cr.ConstantTension(amplitudes), ts=[0.0, duration],
                                      wrt="values", friction=OPTIONS["friction"],
                                      damping=True, rtol=OPTIONS["rtol"], dtmax=dtmax)
         f = jax.jit(lambda p: fn(p)[-1, 0])

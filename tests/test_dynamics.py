@@ -1,5 +1,7 @@
-"""Time integration (cr_jax._dynamics): energy conservation and dissipation, settling onto the
-statics, tension profiles, solver agreement, failure reporting.
+"""Time integration (`simulate`): energy conservation and dissipation, settling onto the
+statics, tension profiles, solver agreement, failure reporting; the options objects
+(`ModelOptions`, `Integrator`) against the legacy keywords, their validation in every entry
+point, `cr-jax simulate`, and the guard on the diffrax internals `KaneChord` relies on.
 
 Compilation dominates the cost, so every simulation here uses a 3-disk robot, the same number
 of output samples (`_ts`), and one of a few option sets, each compiled once for the session.
@@ -7,13 +9,17 @@ of output samples (`_ts`), and one of a few option sets, each compiled once for 
 
 from __future__ import annotations
 
+import json
+import re
+
+import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax._dynamics import _simulate as dyn  # moved to public names by the dynamics work
+from cr_jax.cli import main as cli_main
 
 N_SAMPLES = 401
 
@@ -30,7 +36,7 @@ def robot():
 @pytest.fixture(scope="module")
 def conservative_straight(robot):
     """Paper's zero-actuation release (β = −0.001 1/m), no friction, no damping, 1 s."""
-    return dyn.simulate(robot, [0.0, 0.0, 0.0], ts=_ts(1.0), initial="straight",
+    return cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=_ts(1.0), initial="straight",
                         friction=False, damping=False, solver="dopri8", rtol=1e-9)
 
 
@@ -42,14 +48,14 @@ def conservative_tension(robot):
     """3 N on cable 1 and a constant sideways tip force, from the zero-tension equilibrium,
     frictionless, undamped, 1 s."""
     load = cr_jax.ExternalLoad.tip(robot, force=TIP_FORCE)
-    return dyn.simulate(robot, [3.0, 0.0, 0.0], ts=_ts(1.0), friction=False, damping=False,
+    return cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=_ts(1.0), friction=False, damping=False,
                         solver="dopri8", rtol=1e-9, load=load)
 
 
 @pytest.fixture(scope="module")
 def dissipative(robot):
     """5 N step in cable 1 with friction and damping (the paper's case 2 on 3 disks), 1 s."""
-    return dyn.simulate(robot, [5.0, 0.0, 0.0], ts=_ts(1.0), rtol=1e-7)
+    return cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=_ts(1.0), rtol=1e-7)
 
 
 def _energy_scale(res):
@@ -122,7 +128,7 @@ def test_damped_run_settles_on_static_equilibrium(robot):
     solver inside the friction band; with the saturated-viscous law friction vanishes at rest,
     so that equilibrium is the frictionless one (MODEL_NOTES §5)."""
     tensions = jnp.array([5.0, 0.0, 0.0])
-    res = dyn.simulate(robot, tensions, ts=_ts(4.0), rtol=1e-7)
+    res = cr_jax.simulate(robot, tensions, ts=_ts(4.0), rtol=1e-7)
     assert res.success
     q_end = np.asarray(res.q[-1])
     assert np.max(np.abs(np.asarray(res.qd[-1]) * 0.03)) < 1e-4  # < 1e-4 rad/s: at rest
@@ -139,7 +145,7 @@ def test_damped_run_settles_on_static_equilibrium(robot):
 def test_step_profile_waits_and_jumps(robot):
     """Before a step at 0.1 s the robot rests on its equilibrium; after it, it moves. The jump
     time is stepped onto exactly (no rejected steps to find it)."""
-    res = dyn.simulate(robot, dyn.StepTension([4.0, 0.0, 0.0], time=0.1), ts=_ts(0.2),
+    res = cr_jax.simulate(robot, cr_jax.StepTension([4.0, 0.0, 0.0], time=0.1), ts=_ts(0.2),
                        rtol=1e-7)
     assert res.success
     ts = np.asarray(res.ts)
@@ -152,33 +158,33 @@ def test_step_profile_waits_and_jumps(robot):
 
 
 def test_tension_profiles_evaluate():
-    step = dyn.StepTension([5.0, 0.0, 1.0], time=0.5, before=[1.0, 0.0, 0.0])
+    step = cr_jax.StepTension([5.0, 0.0, 1.0], time=0.5, before=[1.0, 0.0, 0.0])
     np.testing.assert_allclose(step(0.2), [1.0, 0.0, 0.0])
     np.testing.assert_allclose(step(0.5), [5.0, 0.0, 1.0])
-    ramp = dyn.RampTension([4.0, 2.0, 0.0], duration=0.2, start=0.1)
+    ramp = cr_jax.RampTension([4.0, 2.0, 0.0], duration=0.2, start=0.1)
     np.testing.assert_allclose(ramp(0.0), 0.0)
     np.testing.assert_allclose(ramp(0.2), [2.0, 1.0, 0.0])
     np.testing.assert_allclose(ramp(1.0), [4.0, 2.0, 0.0])
     assert ramp.jump_times == (0.1, pytest.approx(0.3))
-    samp = dyn.SampledTension([0.0, 1.0, 2.0], [[0, 0, 0], [2, 0, 0], [2, 4, 0]])
+    samp = cr_jax.SampledTension([0.0, 1.0, 2.0], [[0, 0, 0], [2, 0, 0], [2, 4, 0]])
     np.testing.assert_allclose(samp(0.5), [1.0, 0.0, 0.0])
     np.testing.assert_allclose(samp(1.5), [2.0, 2.0, 0.0])
     np.testing.assert_allclose(samp(5.0), [2.0, 4.0, 0.0])
-    fun = dyn.FunctionTension(lambda t: jnp.array([jnp.sin(t), 1.0, -1.0]), n_cables=3)
+    fun = cr_jax.FunctionTension(lambda t: jnp.array([jnp.sin(t), 1.0, -1.0]), n_cables=3)
     np.testing.assert_allclose(fun(0.5), [np.sin(0.5), 1.0, 0.0])  # negative = slack
     robot = cr_jax.paper_robot(n_disks=3)
-    assert isinstance(dyn.as_profile(robot, [1.0, 2.0, 3.0]), dyn.ConstantTension)
-    assert isinstance(dyn.as_profile(robot, lambda t: jnp.ones(3) * t), dyn.FunctionTension)
+    assert isinstance(cr_jax.as_profile(robot, [1.0, 2.0, 3.0]), cr_jax.ConstantTension)
+    assert isinstance(cr_jax.as_profile(robot, lambda t: jnp.ones(3) * t), cr_jax.FunctionTension)
 
 
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: dyn.ConstantTension([1.0, -2.0, 0.0]),
-        lambda: dyn.StepTension([1.0, np.nan, 0.0]),
-        lambda: dyn.RampTension([1.0, 0.0, 0.0], duration=0.0),
-        lambda: dyn.SampledTension([0.0, 0.0], [[0, 0, 0], [1, 1, 1]]),
-        lambda: dyn.FunctionTension(lambda t: jnp.ones(2), n_cables=3),
+        lambda: cr_jax.ConstantTension([1.0, -2.0, 0.0]),
+        lambda: cr_jax.StepTension([1.0, np.nan, 0.0]),
+        lambda: cr_jax.RampTension([1.0, 0.0, 0.0], duration=0.0),
+        lambda: cr_jax.SampledTension([0.0, 0.0], [[0, 0, 0], [1, 1, 1]]),
+        lambda: cr_jax.FunctionTension(lambda t: jnp.ones(2), n_cables=3),
     ],
 )
 def test_bad_profiles_raise(make):
@@ -188,25 +194,25 @@ def test_bad_profiles_raise(make):
 
 def test_bad_inputs_raise(robot):
     with pytest.raises(ValueError, match="cables"):
-        dyn.simulate(robot, [1.0, 2.0], 0.1)
+        cr_jax.simulate(robot, [1.0, 2.0], 0.1)
     with pytest.raises(ValueError, match="duration"):
-        dyn.simulate(robot, [1.0, 0.0, 0.0], -1.0)
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], -1.0)
     with pytest.raises(ValueError, match="initial"):
-        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, initial="upside-down")
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, initial="upside-down")
     with pytest.raises(ValueError, match="shape"):
-        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, initial=np.zeros((4, 3)))
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, initial=np.zeros((4, 3)))
     with pytest.raises(ValueError, match="solver"):
-        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, solver="rk-magic")
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, solver="rk-magic")
     with pytest.raises(ValueError, match="rtol"):
-        dyn.simulate(robot, [1.0, 0.0, 0.0], 0.1, rtol=0.0)
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, rtol=0.0)
     with pytest.raises(ValueError, match="ts"):
-        dyn.simulate(robot, [1.0, 0.0, 0.0], ts=[0.0, 0.2, 0.1])
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], ts=[0.0, 0.2, 0.1])
 
 
 def test_failed_integration_reports_status(robot):
     kw = dict(ts=_ts(1.0), initial="straight", friction=False, damping=False, solver="tsit5",
               rtol=1e-10, max_steps=20)
-    res = dyn.simulate(robot, [0.0, 0.0, 0.0], **kw)
+    res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], **kw)
     assert not res.success and int(res.status) != 0
     assert "maximum number" in res.message.lower()
     reached = np.asarray(res.reached)
@@ -214,16 +220,16 @@ def test_failed_integration_reports_status(robot):
     # What was reached is finite; what was not is marked NaN, never silently wrong.
     assert np.all(np.isfinite(np.asarray(res.q)[reached]))
     assert np.all(np.isnan(np.asarray(res.q)[~reached]))
-    with pytest.raises(dyn.IntegrationError, match="maximum number"):
-        dyn.simulate(robot, [0.0, 0.0, 0.0], throw=True, **kw)
+    with pytest.raises(cr_jax.IntegrationError, match="maximum number"):
+        cr_jax.simulate(robot, [0.0, 0.0, 0.0], throw=True, **kw)
 
 
 def test_solvers_agree(robot):
     """The explicit solver and the stiff one (Kvaerno5 with the approximate Newton matrix of
     `KaneChord`) give the same trajectory through the friction-dominated transient."""
     kw = dict(ts=_ts(0.2), rtol=1e-8)
-    res = dyn.simulate(robot, [5.0, 0.0, 0.0], solver="kvaerno5", **kw)
-    ref = dyn.simulate(robot, [5.0, 0.0, 0.0], solver="tsit5", **kw)
+    res = cr_jax.simulate(robot, [5.0, 0.0, 0.0], solver="kvaerno5", **kw)
+    ref = cr_jax.simulate(robot, [5.0, 0.0, 0.0], solver="tsit5", **kw)
     assert res.success and ref.success
     q_ref = np.asarray(ref.q)
     # Two rtol = 1e-8 solutions (global error ~1e-7 of the motion): agree to 1e-5.
@@ -231,12 +237,177 @@ def test_solvers_agree(robot):
 
 
 def test_initial_states(robot):
-    q, qd = dyn.initial_state(robot, "straight")
+    q, qd = cr_jax.initial_state(robot, "straight")
     np.testing.assert_allclose(q[:, 0], -0.001)
     np.testing.assert_allclose(q[:, 1:], 0.0)
     np.testing.assert_allclose(qd, 0.0)
     eq = cr_jax.solve_statics(robot, jnp.zeros(3), friction="none")
-    q, qd = dyn.initial_state(robot, "equilibrium")
+    q, qd = cr_jax.initial_state(robot, "equilibrium")
     np.testing.assert_allclose(q, eq.q, rtol=1e-12, atol=1e-14)
-    q, qd = dyn.initial_state(robot, (np.ones((3, 3)), 2 * np.ones((3, 3))))
+    q, qd = cr_jax.initial_state(robot, (np.ones((3, 3)), 2 * np.ones((3, 3))))
     np.testing.assert_allclose(qd, 2.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The options objects (ModelOptions, Integrator) and the legacy keywords
+
+SHORT = 0.005  # s: the compiled programs of the fixtures above, run for a few steps only
+
+
+def _same(a, b):
+    for name in ("q", "qd", "disk_positions", "applied_tensions", "friction_factor",
+                 "num_steps", "num_rejected_steps", "status"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in ("cable_work", "external_work", "friction_loss", "damping_loss", "kinetic"):
+        np.testing.assert_array_equal(getattr(a.energies, name), getattr(b.energies, name),
+                                      err_msg=name)
+
+
+def test_options_objects_match_legacy_keywords(robot):
+    """`model=`/`integrator=` give bit-identical results to the keywords they replace (the
+    option sets of `dissipative`, `conservative_straight` and `conservative_tension`)."""
+    ts = _ts(SHORT)
+    _same(cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=ts, rtol=1e-7),
+          cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=ts, integrator=cr_jax.Integrator(rtol=1e-7)))
+    legacy = cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", friction=False,
+                             damping=False, solver="dopri8", rtol=1e-9)
+    model = cr_jax.ModelOptions(friction="none", damping=False)
+    _same(legacy, cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", model=model,
+                                  integrator=cr_jax.Integrator(solver="dopri8", rtol=1e-9)))
+    load = cr_jax.ExternalLoad.tip(robot, force=TIP_FORCE)
+    legacy = cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=ts, friction=False, damping=False,
+                             solver="dopri8", rtol=1e-9, load=load)
+    model = cr_jax.ModelOptions(friction=False, damping=False, load=load)
+    _same(legacy, cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=ts, model=model, solver="dopri8",
+                                  rtol=1e-9))
+    assert np.any(np.asarray(legacy.energies.external_work) != 0)
+
+
+def test_stepsize_controller_excludes_tolerances():
+    with pytest.raises(ValueError, match="give rtol/pid or a stepsize_controller, not both"):
+        cr_jax.Integrator(stepsize_controller=diffrax.PIDController(rtol=1e-6, atol=1e-9),
+                          rtol=1e-6, pid=(0, 1, 0))
+    # tip_trajectory_fn's default has a largest step: a controller replaces the whole Integrator.
+    with pytest.raises(ValueError, match="give dtmax or a stepsize_controller"):
+        cr_jax.tip_trajectory_fn(cr_jax.paper_robot(n_disks=2), [1.0, 0.0, 0.0], 0.01,
+                                 stepsize_controller=diffrax.ConstantStepSize())
+
+
+def test_option_values_are_normalised():
+    assert cr_jax.ModelOptions(friction=True).friction == "sat"
+    assert cr_jax.ModelOptions(friction=False).friction == "none"
+    assert cr_jax.ModelOptions(friction="smooth") == cr_jax.ModelOptions(friction="smooth")
+    assert cr_jax.FRICTION_LAWS == ("sat", "smooth", "none")
+    assert cr_jax.ModelOptions(damping=np.bool_(False)).damping is False
+    assert cr_jax.Integrator(adjoint=None) == cr_jax.Integrator()
+    assert cr_jax.Integrator(pid=[0.1, 0.5, 0]).pid == (0.1, 0.5, 0.0)
+    assert cr_jax.DERIVATIVE_INTEGRATOR == cr_jax.Integrator(dt0=cr_jax.DERIVATIVE_DT0,
+                                                             dtmax=cr_jax.DERIVATIVE_DTMAX)
+    assert cr_jax.Integrator(solver="kvaerno5").implicit and not cr_jax.Integrator().implicit
+
+
+ENTRY_POINTS = {
+    "simulate": lambda robot, **kw: cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.01, **kw),
+    "simulate_batch": lambda robot, **kw: cr_jax.simulate_batch(robot, [[1.0, 0.0, 0.0]], 0.01,
+                                                                **kw),
+    "tip_trajectory_fn": lambda robot, **kw: cr_jax.tip_trajectory_fn(robot, [1.0, 0.0, 0.0],
+                                                                      0.01, **kw),
+}
+BAD_OPTIONS = [
+    ("Integrator", dict(rtol=0.0), "rtol must be a number in"),
+    ("Integrator", dict(rtol=2.0), "rtol must be a number in"),
+    ("Integrator", dict(atol=-1e-9), "atol must be"),
+    ("Integrator", dict(max_steps=True), "max_steps must be a positive integer"),
+    ("Integrator", dict(max_steps=2.5), "max_steps must be a positive integer"),
+    ("Integrator", dict(solver="rk-magic"), "solver must be one of"),
+    ("Integrator", dict(jacobian="approx"), "jacobian must be"),
+    ("Integrator", dict(dt0=0.0), "dt0 must be"),
+    ("Integrator", dict(pid=(0.1, 0.2)), "pid must be"),
+    ("Integrator", dict(adjoint="reverse"), "adjoint must be a diffrax adjoint"),
+    ("Integrator", dict(stepsize_controller="pid"), "stepsize_controller must be a diffrax"),
+    ("ModelOptions", dict(friction="loading"), "friction must be True, False, 'sat'"),
+    ("ModelOptions", dict(friction_iterations=0), "friction_iterations must be >= 1"),
+    ("ModelOptions", dict(damping="yes"), "damping must be True or False"),
+    ("ModelOptions", dict(load=3.0), "load must be a cr_jax.ExternalLoad"),
+]
+
+
+@pytest.mark.parametrize(("cls", "options", "match"), BAD_OPTIONS)
+def test_bad_options_raise_the_same_error_everywhere(robot, cls, options, match):
+    """A bad option is the same one-line ValueError from the options object and, as a legacy
+    keyword, from every entry point (before anything is compiled)."""
+    with pytest.raises(ValueError, match=match) as direct:
+        getattr(cr_jax, cls)(**options)
+    message = str(direct.value)
+    assert "\n" not in message
+    for name, call in ENTRY_POINTS.items():
+        with pytest.raises(ValueError) as err:
+            call(robot, **options)
+        assert str(err.value) == message, name
+
+
+@pytest.mark.parametrize("entry", sorted(ENTRY_POINTS))
+def test_conflicting_or_unknown_options_raise(robot, entry):
+    call = ENTRY_POINTS[entry]
+    with pytest.raises(ValueError, match=f"^{entry}: rtol given both as keyword and in integr"):
+        call(robot, rtol=1e-6, integrator=cr_jax.Integrator())
+    with pytest.raises(ValueError, match="damping, friction given both as keyword and in model="):
+        call(robot, friction="sat", damping=True, model=cr_jax.ModelOptions())
+    with pytest.raises(ValueError, match="unknown keyword argument.*rtoll.*integrator=Integrator"):
+        call(robot, rtoll=1e-6)
+    with pytest.raises(ValueError, match="model must be a cr_jax.ModelOptions, got str"):
+        call(robot, model="sat")
+    with pytest.raises(ValueError, match="integrator must be a cr_jax.Integrator"):
+        call(robot, integrator=cr_jax.ModelOptions())
+
+
+def test_diffrax_internals_are_as_expected():
+    """`KaneChord` builds diffrax's private chord state and reads the stage data diffrax hands
+    its root finder; this fails (naming the diffrax version) when an upgrade changes them."""
+    cr_jax.KaneChord.check_diffrax()
+
+
+def test_diffrax_internals_check_fails_loudly(monkeypatch):
+    import diffrax._solver.runge_kutta as rk
+
+    monkeypatch.setattr(rk, "_implicit_relation_f", lambda fi, args: fi)
+    with pytest.raises(RuntimeError, match=f"diffrax {diffrax.__version__} changed"):
+        cr_jax.KaneChord.check_diffrax()
+
+
+# ---------------------------------------------------------------------------------------------
+# cr-jax simulate
+
+
+@pytest.fixture(scope="module")
+def robot_file(robot, tmp_path_factory):
+    path = tmp_path_factory.mktemp("robot") / "robot3.json"
+    cr_jax.save_robot(robot, path)
+    return str(path)
+
+
+def test_cli_simulate_is_simulate(capsys, robot, robot_file):
+    """`cr-jax simulate` runs `simulate` with the options of its flags (same numbers; the
+    compilation of `dissipative`: 401 samples, default model, rtol traced)."""
+    code = cli_main(["simulate", "--tensions", "4", "0", "0", "--duration", "0.05",
+                     "--sample-rate", "8000", "--rtol", "1e-7", "--robot", robot_file, "--json",
+                     "--quiet"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["success"] and out["friction"] and out["damping"]
+    ref = cr_jax.simulate(robot, [4.0, 0.0, 0.0], 0.05, sample_rate=8000,
+                          integrator=cr_jax.Integrator(rtol=1e-7))
+    np.testing.assert_array_equal(out["tip_position"], np.asarray(ref.tip_position))
+    assert out["stats"]["num_steps"] == int(ref.num_steps)
+
+
+@pytest.mark.parametrize(("tensions", "flags", "match"), [
+    (["1", "0", "0"], ["--rtol", "0"], "rtol must be a number in"),
+    (["1", "0", "0"], ["--duration", "-1"], "--duration must be a positive"),
+    (["1", "0"], [], "expected 3 tensions"),
+])
+def test_cli_simulate_bad_input_exits_2(capsys, robot_file, tensions, flags, match):
+    argv = ["simulate", "--robot", robot_file, "--quiet", "--tensions", *tensions]
+    argv += flags if "--duration" in flags else ["--duration", "0.01", *flags]
+    assert cli_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err

@@ -1,4 +1,5 @@
-"""Batched dynamics and derivatives through the dynamics (cr_jax._dynamics_batch).
+"""Batched dynamics (`simulate_batch`) and derivatives through the dynamics
+(`tip_trajectory_fn`).
 
 - `simulate_batch` reproduces one `simulate` per profile (same options), keeps per-profile
   status and step counts, and rejects bad batches at the boundary.
@@ -15,6 +16,8 @@ robot, a 0.03 s horizon, one reverse-mode, one forward-mode and one plain forwar
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import diffrax
 import equinox as eqx
@@ -68,9 +71,11 @@ def test_batch_matches_single_simulations(robot3, const_batch):
                                    atol=1e-5 * np.max(np.abs(np.asarray(ref.tip_position))))
         # Step counts follow the rounding too (about +-10% here), not exactly.
         assert 0.75 < int(res.num_steps[k]) / int(ref.num_steps) < 1.33
-    # The (B, C) array form is the same batch.
-    again = cr_jax.simulate_batch(robot3, AMPLITUDES, ts=BATCH_TS, rtol=1e-7, chunk_size=2)
+    # The (B, C) array form is the same batch, and `integrator=` the same as the keyword.
+    again = cr_jax.simulate_batch(robot3, AMPLITUDES, ts=BATCH_TS, chunk_size=2,
+                                  integrator=cr_jax.Integrator(rtol=1e-7))
     np.testing.assert_array_equal(again.q, res.q)
+    np.testing.assert_array_equal(again.num_steps, res.num_steps)
 
 
 def test_batch_step_physics(const_batch):
@@ -228,9 +233,12 @@ def test_reverse_mode_matches_central_differences(reverse_setup):
 def forward_setup(robot2):
     """Forward mode from the zero-tension equilibrium, which depends on E (solved inside the
     trace): vmap over amplitudes of jacfwd with respect to (amplitudes, E)."""
-    fn, params = cr_jax.tip_trajectory_fn(robot2, cr_jax.StepTension([1.0, 0.0, 0.0]),
-                                      wrt=("values", "youngs_modulus"),
-                                      adjoint=diffrax.ForwardMode(), **DERIV_OPTIONS)
+    # The same options as objects: the default Integrator of tip_trajectory_fn with changes.
+    integrator = dataclasses.replace(cr_jax.DERIVATIVE_INTEGRATOR, rtol=DERIV_OPTIONS["rtol"],
+                                     adjoint=diffrax.ForwardMode())
+    fn, params = cr_jax.tip_trajectory_fn(
+        robot2, cr_jax.StepTension([1.0, 0.0, 0.0]), ts=HORIZON, wrt=("values", "youngs_modulus"),
+        model=cr_jax.ModelOptions(friction="smooth", damping=True), integrator=integrator)
 
     def tip(v, e):
         return fn({"values": v, "youngs_modulus": e})[-1]

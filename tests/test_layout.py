@@ -25,19 +25,16 @@ MAX_LINES = 400
 #: Modules allowed past MAX_LINES, with the reason.
 LONG_MODULES: dict[str, str] = {
     # Pending the split of their areas (architecture issue, in progress): to empty.
-    "_dynamics/_batch.py": "pending split",
-    "_dynamics/_simulate.py": "pending split",
     "_paper/_dynamics.py": "pending split",
     "_paper/_statics.py": "pending split",
     "_workflows/_identify.py": "pending split",
 }
 #: Modules whose imports are pending the move of their areas (to empty).
-IMPORTS_PENDING = {"cr_jax/_dynamics/_batch.py", "cr_jax/cli/_workflows.py"}
+IMPORTS_PENDING = {"cr_jax/cli/_workflows.py"}
 #: Test and script files still on private names while their area is being moved (to empty).
-PRIVATE_USERS_PENDING = {"tests/test_dynamics.py", "tests/test_paper_dynamics.py",
+PRIVATE_USERS_PENDING = {"tests/test_paper_dynamics.py",
                          "tests/test_identify.py", "tests/test_cli_workflows.py",
-                         "tests/test_cli.py", "scripts/bench_dynamics.py",
-                         "scripts/bench_dynamics_batch.py", "scripts/bench_statics.py",
+                         "tests/test_cli.py", "scripts/bench_statics.py",
                          "scripts/bench_workflows.py"}
 #: Import name -> distribution name in pyproject.toml, for third-party packages.
 DISTRIBUTIONS = {"jax": "jax", "equinox": "equinox", "diffrax": "diffrax", "optax": "optax",

@@ -1,25 +1,42 @@
-"""Dynamics: tension profiles, integration of Kane's equations with diffrax (single runs and
-batches), and differentiable trajectories."""
+"""Dynamics: tension profiles, the options of the equations and of their integration, the
+integration of Kane's equations with diffrax (single runs and batches), and differentiable
+trajectories.
+
+Modules, bottom to top: `_profiles` (tension profiles) and `_profile_batch` (batches of them);
+`_options` (`ModelOptions`, `Integrator`, the legacy-keyword shim); `_state` (scaled state,
+vector field, approximate Jacobian); `_diffrax_adapter` (all reliance on diffrax internals);
+`_chord` (`KaneChord`); `_solve` (solvers, the one `diffeqsolve` call); `_results`; `_setup`
+(checks and initial state shared by the entry points); the entry points `_simulate`, `_batch`,
+`_trajectory`.
+"""
 
 from ._batch import DEFAULT_CHUNK as DEFAULT_CHUNK
-from ._batch import BatchSimulationResult as BatchSimulationResult
 from ._batch import simulate_batch as simulate_batch
-from ._batch import stack_profiles as stack_profiles
-from ._batch import tip_trajectory_fn as tip_trajectory_fn
-from ._simulate import DEFAULT_SOLVER as DEFAULT_SOLVER
-from ._simulate import SOLVERS as SOLVERS
-from ._simulate import ConstantTension as ConstantTension
-from ._simulate import Energies as Energies
-from ._simulate import FunctionTension as FunctionTension
-from ._simulate import IntegrationError as IntegrationError
-from ._simulate import KaneChord as KaneChord
-from ._simulate import ModelOptions as ModelOptions
-from ._simulate import RampTension as RampTension
-from ._simulate import SampledTension as SampledTension
-from ._simulate import SimulationResult as SimulationResult
-from ._simulate import StepTension as StepTension
-from ._simulate import TensionProfile as TensionProfile
-from ._simulate import initial_state as initial_state
-from ._simulate import make_solver as make_solver
-from ._simulate import output_times as output_times
+from ._chord import KaneChord as KaneChord
+from ._options import DEFAULT_SOLVER as DEFAULT_SOLVER
+from ._options import DERIVATIVE_DT0 as DERIVATIVE_DT0
+from ._options import DERIVATIVE_DTMAX as DERIVATIVE_DTMAX
+from ._options import DERIVATIVE_INTEGRATOR as DERIVATIVE_INTEGRATOR
+from ._options import FRICTION_LAWS as FRICTION_LAWS
+from ._options import SOLVERS as SOLVERS
+from ._options import FrictionLaw as FrictionLaw
+from ._options import Integrator as Integrator
+from ._options import ModelOptions as ModelOptions
+from ._options import friction_law as friction_law
+from ._profile_batch import stack_profiles as stack_profiles
+from ._profiles import ConstantTension as ConstantTension
+from ._profiles import FunctionTension as FunctionTension
+from ._profiles import RampTension as RampTension
+from ._profiles import SampledTension as SampledTension
+from ._profiles import StepTension as StepTension
+from ._profiles import TensionProfile as TensionProfile
+from ._profiles import as_profile as as_profile
+from ._results import BatchSimulationResult as BatchSimulationResult
+from ._results import Energies as Energies
+from ._results import IntegrationError as IntegrationError
+from ._results import SimulationResult as SimulationResult
+from ._setup import initial_state as initial_state
+from ._setup import output_times as output_times
 from ._simulate import simulate as simulate
+from ._solve import make_solver as make_solver
+from ._trajectory import tip_trajectory_fn as tip_trajectory_fn

@@ -65,11 +65,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def _options(args):
+    """The (`ModelOptions`, `Integrator`) of the flags; bad values raise their `ValueError`."""
+    from .._dynamics import Integrator, ModelOptions
+
+    return (ModelOptions(friction=not args.no_friction, damping=not args.no_damping),
+            Integrator(solver=args.solver, rtol=args.rtol))
+
+
 def _check_args(args) -> None:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
-    if not (math.isfinite(args.rtol) and 0 < args.rtol < 1):
-        raise ValueError(f"--rtol must be in (0, 1), got {args.rtol}")
     if not (math.isfinite(args.sample_rate) and args.sample_rate > 0):
         raise ValueError(f"--sample-rate must be > 0 Hz, got {args.sample_rate}")
     samples = args.duration * args.sample_rate + 1
@@ -122,6 +128,7 @@ def run(args) -> int:
     from .._dynamics import simulate
 
     _check_args(args)
+    model, integrator = _options(args)
     robot, info = robot_from_args(args)
     tensions = parse_tensions(robot, args.tensions)
     progress = not args.quiet
@@ -130,9 +137,7 @@ def run(args) -> int:
               flush=True)
     start = time.perf_counter()
     res = simulate(robot, tensions, args.duration, sample_rate=args.sample_rate,
-                   initial=args.initial, friction=not args.no_friction,
-                   damping=not args.no_damping, solver=args.solver, rtol=args.rtol,
-                   progress=progress)
+                   initial=args.initial, model=model, integrator=integrator, progress=progress)
     res.q.block_until_ready()
     wall = time.perf_counter() - start
     stats = {**res.stats, "wall_time_s": wall}

@@ -1,0 +1,158 @@
+"""What the integrations return: `SimulationResult` (one run), `BatchSimulationResult` (a
+batch, every field with a leading batch axis), `Energies` (the energy bookkeeping) and
+`IntegrationError` (raised by `simulate(..., throw=True)`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import numpy as np
+
+
+class Energies(eqx.Module):
+    """Energy bookkeeping at the output times, each (T,) J.
+
+    `kinetic`, `elastic`, `gravity` (potential, −Σ m g·p), `cable_work` (work done on the robot by
+    the actuators, ∫ −Σ T_app ℓ̇ dt), `external_work`, `friction_loss` and `damping_loss` (energy
+    dissipated so far, >= 0). `mechanical` = kinetic + elastic + gravity; `balance` =
+    mechanical − cable_work − external_work + friction_loss + damping_loss is constant for an
+    exact solution; `balance_error` is its drift from t0.
+    """
+
+    kinetic: jax.Array
+    elastic: jax.Array
+    gravity: jax.Array
+    cable_work: jax.Array
+    external_work: jax.Array
+    friction_loss: jax.Array
+    damping_loss: jax.Array
+
+    @property
+    def mechanical(self):
+        return self.kinetic + self.elastic + self.gravity
+
+    @property
+    def balance(self):
+        return (self.mechanical - self.cable_work - self.external_work + self.friction_loss
+                + self.damping_loss)
+
+    @property
+    def balance_error(self):
+        b = self.balance
+        return b - b[..., :1]
+
+
+class SimulationResult(eqx.Module):
+    """A simulated trajectory at the output times.
+
+    - `ts` (T,) s; `q`, `qd` (T, N, 3) (β, γ [1/m], ε [rad] and their rates per s).
+    - `disk_positions` (T, N, 3) m, `disk_rotations` (T, N, 3, 3) (base frame, disks 1..N).
+    - `applied_tensions` (T, C) N; `segment_tensions` (T, N, C) N.
+    - `friction_factor` (T, N-1, C): the sat(ḋ_dsk/ḋ_sat) in use; `power_friction`,
+      `power_damping`, `power_cable` (T,) W.
+    - `energies`: `Energies` (None if `energy=False`).
+    - `num_steps`, `num_accepted_steps`, `num_rejected_steps`: solver statistics.
+    - `status`: diffrax result code (0 = success); `reached` (T,) bool: outputs actually computed
+      (a failed run fills the others with NaN). `message` describes the status.
+    """
+
+    ts: jax.Array
+    q: jax.Array
+    qd: jax.Array
+    disk_positions: jax.Array
+    disk_rotations: jax.Array
+    applied_tensions: jax.Array
+    segment_tensions: jax.Array
+    friction_factor: jax.Array
+    power_friction: jax.Array
+    power_damping: jax.Array
+    power_cable: jax.Array
+    energies: Energies | None
+    num_steps: jax.Array
+    num_accepted_steps: jax.Array
+    num_rejected_steps: jax.Array
+    status: jax.Array
+    reached: jax.Array
+    result: Any
+
+    @property
+    def success(self) -> bool:
+        return bool(np.asarray(self.status) == 0)
+
+    @property
+    def message(self) -> str:
+        return "successful" if self.success else diffrax.RESULTS[self.result]
+
+    @property
+    def tip_position(self) -> jax.Array:
+        """(T, 3) m."""
+        return self.disk_positions[..., -1, :]
+
+    @property
+    def stats(self) -> dict[str, int]:
+        return {
+            "num_steps": int(self.num_steps),
+            "num_accepted_steps": int(self.num_accepted_steps),
+            "num_rejected_steps": int(self.num_rejected_steps),
+        }
+
+
+class IntegrationError(RuntimeError):
+    """Raised by `simulate(..., throw=True)` when the integration does not reach the end."""
+
+class BatchSimulationResult(SimulationResult):
+    """`SimulationResult` of a batch of B profiles: every field has a leading batch axis
+    ((B, T, ...) trajectories, (B,) `status`, `num_steps`, ...). `success` is (B,) bool,
+    `messages` one string per profile, `member(k)` the k-th `SimulationResult`."""
+
+    def __len__(self) -> int:
+        return int(np.shape(self.status)[0])
+
+    @property
+    def success(self):  # (B,) bool
+        return np.asarray(self.status) == 0
+
+    @property
+    def all_success(self) -> bool:
+        return bool(np.all(self.success))
+
+    @property
+    def message(self) -> str:
+        bad = int(np.sum(~self.success))
+        return "successful" if bad == 0 else f"{bad} of {len(self)} profiles failed"
+
+    @property
+    def messages(self) -> list[str]:
+        return [self.member(k).message for k in range(len(self))]
+
+    @property
+    def stats(self) -> dict[str, np.ndarray]:
+        return {name: np.asarray(getattr(self, name)) for name in
+                ("num_steps", "num_accepted_steps", "num_rejected_steps")}
+
+    def member(self, k: int) -> SimulationResult:
+        """The result of profile `k` as a plain `SimulationResult`."""
+        leaves, treedef = jax.tree_util.tree_flatten(self)
+        one = jax.tree_util.tree_unflatten(treedef, [x[k] for x in leaves])
+        fields = {f: getattr(one, f) for f in SimulationResult.__dataclass_fields__}
+        out = object.__new__(SimulationResult)
+        for name, value in fields.items():
+            object.__setattr__(out, name, value)
+        return out
+
+    def tip_displacement(self) -> np.ndarray:
+        """(B, T) m: distance of the tip from its position at the first output time."""
+        tip = np.asarray(self.tip_position)
+        return np.linalg.norm(tip - tip[:, :1], axis=-1)
+
+
+def as_batch_result(res: SimulationResult) -> BatchSimulationResult:
+    """The batched fields of `res` (a `vmap` of one run) as a `BatchSimulationResult`."""
+    out = object.__new__(BatchSimulationResult)
+    for name in SimulationResult.__dataclass_fields__:
+        object.__setattr__(out, name, getattr(res, name))
+    return out
+

@@ -1,0 +1,126 @@
+"""The solvers and the one call of `diffrax.diffeqsolve` that `simulate`, `simulate_batch` and
+`tip_trajectory_fn` share.
+
+Solvers. The problem is stiff: bending/torsion modes up to ~600 Hz beside a ~4 Hz first mode,
+and near rest the saturated friction is a viscous damper with rates ~2·10⁴ 1/s (slope 1/ḋ_sat,
+5 N). The stiff solvers are the ESDIRK methods Kvaerno3/4/5 with `KaneChord`, a chord-Newton
+whose matrix comes from the analytic `jacobian_blocks` (~2 vector-field evaluations instead of
+a 48-column forward-mode Jacobian). For the paper's robot the explicit Tsit5 is nevertheless
+the fastest (benchmark, c1 at rtol 1e-6: Tsit5 ~6,800 steps at ~0.12 ms, Kvaerno5 ~3,600 steps
+at ~1.6 ms, i.e. ~7x slower): lightly damped 25-150 Hz modes, excited by a step in tension and
+still ringing after 1 s, bound the step for accuracy anyway (frictionless: ~2,100 Tsit5 or
+~1,500 Kvaerno5 steps), so an implicit step (~15 stage evaluations plus a Jacobian) buys
+little. The friction band costs Tsit5 its extra, stability-limited steps (a real eigenvalue
+~ −1.4·10⁴ 1/s near rest, h ≈ 0.17 ms); PID gains and controller limits move the count by
+only ±2%, and Dopri5/Dopri8/Bosh3 need as many or more evaluations. `DEFAULT_SOLVER` is
+therefore "tsit5"; choose "kvaerno5" for stiffer friction (smaller ḋ_sat, larger tensions) or
+stiffer robots, where explicit steps shrink with the stiffness and implicit ones do not.
+
+Cost per step. A Tsit5 step is 6 evaluations of `vector_field` (~12-16 µs each for the 8-disk
+robot on a shared 2-core machine: ~85 small XLA kernels, latency- not flop-bound; see
+`kane_state`) plus diffrax's bookkeeping (stage combinations, error norm, controller, dense
+output at the sample times; ~8 µs per step for a trivial vector field of the same size).
+Measured ~85-150 µs per step in all, depending on the machine's load.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+
+from ._chord import KaneChord
+from ._diffrax_adapter import StderrProgressMeter
+from ._options import DEFAULT_RTOL, IMPLICIT, JACOBIANS, SOLVERS, Integrator
+from ._state import vector_field
+
+
+def make_solver(solver, jacobian: str = "approximate") -> diffrax.AbstractSolver:
+    """A diffrax solver from a name in `SOLVERS` (or pass a solver instance through).
+
+    Implicit solvers get `KaneChord` (`jacobian="approximate"`) or diffrax's default
+    `VeryChord` with the exact forward-mode Jacobian (`"exact"`).
+    """
+    if isinstance(solver, diffrax.AbstractSolver):
+        return solver
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {sorted(SOLVERS)} or a diffrax solver, "
+                         f"got {solver!r}")
+    if jacobian not in JACOBIANS:
+        raise ValueError(f"jacobian must be 'approximate' or 'exact', got {jacobian!r}")
+    cls = SOLVERS[solver]
+    if solver in IMPLICIT and jacobian == "approximate":
+        root_finder = diffrax.with_stepsize_controller_tols(KaneChord)(
+            linear_solver=lx.LU())
+        return cls(root_finder=root_finder)
+    return cls()
+
+
+class SolveSettings(eqx.Module):
+    """An `Integrator` made ready for the compiled solve: the solver built, the defaults
+    filled in, the numbers as float64 arrays (traced: changing them does not recompile)."""
+
+    solver: diffrax.AbstractSolver
+    adjoint: diffrax.AbstractAdjoint
+    max_steps: int = eqx.field(static=True)
+    rtol: jax.Array | None
+    atol: jax.Array | None
+    pid: jax.Array | None
+    dt0: jax.Array | None
+    dtmax: jax.Array | None
+    controller: diffrax.AbstractStepSizeController | None
+
+
+def _array(x):
+    return None if x is None else jnp.asarray(x, jnp.float64)
+
+
+def solve_settings(integrator: Integrator) -> SolveSettings:
+    """The `SolveSettings` of an (already validated) `Integrator`."""
+    tolerances = integrator.stepsize_controller is None
+    rtol = DEFAULT_RTOL if integrator.rtol is None else integrator.rtol
+    atol = 1e-3 * rtol if integrator.atol is None else integrator.atol
+    pid = integrator.pid
+    if pid is None:
+        pid = (0.3, 0.4, 0.0) if integrator.implicit else (0.0, 1.0, 0.0)
+    return SolveSettings(
+        solver=make_solver(integrator.solver, integrator.jacobian), adjoint=integrator.adjoint,
+        max_steps=integrator.max_steps, rtol=_array(rtol) if tolerances else None,
+        atol=_array(atol) if tolerances else None, pid=_array(pid) if tolerances else None,
+        dt0=_array(integrator.dt0), dtmax=_array(integrator.dtmax),
+        controller=integrator.stepsize_controller)
+
+
+def step_size_controller(settings: SolveSettings, jump_ts) -> diffrax.AbstractStepSizeController:
+    """The PID controller of the settings (or the user's controller), clipped onto the jump
+    times `jump_ts` (s, or None) of the tension profile."""
+    controller = settings.controller
+    if controller is None:
+        pid = settings.pid
+        controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol,
+                                           pcoeff=pid[0], icoeff=pid[1], dcoeff=pid[2],
+                                           dtmax=settings.dtmax)
+    adaptive = isinstance(controller, diffrax.AbstractAdaptiveStepSizeController) and not \
+        isinstance(controller, diffrax.ClipStepSizeController)
+    if jump_ts is not None and adaptive:
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
+    return controller
+
+
+def integrate(robot, profile, model, y0, ts, jump_ts, settings: SolveSettings,
+              progress: bool = False) -> diffrax.Solution:
+    """Integrate the scaled state from `y0` at ts[0] to ts[-1], saved at `ts` (s).
+
+    `args` of the vector field are (robot, profile, model); `throw=False`: a failure is in
+    `Solution.result` (and the unreached `ys` are not finite).
+    """
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field), settings.solver, ts[0], ts[-1], settings.dt0, y0,
+        args=(robot, profile, model), saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=step_size_controller(settings, jump_ts),
+        max_steps=settings.max_steps, adjoint=settings.adjoint, throw=False,
+        progress_meter=StderrProgressMeter(minimum_increase=0.1) if progress else
+        diffrax.NoProgressMeter(),
+    )

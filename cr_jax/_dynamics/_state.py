@@ -1,0 +1,80 @@
+"""The integrated state and its vector field.
+
+The state is scaled to radians, y = (L0 β, L0 γ, ε, L0 β̇, L0 γ̇, ε̇, energy accumulators), so that
+`rtol`/`atol` mean the same thing for bending and twist (atol in rad and rad/s). The energy
+accumulators (`ModelOptions.energy`) are the cable work, the friction and damping losses and,
+with a load, the external work (see `Energies`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .._model import Robot, jacobian_blocks, kane_state
+from ._options import ModelOptions
+
+#: Energy accumulators without a load: cable work, friction loss, damping loss (a load adds
+#: the external work).
+N_ENERGY = 3
+
+
+def energy_size(model: ModelOptions) -> int:
+    """Number of energy accumulators at the end of the state (0 if `model.energy` is off)."""
+    return (N_ENERGY + (model.load is not None)) if model.energy else 0
+
+
+def state_scale(robot: Robot) -> jax.Array:
+    """(N, 3) factors q -> radians: (L0, L0, 1)."""
+    length = robot.segment_length
+    return jnp.stack([length, length, jnp.ones_like(length)], -1)
+
+
+def pack_state(robot: Robot, q, qd, extra) -> jax.Array:
+    """The scaled state y (6N + len(extra),) from q, q̇ (N, 3) and the accumulators `extra`."""
+    sc = state_scale(robot)
+    return jnp.concatenate([(q * sc).reshape(-1), (qd * sc).reshape(-1), extra])
+
+
+def unpack_state(robot: Robot, y):
+    """(q, q̇, accumulators) from the scaled state y: q, q̇ (N, 3)."""
+    n = robot.n_disks
+    sc = state_scale(robot)
+    q = y[: 3 * n].reshape(n, 3) / sc
+    qd = y[3 * n : 6 * n].reshape(n, 3) / sc
+    return q, qd, y[6 * n :]
+
+
+def vector_field(t, y, args):
+    """dy/dt of the scaled state; `args` = (robot, profile, model) (`ModelOptions`)."""
+    robot, profile, model = args
+    q, qd, _ = unpack_state(robot, y)
+    st = kane_state(robot, q, qd, profile(t), friction=model.friction, damping=model.damping,
+                    friction_iterations=model.friction_iterations, load=model.load)
+    sc = state_scale(robot)
+    qdd = st.accelerations()
+    parts = [(qd * sc).reshape(-1), (qdd * sc).reshape(-1)]
+    if model.energy:
+        parts.append(jnp.stack([st.power_cable, -st.power_friction, -st.power_damping]))
+        if model.load is not None:
+            parts.append(st.power_external[None])
+    return jnp.concatenate(parts)
+
+
+def approximate_jacobian(t, y, args):
+    """Approximate ∂f/∂y (len(y), len(y)) of `vector_field` in the scaled state (see
+    `jacobian_blocks`): [[0, I, 0], [S A_q S⁻¹, S A_q̇ S⁻¹, 0], [0, 0, 0]]."""
+    robot, profile, model = args
+    q, qd, _ = unpack_state(robot, y)
+    a_q, a_qd = jacobian_blocks(robot, q, qd, profile(t), friction=model.friction,
+                                damping=model.damping,
+                                friction_iterations=model.friction_iterations, load=model.load)
+    n3 = a_q.shape[0]
+    sc = state_scale(robot).reshape(n3)
+    a_q = sc[:, None] * a_q / sc[None, :]
+    a_qd = sc[:, None] * a_qd / sc[None, :]
+    size = y.shape[0]
+    jac = jnp.zeros((size, size), y.dtype)
+    jac = jac.at[:n3, n3 : 2 * n3].set(jnp.eye(n3))
+    jac = jac.at[n3 : 2 * n3, :n3].set(a_q)
+    return jac.at[n3 : 2 * n3, n3 : 2 * n3].set(a_qd)
