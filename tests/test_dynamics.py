@@ -287,6 +287,8 @@ def test_stepsize_controller_excludes_tolerances():
     with pytest.raises(ValueError, match="give rtol/pid or a stepsize_controller, not both"):
         cr_jax.Integrator(stepsize_controller=diffrax.PIDController(rtol=1e-6, atol=1e-9),
                           rtol=1e-6, pid=(0, 1, 0))
+    with pytest.raises(ValueError, match="ConstantStepSize controller needs dt0"):
+        cr_jax.Integrator(stepsize_controller=diffrax.ConstantStepSize())
     # tip_trajectory_fn's default has a largest step: a controller replaces the whole Integrator.
     with pytest.raises(ValueError, match="give dtmax or a stepsize_controller"):
         cr_jax.tip_trajectory_fn(cr_jax.paper_robot(n_disks=2), [1.0, 0.0, 0.0], 0.01,

@@ -198,6 +198,8 @@ class Integrator(eqx.Module):
             if both:
                 raise ValueError(f"give {'/'.join(both)} or a stepsize_controller, not both "
                                  "(set them on the controller)")
+            if isinstance(controller, diffrax.ConstantStepSize) and self.dt0 is None:
+                raise ValueError("a ConstantStepSize controller needs dt0 (the step, s)")
 
     @property
     def implicit(self) -> bool:
