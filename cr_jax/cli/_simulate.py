@@ -30,8 +30,8 @@ MAX_SAMPLES = 200_001
 
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `simulate` arguments to a parser."""
-    from . import add_robot_argument
     from .._dynamics import DEFAULT_SOLVER, SOLVERS
+    from . import add_robot_argument
 
     p.add_argument("--tensions", metavar="T", type=float, nargs="+", required=True,
                    help="tension of each cable at the base, N, applied as a step at t = 0")
@@ -124,8 +124,8 @@ def _plot(path: pathlib.Path, robot, res, title: str) -> None:
 
 def run(args) -> int:
     """Run `cr-jax simulate`; returns the exit code (0 ok, 3 integration failed)."""
-    from . import parse_tensions, robot_from_args
     from .._dynamics import simulate
+    from . import parse_tensions, robot_from_args
 
     _check_args(args)
     model, integrator = _options(args)
