@@ -4,10 +4,11 @@
                     [--no-friction] [--no-damping] [--rtol R] [--solver NAME]
                     [--sample-rate HZ] [--robot FILE] [--json] [--plot FILE] [--quiet]
 
-Bad input raises `ValueError` (the CLI prints one line and exits 2); a failed integration
-prints what was reached and returns 3. Progress goes to stderr (stdout may carry the JSON).
-Wiring: `SUBCOMMANDS.append(("simulate", HELP, configure, run))` in `_cli.py`, or call
-`add_parser(subparsers)`.
+The flags become a `ModelOptions` and an `Integrator` (`_options`), so their values are checked
+by the same code as `simulate`'s options. Bad input raises `ValueError` (the CLI prints one line
+and exits 2); a failed integration prints what was reached and returns 3. Progress goes to
+stderr (stdout may carry the JSON). Wiring: an entry of `SUBCOMMANDS` in `cli/__init__.py`, or
+call `add_parser(subparsers)`.
 """
 
 from __future__ import annotations
