@@ -77,7 +77,8 @@ def workflow_values(out: dict) -> None:
     loop = cr.hysteresis_loop(robot, cable=1, stop=6.0, steps=6)
     out["loop/q"] = np.asarray(loop.q)
     out["loop/iterations"] = np.asarray(loop.iterations)
-    out["loop/area"] = np.asarray(cr.loop_area(np.asarray(loop.tensions)[:, 0], np.asarray(loop.tip_position)[:, 0], 6))
+    out["loop/area"] = np.asarray(cr.loop_area(np.asarray(loop.tensions)[:, 0],
+                                               np.asarray(loop.tip_position)[:, 0], 6))
     jac = cr.tip_jacobian(robot, [4.0, 1.5, 0.5])
     out["tip_jacobian/position"] = np.asarray(jac.position)
     out["tip_jacobian/orientation"] = np.asarray(jac.orientation)

@@ -23,16 +23,11 @@ LAYERS = ("_config", "_validation", "_batching", "_model", "_statics", "_dynamic
           "_workflows", "_plots", "_paper", "cli")
 MAX_LINES = 400
 #: Modules allowed past MAX_LINES, with the reason.
-LONG_MODULES: dict[str, str] = {
-    # Pending the split of their areas (architecture issue, in progress): to empty.
-    "_dynamics/_batch.py": "pending split",
-    "_dynamics/_simulate.py": "pending split",
-}
-#: Modules whose imports are pending the move of their areas (to empty).
-IMPORTS_PENDING = {"cr_jax/_dynamics/_batch.py"}
-#: Test and script files still on private names while their area is being moved (to empty).
-PRIVATE_USERS_PENDING = {"tests/test_dynamics.py", "scripts/bench_dynamics.py",
-                         "scripts/bench_dynamics_batch.py"}
+LONG_MODULES: dict[str, str] = {}
+#: Lines of a function's body (docstring excluded), at most.
+MAX_FUNCTION_LINES = 80
+#: "module:function" allowed past MAX_FUNCTION_LINES, with the reason (said in its docstring too).
+LONG_FUNCTIONS: dict[str, str] = {}
 #: Import name -> distribution name in pyproject.toml, for third-party packages.
 DISTRIBUTIONS = {"jax": "jax", "equinox": "equinox", "diffrax": "diffrax", "optax": "optax",
                  "numpy": "numpy", "matplotlib": "matplotlib", "lineax": "lineax",
@@ -82,8 +77,6 @@ def _imports(path: pathlib.Path):
 def test_no_private_names_across_modules():
     bad = []
     for path in _modules():
-        if str(path.relative_to(ROOT)) in IMPORTS_PENDING:
-            continue
         for node, target, names in _imports(path):
             # `from . import _vec3 as v3` names a module of the same subpackage, not a private
             # name of another module.
@@ -98,8 +91,6 @@ def test_no_private_names_across_modules():
 def test_layers_import_downwards_through_package_interfaces():
     bad = []
     for path in _modules():
-        if str(path.relative_to(ROOT)) in IMPORTS_PENDING:
-            continue
         unit = _unit(path)
         for node, target, names in _imports(path):
             if len(target) < 2:  # `from cr_jax import x`: only the public __init__ may do that
@@ -129,14 +120,30 @@ def test_modules_have_readable_length():
     assert not unexplained, f"modules over {MAX_LINES} lines: {unexplained}"
 
 
+def test_functions_have_readable_length():
+    long = []
+    for path in _modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            doc = ast.get_docstring(node) or ""
+            body = node.body[1:] if doc else node.body
+            if not body:
+                continue
+            lines = body[-1].end_lineno - body[0].lineno + 1
+            key = f"{path.relative_to(PACKAGE)}:{node.name}"
+            if lines > MAX_FUNCTION_LINES and key not in LONG_FUNCTIONS:
+                long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({lines} lines)")
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines without a reason:\n" + \
+        "\n".join(long)
+
+
 def test_tests_and_scripts_use_public_names():
     pattern = re.compile(r"(from\s+cr_jax\.(?!cli\b)\w+|import\s+cr_jax\.\w+|cr_jax\._\w+"
                          r"|\bcr\._\w+|from\s+cr_jax(\.cli)?\s+import\s+(\w+\s*,\s*)*_)")
     bad = []
     for folder in ("tests", "scripts", "examples"):
         for path in sorted((ROOT / folder).glob("*.py")):
-            if str(path.relative_to(ROOT)) in PRIVATE_USERS_PENDING:
-                continue
             for k, line in enumerate(path.read_text().splitlines(), 1):
                 code = line.split("#")[0]
                 if pattern.search(code) and not code.lstrip().startswith(('"', "'", "`")):

@@ -6,13 +6,13 @@ import json
 import math
 
 import equinox as eqx
+import helpers
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cr_jax
-import helpers
 
 
 def base_kwargs(**overrides):
