@@ -39,16 +39,21 @@ def check_friction_iterations(value) -> int | None:
     return int(value)
 
 
+def as_float64(value, name: str):
+    """`value` as a float64 array: a jax array when traced, else numpy (a one-line
+    `ValueError` naming `name` if it is not numbers)."""
+    if is_tracer(value):
+        return jnp.asarray(value, dtype=jnp.float64)
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name}: expected numbers, got {value!r}") from err
+
+
 def check_tensions(robot, tensions, name: str = "tensions"):
     """Applied tensions (C,) N: finite and >= 0. Returns numpy float64 (a checked jax array
     when traced)."""
-    if is_tracer(tensions):
-        t = jnp.asarray(tensions, dtype=jnp.float64)
-    else:
-        try:
-            t = np.asarray(tensions, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{name}: expected numbers, got {tensions!r}") from err
+    t = as_float64(tensions, name)
     if t.shape != (robot.n_cables,):
         raise ValueError(
             f"{name}: expected shape ({robot.n_cables},) (one per cable), got {t.shape}"
@@ -64,11 +69,8 @@ def check_tensions(robot, tensions, name: str = "tensions"):
 
 
 def check_tension_batch(robot, tensions, name: str = "tensions") -> np.ndarray:
-    """A batch (B, C) of applied tensions N: finite, >= 0, float64 numpy."""
-    try:
-        t = np.asarray(tensions, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name}: expected numbers, got {tensions!r}") from err
+    """A batch (B, C) of applied tensions N: finite, >= 0, float64 numpy (not traced)."""
+    t = as_float64(tensions, name)
     if t.ndim != 2 or t.shape[1] != robot.n_cables or t.shape[0] < 1:
         raise ValueError(f"{name}: expected shape (B, {robot.n_cables}) with B >= 1 (one row "
                          f"per equilibrium, one column per cable), got {t.shape}")
@@ -88,14 +90,7 @@ def check_configuration(robot, q, name: str = "q0"):
     (a `StaticsSolution`) gives its q."""
     if q is None:
         return None
-    q = getattr(q, "q", q)
-    if is_tracer(q):
-        q = jnp.asarray(q, dtype=jnp.float64)
-    else:
-        try:
-            q = np.asarray(q, dtype=np.float64)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{name}: expected numbers, got {q!r}") from err
+    q = as_float64(getattr(q, "q", q), name)
     if q.shape != (robot.n_disks, 3):
         raise ValueError(f"{name}: expected shape ({robot.n_disks}, 3), got {q.shape}")
     if not is_tracer(q) and not np.all(np.isfinite(q)):

@@ -3,8 +3,9 @@ integration of Kane's equations with diffrax (single runs and batches), and diff
 trajectories.
 
 Modules, bottom to top: `_profiles` (tension profiles) and `_profile_batch` (batches of them);
-`_options` (`ModelOptions`, `Integrator`, the legacy-keyword shim); `_state` (scaled state,
-vector field, approximate Jacobian); `_diffrax_adapter` (all reliance on diffrax internals);
+`_options` (`Integrator`, the legacy-keyword shim; `ModelOptions` lives in `_model`);
+`_state` (scaled state, vector field, approximate Jacobian); `_diffrax_adapter` (all reliance
+on diffrax internals);
 `_chord` (`KaneChord`); `_solve` (solvers, the one `diffeqsolve` call); `_results`; `_setup`
 (checks and initial state shared by the entry points); the entry points `_simulate`, `_batch`,
 `_trajectory`.
@@ -17,12 +18,8 @@ from ._options import DEFAULT_SOLVER as DEFAULT_SOLVER
 from ._options import DERIVATIVE_DT0 as DERIVATIVE_DT0
 from ._options import DERIVATIVE_DTMAX as DERIVATIVE_DTMAX
 from ._options import DERIVATIVE_INTEGRATOR as DERIVATIVE_INTEGRATOR
-from ._options import FRICTION_LAWS as FRICTION_LAWS
 from ._options import SOLVERS as SOLVERS
-from ._options import FrictionLaw as FrictionLaw
 from ._options import Integrator as Integrator
-from ._options import ModelOptions as ModelOptions
-from ._options import friction_law as friction_law
 from ._profile_batch import stack_profiles as stack_profiles
 from ._profiles import ConstantTension as ConstantTension
 from ._profiles import FunctionTension as FunctionTension

@@ -25,9 +25,9 @@ import jax
 import numpy as np
 
 from .._batching import Progress
-from .._model import Robot
+from .._model import ModelOptions, Robot
 from .._validation import any_tracer, check_positive_int
-from ._options import DERIVATIVE_DT0, Integrator, ModelOptions
+from ._options import DERIVATIVE_DT0, Integrator
 from ._profile_batch import as_profile_batch, batch_jump_times, check_batch_values, chunk_of
 from ._profiles import SampledTension
 from ._results import BatchSimulationResult, as_batch_result

@@ -1,10 +1,10 @@
-"""The options of the dynamics, as `eqx.Module` objects in the manner of diffrax/optimistix:
-`ModelOptions` (which equations: friction law, damping, friction iterations, energy
-bookkeeping, external load) and `Integrator` (how they are integrated: solver, tolerances or a
-step-size controller, first and largest step, step budget, adjoint). `simulate`,
-`simulate_batch`, `tip_trajectory_fn` and `cr-jax simulate` take them as `model=` and
-`integrator=`; `options_from` is the one shim that still accepts their fields as keyword
-arguments (the signatures before the options objects).
+"""How the dynamics are integrated, as an `eqx.Module` in the manner of diffrax/optimistix:
+`Integrator` (solver, tolerances or a step-size controller, first and largest step, step
+budget, adjoint). What is integrated is a `ModelOptions` (friction law, damping, friction
+iterations, energy bookkeeping, external load), defined with the model in `cr_jax._model`
+because Kane's terms take it too. `simulate`, `simulate_batch`, `tip_trajectory_fn` and
+`cr-jax simulate` take them as `model=` and `integrator=`; `options_from` is the one shim that
+still accepts their fields as keyword arguments (the signatures before the options objects).
 
 The friction of the dynamics is a friction *law* (`FrictionLaw`: how the belt friction depends
 on the sliding rate), not the friction *bound* of the statics (`solve_statics(friction=
@@ -22,14 +22,8 @@ import diffrax
 import equinox as eqx
 import numpy as np
 
-from .._model import ExternalLoad
-from .._validation import check_friction_iterations, check_positive_int
-
-#: The friction laws of the dynamics (`kane_state`): "sat" — dynamic belt friction with the
-#: saturation sat(ḋ_dsk/ḋ_sat) of the paper (eq. 38); "smooth" — the same with the C¹
-#: `smooth_saturation`; "none" — frictionless cables.
-FrictionLaw = Literal["sat", "smooth", "none"]
-FRICTION_LAWS: tuple[str, ...] = ("sat", "smooth", "none")
+from .._model import ModelOptions
+from .._validation import check_positive_int
 
 SOLVERS = {
     "dopri5": diffrax.Dopri5,
@@ -59,24 +53,6 @@ DERIVATIVE_DT0 = 1e-5
 DERIVATIVE_DTMAX = 1e-4
 
 
-def friction_law(friction) -> str:
-    """The `FrictionLaw` meant by `friction`: True -> "sat", False or None -> "none", or one of
-    `FRICTION_LAWS` as is; anything else is a `ValueError`."""
-    if friction is True:
-        return "sat"
-    if friction is False or friction is None:
-        return "none"
-    if isinstance(friction, str) and friction in FRICTION_LAWS:
-        return friction
-    raise ValueError(f"friction must be True, False, 'sat', 'smooth' or 'none', got {friction!r}")
-
-
-def _flag(value):
-    # numpy booleans become Python booleans (one compilation for both); the rest is checked
-    # in __check_init__.
-    return bool(value) if isinstance(value, (bool, np.bool_)) else value
-
-
 def _is_real(x) -> bool:
     return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(
         x, (bool, np.bool_))
@@ -90,36 +66,6 @@ def _check_positive(name: str, value, *, upper: float | None = None) -> None:
             and (upper is None or value < upper)):
         bound = f"in (0, {upper:g})" if upper is not None else "> 0"
         raise ValueError(f"{name} must be a number {bound} or None, got {value!r}")
-
-
-class ModelOptions(eqx.Module):
-    """Which equations of motion are integrated (the switches of `kane_state`).
-
-    **Arguments:**
-    - `friction`: the friction law (`FrictionLaw`): "sat" (default) — dynamic belt friction
-      with sat(ḋ_dsk/ḋ_sat) (eq. 38); "smooth" — the same with the C¹ `smooth_saturation`;
-      "none" — frictionless. True and False are accepted for "sat" and "none".
-    - `damping`: Kelvin–Voigt damping of the robot (bool).
-    - `friction_iterations`: None for the exact friction fixed point, or the paper's number of
-      friction rounds (int >= 1).
-    - `energy`: integrate the energy bookkeeping alongside the motion (`Energies`);
-      `tip_trajectory_fn` always leaves it out.
-    - `load`: an optional constant `ExternalLoad`.
-    """
-
-    friction: FrictionLaw = eqx.field(static=True, default="sat", converter=friction_law)
-    damping: bool = eqx.field(static=True, default=True, converter=_flag)
-    friction_iterations: int | None = eqx.field(static=True, default=None,
-                                                converter=check_friction_iterations)
-    energy: bool = eqx.field(static=True, default=True, converter=_flag)
-    load: ExternalLoad | None = None
-
-    def __check_init__(self):
-        for name in ("damping", "energy"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        if self.load is not None and not isinstance(self.load, ExternalLoad):
-            raise ValueError("load must be a cr_jax.ExternalLoad or None")
 
 
 def _adjoint(adjoint):

@@ -11,10 +11,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import Robot
+from .._model import ModelOptions, Robot
 from .._statics import StaticsSolution, solve_statics
 from .._validation import any_tracer, check_configuration
-from ._options import Integrator, ModelOptions, options_from
+from ._options import Integrator, options_from
 from ._solve import SolveSettings, solve_settings
 from ._state import energy_size, pack_state
 

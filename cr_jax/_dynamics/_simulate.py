@@ -20,9 +20,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._model import Robot, observables
+from .._model import ModelOptions, Robot, observables
 from ._diffrax_adapter import result_code
-from ._options import Integrator, ModelOptions
+from ._options import Integrator
 from ._profiles import as_profile
 from ._results import Energies, IntegrationError, SimulationResult
 from ._setup import initial_traceable, initial_vector, jump_times_between, prepare
@@ -39,8 +39,7 @@ def _observe(robot, ys, ts, profile, model: ModelOptions):
     def one(t, y):
         q, qd, _ = unpack_state(robot, y)
         tensions = jnp.maximum(profile(t), 0.0)
-        obs = observables(robot, q, qd, tensions, friction=model.friction,
-                          damping=model.damping, friction_iterations=model.friction_iterations)
+        obs = observables(robot, q, qd, tensions, model)
         return q, qd, tensions, obs
 
     out = jax.vmap(one)(ts, ys)

@@ -11,8 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .._model import Robot, jacobian_blocks, kane_state
-from ._options import ModelOptions
+from .._model import ModelOptions, Robot, jacobian_blocks, kane_state
 
 #: Energy accumulators without a load: cable work, friction loss, damping loss (a load adds
 #: the external work).
@@ -49,8 +48,7 @@ def vector_field(t, y, args):
     """dy/dt of the scaled state; `args` = (robot, profile, model) (`ModelOptions`)."""
     robot, profile, model = args
     q, qd, _ = unpack_state(robot, y)
-    st = kane_state(robot, q, qd, profile(t), friction=model.friction, damping=model.damping,
-                    friction_iterations=model.friction_iterations, load=model.load)
+    st = kane_state(robot, q, qd, profile(t), model)
     sc = state_scale(robot)
     qdd = st.accelerations()
     parts = [(qd * sc).reshape(-1), (qdd * sc).reshape(-1)]
@@ -66,9 +64,7 @@ def approximate_jacobian(t, y, args):
     `jacobian_blocks`): [[0, I, 0], [S A_q S⁻¹, S A_q̇ S⁻¹, 0], [0, 0, 0]]."""
     robot, profile, model = args
     q, qd, _ = unpack_state(robot, y)
-    a_q, a_qd = jacobian_blocks(robot, q, qd, profile(t), friction=model.friction,
-                                damping=model.damping,
-                                friction_iterations=model.friction_iterations, load=model.load)
+    a_q, a_qd = jacobian_blocks(robot, q, qd, profile(t), model)
     n3 = a_q.shape[0]
     sc = state_scale(robot).reshape(n3)
     a_q = sc[:, None] * a_q / sc[None, :]

@@ -38,9 +38,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import Robot, forward_kinematics
+from .._model import ModelOptions, Robot, forward_kinematics
 from .._validation import any_tracer
-from ._options import DERIVATIVE_INTEGRATOR, Integrator, ModelOptions
+from ._options import DERIVATIVE_INTEGRATOR, Integrator
 from ._profiles import TensionProfile, as_profile
 from ._setup import initial_state, initial_traceable, initial_vector, jump_times_between, prepare
 from ._solve import integrate

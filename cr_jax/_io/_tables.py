@@ -22,6 +22,12 @@ def sweep_columns(n_cables: int, n_disks: int) -> list[str]:
     return cols + ["residual_Nm", "iterations", "converged"]
 
 
+def _write_comment(fh, comment: str | None) -> None:
+    """The comment lines (provenance) at the top of a table, each starting with `# `."""
+    for line in (comment or "").splitlines():
+        fh.write(f"# {line}\n")
+
+
 def write_sweep_csv(result: SweepResult, path, comment: str | None = None) -> pathlib.Path:
     """One row per equilibrium: step, tensions, friction mode, tip and every disk position (m),
     residual (N m per rad), solver steps and converged (true/false). Non-converged rows keep the
@@ -32,9 +38,7 @@ def write_sweep_csv(result: SweepResult, path, comment: str | None = None) -> pa
     c = np.asarray(result.tensions).shape[1]
     labels = result.friction_labels
     with path.open("w", newline="") as fh:
-        if comment:
-            for line in comment.splitlines():
-                fh.write(f"# {line}\n")
+        _write_comment(fh, comment)
         w = csv.writer(fh)
         w.writerow(sweep_columns(c, n))
         tens = np.asarray(result.tensions)
@@ -77,9 +81,7 @@ def write_dynamics_csv(result: BatchSimulationResult, tensions, path, comment=No
     rejected = np.asarray(result.num_rejected_steps)
     messages = result.messages
     with path.open("w", newline="") as fh:
-        if comment:
-            for line in comment.splitlines():
-                fh.write(f"# {line}\n")
+        _write_comment(fh, comment)
         w = csv.writer(fh)
         w.writerow(dynamics_columns(tens.shape[1]))
         for k in range(tens.shape[0]):

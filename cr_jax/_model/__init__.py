@@ -32,6 +32,8 @@ from ._forces import gravity_forces as gravity_forces
 from ._forces import static_forces as static_forces
 from ._friction import FRICTION_LAWS as FRICTION_LAWS
 from ._friction import SMOOTH_CORNER as SMOOTH_CORNER
+from ._friction import FrictionLaw as FrictionLaw
+from ._friction import friction_law as friction_law
 from ._friction import saturation as saturation
 from ._friction import smooth_saturation as smooth_saturation
 from ._inertia import disk_inertias as disk_inertias
@@ -57,5 +59,7 @@ from ._kinematics import partial_velocities as partial_velocities
 from ._kinematics import vee as vee
 from ._motion import chain_motion as chain_motion
 from ._motion import disk_velocities as disk_velocities
+from ._options import ModelOptions as ModelOptions
+from ._options import model_options as model_options
 from ._robot import Robot as Robot
 from ._robot import paper_robot as paper_robot

@@ -15,13 +15,32 @@ statics.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
 
 from ._robot import Robot
 
-FRICTION_LAWS = ("sat", "smooth", "none")
+#: The friction laws of the dynamics (`kane_state`): "sat" — dynamic belt friction with the
+#: saturation sat(ḋ_dsk/ḋ_sat) of the paper (eq. 38); "smooth" — the same with the C¹
+#: `smooth_saturation`; "none" — frictionless cables.
+FrictionLaw = Literal["sat", "smooth", "none"]
+FRICTION_LAWS: tuple[str, ...] = ("sat", "smooth", "none")
+
+
+def friction_law(friction) -> str:
+    """The `FrictionLaw` meant by `friction`: True -> "sat", False or None -> "none", or one of
+    `FRICTION_LAWS` as is; anything else is a `ValueError`."""
+    if friction is True:
+        return "sat"
+    if friction is False or friction is None:
+        return "none"
+    if isinstance(friction, str) and friction in FRICTION_LAWS:
+        return friction
+    raise ValueError(f"friction must be True, False, 'sat', 'smooth' or 'none', got {friction!r}")
+
+
 # Half-width of the rounded corner of the "smooth" saturation, in units of ḋ_sat.
 SMOOTH_CORNER = 0.1
 

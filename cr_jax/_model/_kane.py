@@ -47,8 +47,8 @@ import jax.numpy as jnp
 
 from . import _vec3 as v3
 from ._cables import cable_segments, cable_wrenches, contact_angles, friction_tensions
-from ._forces import ExternalLoad, disk_wrenches, elastic_energy, gravity_energy
-from ._friction import FRICTION_LAWS, friction_factor, sliding_rates
+from ._forces import disk_wrenches, elastic_energy, gravity_energy
+from ._friction import friction_factor, sliding_rates
 from ._inertia import disk_inertias, mass_matrix_composite
 from ._kinematics import (
     Kinematics,
@@ -57,6 +57,7 @@ from ._kinematics import (
     vee,
 )
 from ._motion import chain_motion, disk_velocities, segment_rates_from
+from ._options import ModelOptions, model_options
 from ._robot import Robot
 
 
@@ -152,25 +153,24 @@ def kane_state(
     q: jax.Array,
     qd: jax.Array,
     tensions: jax.Array,
-    *,
-    friction: str = "sat",
-    damping: bool = True,
-    friction_iterations: int | None = None,
-    load: ExternalLoad | None = None,
+    options: ModelOptions | None = None,
+    **keywords,
 ) -> KaneState:
     """Mass matrix, forcing vector and power terms at (q, q̇) for applied tensions (C,) N.
 
     **Arguments:**
     - `q`, `qd` (N, 3); `tensions` (C,) N at the base (negative values count as a slack cable).
-    - `friction`: "sat" (dynamic belt friction with sat(ḋ_dsk/ḋ_sat), eqs. 33-38), "smooth"
-      (the same with the C¹ `smooth_saturation`) or "none".
-    - `damping`: include the Kelvin–Voigt damping of the robot.
-    - `friction_iterations`: None for the exact limit of the friction fixed point, or the paper's
-      iteration count (static int, >= 1).
-    - `load`: optional `ExternalLoad` (base-frame forces at the disk centres, moments).
+    - `options`: a `ModelOptions` — the friction law ("sat": dynamic belt friction with
+      sat(ḋ_dsk/ḋ_sat), eqs. 33-38; "smooth": the same with the C¹ `smooth_saturation`;
+      "none"), Kelvin–Voigt damping on/off, `friction_iterations` (None for the exact limit of
+      the friction fixed point, or the paper's number of rounds) and an optional
+      `ExternalLoad` (base-frame forces at the disk centres, moments). Default `ModelOptions()`.
+    - `**keywords`: the same fields one by one (`friction=`, `damping=`, ...), instead of
+      `options`.
     """
-    if friction not in FRICTION_LAWS:
-        raise ValueError(f"friction must be one of {FRICTION_LAWS}, got {friction!r}")
+    options = model_options(options, **keywords)
+    friction, damping, load = options.friction, options.damping, options.load
+    friction_iterations = options.friction_iterations
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
 
@@ -253,10 +253,13 @@ class Observables(eqx.Module):
     power_damping: jax.Array
 
 
-def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array, *,
-                friction: str = "sat", damping: bool = True,
-                friction_iterations: int | None = None) -> Observables:
-    """Poses, tensions, energies and powers at (q, q̇) — one first-order forward-mode pass."""
+def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
+                options: ModelOptions | None = None, **keywords) -> Observables:
+    """Poses, tensions, energies and powers at (q, q̇) — one first-order forward-mode pass.
+    `options` as in `kane_state` (its load is not used: no external power is reported)."""
+    options = model_options(options, **keywords)
+    friction, damping = options.friction, options.damping
+    friction_iterations = options.friction_iterations
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
 
@@ -290,12 +293,12 @@ def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array, 
 
 
 
-def forcing_vector(robot: Robot, q, qd, tensions, **options) -> jax.Array:
-    """V_wgt(q, q̇) (N, 3) of eq. 48; keyword options as in `kane_state`."""
-    return kane_state(robot, q, qd, tensions, **options).forcing
+def forcing_vector(robot: Robot, q, qd, tensions, options=None, **keywords) -> jax.Array:
+    """V_wgt(q, q̇) (N, 3) of eq. 48; options as in `kane_state`."""
+    return kane_state(robot, q, qd, tensions, options, **keywords).forcing
 
 
-def accelerations(robot: Robot, q, qd, tensions, **options) -> jax.Array:
-    """q̈ (N, 3) solving M_wgt q̈ = V_wgt; keyword options as in `kane_state`."""
-    return kane_state(robot, q, qd, tensions, **options).accelerations()
+def accelerations(robot: Robot, q, qd, tensions, options=None, **keywords) -> jax.Array:
+    """q̈ (N, 3) solving M_wgt q̈ = V_wgt; options as in `kane_state`."""
+    return kane_state(robot, q, qd, tensions, options, **keywords).accelerations()
 

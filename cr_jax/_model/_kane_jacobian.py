@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._cables import cable_segments, cable_wrenches, contact_angles, friction_tensions
-from ._forces import ExternalLoad, disk_wrenches
+from ._forces import disk_wrenches
 from ._friction import saturation_function, sliding_rates
 from ._inertia import disk_inertias
 from ._kane import damping_forces, kane_state
@@ -19,6 +19,7 @@ from ._kinematics import (
     partial_velocities,
     vee,
 )
+from ._options import ModelOptions, model_options
 from ._robot import Robot
 
 
@@ -63,11 +64,8 @@ def jacobian_blocks(
     q: jax.Array,
     qd: jax.Array,
     tensions: jax.Array,
-    *,
-    friction: str = "sat",
-    damping: bool = True,
-    friction_iterations: int | None = None,
-    load: ExternalLoad | None = None,
+    options: ModelOptions | None = None,
+    **keywords,
 ) -> tuple[jax.Array, jax.Array]:
     """Approximation of ∂q̈/∂q and ∂q̈/∂q̇ (3N, 3N each) for implicit solvers' Newton steps.
 
@@ -78,12 +76,14 @@ def jacobian_blocks(
     (Kelvin–Voigt and the 1/ḋ_sat slope of the friction). Dropped: the velocity-product terms
     and ∂s/∂q, small beside the stiff elastic and friction terms at the speeds of this robot.
     It only steers Newton's iterations; the residual they drive to zero is the exact equation
-    of motion.
+    of motion. `options` (or its fields as keywords) as in `kane_state`.
     """
+    options = model_options(options, **keywords)
+    friction, damping, load = options.friction, options.damping, options.load
+    friction_iterations = options.friction_iterations
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
-    state = kane_state(robot, q, qd, tensions, friction=friction, damping=damping,
-                       friction_iterations=friction_iterations, load=load)
+    state = kane_state(robot, q, qd, tensions, options)
     qdd = jax.lax.stop_gradient(state.accelerations())
     kin = state.kinematics
     v, w = partial_velocities(kin)

@@ -7,14 +7,12 @@
 The flags become a `ModelOptions` and an `Integrator` (`_options`), so their values are checked
 by the same code as `simulate`'s options. Bad input raises `ValueError` (the CLI prints one line
 and exits 2); a failed integration prints what was reached and returns 3. Progress goes to
-stderr (stdout may carry the JSON). Wiring: an entry of `SUBCOMMANDS` in `cli/__init__.py`, or
-call `add_parser(subparsers)`.
+stderr (stdout may carry the JSON).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import pathlib
 import sys
@@ -22,18 +20,30 @@ import time
 
 import numpy as np
 
+from .._dynamics import DEFAULT_SOLVER, SOLVERS, Integrator, simulate
+from .._model import ModelOptions
+from .._plots import draw_timelapse, new_figure, save_figure, setup_axes
+from ._common import (
+    EXIT_NOT_CONVERGED,
+    EXIT_OK,
+    add_robot_argument,
+    check_rtol,
+    check_sample_rate,
+    optional_output_path,
+    parse_tensions,
+    print_json,
+    robot_from_args,
+    warn,
+    write_or_fail,
+)
+
 HELP = "simulate the motion after a step in the cable tensions (Kane's equations, diffrax)"
-EXIT_OK = 0
-EXIT_FAILED = 3
 # At most this many output samples (keeps --json output and plots a sensible size).
 MAX_SAMPLES = 200_001
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `simulate` arguments to a parser."""
-    from .._dynamics import DEFAULT_SOLVER, SOLVERS
-    from ._common import add_robot_argument
-
     p.add_argument("--tensions", metavar="T", type=float, nargs="+", required=True,
                    help="tension of each cable at the base, N, applied as a step at t = 0")
     p.add_argument("--duration", metavar="S", type=float, required=True,
@@ -58,18 +68,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register `simulate` on an argparse subparsers object; returns the new parser."""
-    p = subparsers.add_parser("simulate", help=HELP, description=HELP)
-    configure(p)
-    p.set_defaults(run=run)
-    return p
-
-
 def _options(args):
     """The (`ModelOptions`, `Integrator`) of the flags; bad values raise their `ValueError`."""
-    from .._dynamics import Integrator, ModelOptions
-
     return (ModelOptions(friction=not args.no_friction, damping=not args.no_damping),
             Integrator(solver=args.solver, rtol=args.rtol))
 
@@ -77,34 +77,16 @@ def _options(args):
 def _check_args(args) -> None:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
-    if not (math.isfinite(args.sample_rate) and args.sample_rate > 0):
-        raise ValueError(f"--sample-rate must be > 0 Hz, got {args.sample_rate}")
+    check_rtol("--rtol", args.rtol)
+    check_sample_rate("--sample-rate", args.sample_rate)
     samples = args.duration * args.sample_rate + 1
     if samples > MAX_SAMPLES:
         raise ValueError(f"--duration x --sample-rate gives {samples:.0f} output samples; at "
                          f"most {MAX_SAMPLES} (lower --sample-rate)")
-    if args.plot is not None:
-        plot = pathlib.Path(args.plot)
-        if not plot.parent.is_dir():
-            raise ValueError(f"--plot: directory {plot.parent} does not exist")
-
-
-def _listify(a) -> list:
-    """Nested lists with NaN (outputs a failed run did not reach) as None, for strict JSON."""
-    arr = np.asarray(a, dtype=float)
-    obj = arr.tolist()
-
-    def clean(x):
-        if isinstance(x, list):
-            return [clean(v) for v in x]
-        return None if not math.isfinite(x) else x
-
-    return clean(obj)
+    optional_output_path("--plot", args.plot)
 
 
 def _plot(path: pathlib.Path, robot, res, title: str) -> None:
-    from .._plots import draw_timelapse, new_figure, save_figure, setup_axes
-
     ok = np.asarray(res.reached)
     ts = np.asarray(res.ts)[ok]
     pos = np.asarray(res.disk_positions)[ok]
@@ -125,9 +107,6 @@ def _plot(path: pathlib.Path, robot, res, title: str) -> None:
 
 def run(args) -> int:
     """Run `cr-jax simulate`; returns the exit code (0 ok, 3 integration failed)."""
-    from .._dynamics import simulate
-    from ._common import parse_tensions, robot_from_args
-
     _check_args(args)
     model, integrator = _options(args)
     robot, info = robot_from_args(args)
@@ -143,7 +122,7 @@ def run(args) -> int:
     wall = time.perf_counter() - start
     stats = {**res.stats, "wall_time_s": wall}
     e = res.energies
-    energies = {name: _listify(getattr(e, name)) for name in
+    energies = {name: getattr(e, name) for name in
                 ("kinetic", "elastic", "gravity", "cable_work", "friction_loss",
                  "damping_loss")}
     balance = np.asarray(e.balance_error)
@@ -152,10 +131,8 @@ def run(args) -> int:
              f"friction {'off' if args.no_friction else 'on'}, "
              f"damping {'off' if args.no_damping else 'on'}")
     if args.plot is not None:
-        try:
-            _plot(pathlib.Path(args.plot), robot, res, title)
-        except OSError as err:
-            raise ValueError(f"--plot: cannot write {args.plot}: {err}") from err
+        write_or_fail("--plot", args.plot,
+                      lambda: _plot(pathlib.Path(args.plot), robot, res, title))
 
     if args.json:
         out = {
@@ -163,9 +140,9 @@ def run(args) -> int:
             "duration": args.duration, "initial": args.initial,
             "friction": not args.no_friction, "damping": not args.no_damping,
             "solver": args.solver, "rtol": args.rtol,
-            "t": _listify(res.ts), "q": _listify(res.q), "qd": _listify(res.qd),
-            "tip_position": _listify(res.tip_position),
-            "disk_positions": _listify(res.disk_positions),
+            "t": res.ts, "q": res.q, "qd": res.qd,
+            "tip_position": res.tip_position,
+            "disk_positions": res.disk_positions,
             "energies": energies, "energy_balance_error_max": balance_max,
             "stats": stats, "success": res.success, "message": res.message,
             "units": {"t": "s", "q": "(beta 1/m, gamma 1/m, epsilon rad) per subsegment",
@@ -173,7 +150,7 @@ def run(args) -> int:
                       "disk_positions": "m (base frame)", "energies": "J"},
             "plot": args.plot,
         }
-        print(json.dumps(out, allow_nan=False))
+        print_json(out)
     else:
         reached = np.asarray(res.reached)
         t_end = float(np.asarray(res.ts)[reached][-1])
@@ -191,7 +168,6 @@ def run(args) -> int:
         if args.plot is not None:
             print(f"plot: {args.plot}")
     if not res.success:
-        print(f"cr-jax: warning: integration failed: {res.message} (results up to the last "
-              "time reached)", file=sys.stderr)
-        return EXIT_FAILED
+        warn(f"integration failed: {res.message} (results up to the last time reached)")
+        return EXIT_NOT_CONVERGED
     return EXIT_OK

@@ -1,0 +1,67 @@
+"""`ModelOptions`: which equations of motion Kane's terms describe (friction law, damping,
+friction iterations, energy bookkeeping, external load), as one `eqx.Module`. `kane_state`,
+`jacobian_blocks` and `observables` take it, and the dynamics (`simulate`, `simulate_batch`,
+`tip_trajectory_fn`) pass it through as `model=`."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import numpy as np
+
+from .._validation import check_friction_iterations
+from ._forces import ExternalLoad
+from ._friction import FrictionLaw, friction_law
+
+
+def _flag(value):
+    # numpy booleans become Python booleans (one compilation for both); the rest is checked
+    # in __check_init__.
+    return bool(value) if isinstance(value, (bool, np.bool_)) else value
+
+
+class ModelOptions(eqx.Module):
+    """Which equations of motion are integrated (the switches of `kane_state`).
+
+    **Arguments:**
+    - `friction`: the friction law (`FrictionLaw`): "sat" (default) — dynamic belt friction
+      with sat(ḋ_dsk/ḋ_sat) (eq. 38); "smooth" — the same with the C¹ `smooth_saturation`;
+      "none" — frictionless. True and False are accepted for "sat" and "none".
+    - `damping`: Kelvin–Voigt damping of the robot (bool).
+    - `friction_iterations`: None for the exact friction fixed point, or the paper's number of
+      friction rounds (int >= 1).
+    - `energy`: integrate the energy bookkeeping alongside the motion (`Energies`);
+      `tip_trajectory_fn` always leaves it out.
+    - `load`: an optional constant `ExternalLoad`.
+    """
+
+    friction: FrictionLaw = eqx.field(static=True, default="sat", converter=friction_law)
+    damping: bool = eqx.field(static=True, default=True, converter=_flag)
+    friction_iterations: int | None = eqx.field(static=True, default=None,
+                                                converter=check_friction_iterations)
+    energy: bool = eqx.field(static=True, default=True, converter=_flag)
+    load: ExternalLoad | None = None
+
+    def __check_init__(self):
+        for name in ("damping", "energy"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.load is not None and not isinstance(self.load, ExternalLoad):
+            raise ValueError("load must be a cr_jax.ExternalLoad or None")
+
+
+def model_options(options: ModelOptions | None = None, **keywords) -> ModelOptions:
+    """The `ModelOptions` of a call: `options` as given, or one made from its fields given as
+    `keywords` (`friction=`, `damping=`, ...; the older form). Both at once, a wrong type or
+    an unknown keyword is a `ValueError`."""
+    if options is None:
+        unknown = sorted(set(keywords) - set(ModelOptions.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"unknown model options {unknown}; the fields of ModelOptions are "
+                             f"{list(ModelOptions.__dataclass_fields__)}")
+        return ModelOptions(**keywords)
+    if not isinstance(options, ModelOptions):
+        raise ValueError(f"options must be a ModelOptions, got {type(options).__name__}")
+    if keywords:
+        raise ValueError(f"give the model options either as a ModelOptions or as "
+                         f"{', '.join(sorted(keywords))}, not both")
+    return options
