@@ -126,7 +126,7 @@ def test_in_plane_actuation_stays_in_plane(dissipative):
 def test_damped_run_settles_on_static_equilibrium(robot):
     """With friction and damping the motion dies out on a static equilibrium of the statics
     solver inside the friction band; with the saturated-viscous law friction vanishes at rest,
-    so that equilibrium is the frictionless one (MODEL_NOTES §5)."""
+    so that equilibrium is the frictionless one (docs/model.md §6.5, row P5 of §8)."""
     tensions = jnp.array([5.0, 0.0, 0.0])
     res = cr_jax.simulate(robot, tensions, ts=_ts(4.0), rtol=1e-7)
     assert res.success

@@ -1,4 +1,4 @@
-"""Statics (eqs. 50-51, MODEL_NOTES §4): equilibria against an independent energy minimisation,
+"""Statics (eqs. 50-51, docs/model.md §5): equilibria against an independent energy minimisation,
 friction ordering, symmetry, robustness of the Newton solver, and implicit derivatives."""
 
 from __future__ import annotations
