@@ -403,7 +403,7 @@ def test_cli_simulate_is_simulate(capsys, robot, robot_file):
 
 
 @pytest.mark.parametrize(("tensions", "flags", "match"), [
-    (["1", "0", "0"], ["--rtol", "0"], "rtol must be a number in"),
+    (["1", "0", "0"], ["--rtol", "0"], r"--rtol must be in \(0, 1\)"),
     (["1", "0", "0"], ["--duration", "-1"], "--duration must be a positive"),
     (["1", "0"], [], "expected 3 tensions"),
 ])
