@@ -233,13 +233,14 @@ segment_length_rates_jit = jax.jit(segment_length_rates)
 def test_friction_power_is_never_positive(request, robot_name):
     """Dynamic friction s = sat(ḋ_dsk/ḋ_sat): the friction part of the cable's generalized force
     does power −Σ_m |F_fr,m| sat(ḋ_dsk,m/ḋ_sat) ḋ_dsk,m <= 0 on every motion (docs/model.md
-    §4.3, §6.5)."""
+    §4.3, §6.5). With the sign of eq. 37 as printed (s -> −s) the same motions get power >= 0:
+    the printed law would feed energy in, which is why cr_jax corrects it (deviation D7)."""
     robot = request.getfixturevalue(robot_name)
     n, c = robot.n_disks, robot.n_cables
     mask = np.asarray(robot.segment_mask, dtype=float)
     rng = np.random.default_rng(15)
     vsat = float(robot.saturation_speed)
-    powers = []
+    powers, printed_powers = [], []
     for trial in range(12):
         q = jnp.asarray(helpers.random_q(rng, n))
         qdot = jnp.asarray(helpers.random_q(rng, n, 1.0, 0.02) * 10.0 ** rng.uniform(0, 3))
@@ -259,4 +260,9 @@ def test_friction_power_is_never_positive(request, robot_name):
         assert abs(power - expected) <= 1e-12 * scale
         assert power <= 1e-14 * scale, (trial, power)
         powers.append(power / scale)
+        q_printed = np.asarray(helpers.cable_forces(robot, q, applied, -s))
+        printed = float(np.sum((q_printed - q_none) * np.asarray(qdot)))
+        assert printed >= -1e-14 * scale, (trial, printed)
+        printed_powers.append(printed / scale)
     assert min(powers) < -1e-3  # the check is not vacuous: friction does dissipate
+    assert max(printed_powers) > 1e-3  # and the printed sign does generate energy

@@ -213,3 +213,44 @@ def test_force_terms_add_up(paper_robot):
                                np.asarray(helpers.segment_tensions(paper_robot, q, applied, s)),
                                rtol=1e-14)
     np.testing.assert_array_equal(np.asarray(terms.external), 0.0)
+
+
+def _paper_torsion_forces(robot, q):
+    """Generalized forces of the paper's torsion moments (eq. 25): ±G Jzz ε_i / L_i about the
+    axes ẑ_{i-1} (on disk i-1) and ẑ_i (on disk i) of the two disks of subsegment i."""
+    kin = cr_jax.forward_kinematics(q, robot.segment_length)
+    z = kin.rotations[:, :, 2]  # (N+1, 3): disk axes, base disk 0 first
+    tau = (robot.torsional_stiffness / robot.segment_length * q[:, 2])[:, None]  # (N, 1) N m
+    moments = -tau * z[1:]  # on disk i, about its own axis
+    moments = moments.at[:-1].add(tau[1:] * z[1:-1])  # the reaction on disk i-1 (i >= 2)
+    return cr_jax.generalized_forces_from_wrenches(kin, jnp.zeros_like(moments), moments)
+
+
+def test_paper_torsion_moments_are_not_conservative(small_robot):
+    """Deviation D5 (docs/model.md §3.2): for a straight twisted robot the torsion moments of
+    eq. 25 equal −∂V/∂q, but once a twisted subsegment bends their generalized force has a
+    non-symmetric Jacobian (no potential has one) and the pair exerts a net moment
+    G Jzz ε (ẑ_{i-1} − ẑ_i)/L on the robot, while cr_jax's −K q is a gradient."""
+    robot = small_robot
+    n = robot.n_disks
+    twist = jnp.zeros((n, 3)).at[:, 2].set(jnp.array([0.2, -0.15, 0.1, 0.25]))
+    k_twist = robot.stiffness[:, 2] * twist[:, 2]
+    np.testing.assert_allclose(_paper_torsion_forces(robot, twist)[:, 2], -k_twist,
+                               rtol=1e-12)
+    np.testing.assert_allclose(_paper_torsion_forces(robot, twist)[:, :2], 0.0, atol=1e-18)
+    bent = twist.at[:, 0].set(10.0).at[:, 1].set(jnp.array([0.0, 3.0, -4.0, 2.0]))
+    jac = jax.jacfwd(_paper_torsion_forces, argnums=1)(robot, bent).reshape(3 * n, 3 * n)
+    # Compare in radian units of the coordinates (L0 β, L0 γ, ε), where a gradient field has a
+    # symmetric Jacobian.
+    scale = jnp.stack([robot.segment_length, robot.segment_length, jnp.ones(n)], -1).reshape(-1)
+    jac = jac / scale[:, None] / scale[None, :]
+    asymmetry = float(jnp.max(jnp.abs(jac - jac.T)) / jnp.max(jnp.abs(jac)))
+    assert asymmetry > 1e-2, asymmetry
+    elastic = jax.jacfwd(cr_jax.elastic_forces, argnums=1)(robot, bent).reshape(3 * n, 3 * n)
+    elastic = elastic / scale[:, None] / scale[None, :]
+    assert float(jnp.max(jnp.abs(elastic - elastic.T))) == 0.0
+    kin = cr_jax.forward_kinematics(bent, robot.segment_length)
+    z = kin.rotations[:, :, 2]
+    tau = robot.torsional_stiffness / robot.segment_length * bent[:, 2]
+    net = jnp.sum(tau[:, None] * (z[:-1] - z[1:]), axis=0)  # over all pairs, base included
+    assert float(jnp.linalg.norm(net)) > 0.1 * float(jnp.max(jnp.abs(tau)))
