@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import cr_jax
+import cr_jax.cli
 from cr_jax.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -253,6 +254,46 @@ def test_malformed_robot_file_exits_2(capsys, tmp_path, which, fragment):
     assert code == 2 and out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("cr-jax: error: ") and fragment in lines[0]
+
+
+@pytest.mark.parametrize("name, content, fragment", [
+    ("deep.json", "[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ("deep.toml", "a = " + "[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ("binary.json", b"\xff\xfe\x00\x81\x00garbage", "not a UTF-8 text file"),
+    ("huge.json", json.dumps({**cr_jax.paper_robot().to_dict(), "youngs_modulus": 10**400}),
+     "wrong type"),
+])
+def test_hostile_robot_file_exits_2_without_traceback(capsys, tmp_path, name, content, fragment):
+    """Issue 13, defect 2: a deeply nested file gave a RecursionError traceback."""
+    path = tmp_path / name
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    code, out, err = run_cli(capsys, "statics", "--tensions", 1, 0, 0, "--robot", path)
+    assert code == 2 and out == "" and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cr-jax: error: robot file ")
+    assert str(path) in lines[0] and fragment in lines[0]
+
+
+class _Broken:
+    def __init__(self, exception):
+        self.exception = exception
+
+    def parse_args(self, argv):
+        raise self.exception
+
+
+def test_unexpected_exception_is_one_line_with_exit_1(capsys, monkeypatch):
+    """The last line of defence: a bug prints one line `internal error` and exits 1."""
+    monkeypatch.setattr(cr_jax.cli, "build_parser", lambda: _Broken(RuntimeError("boom\nx")))
+    code, out, err = run_cli(capsys, "statics")
+    assert code == 1 and out == ""
+    assert err == "cr-jax: error: internal error: RuntimeError: boom x\n"
+
+
+def test_keyboard_interrupt_is_not_hidden(capsys, monkeypatch):
+    monkeypatch.setattr(cr_jax.cli, "build_parser", lambda: _Broken(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        main(["statics"])
 
 
 def test_non_physical_robot_file_exits_2(capsys, tmp_path):

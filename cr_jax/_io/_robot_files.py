@@ -8,6 +8,9 @@ import tomllib
 
 from .._model import Robot
 
+#: Largest robot file read, bytes (a description is well under 10 kB; a bigger file is not one).
+MAX_ROBOT_FILE_BYTES = 10_000_000
+
 
 def load_robot(path: str | pathlib.Path) -> Robot:
     """Read a robot from a `.json` or `.toml` file (keys as in `Robot`; SI units)."""
@@ -17,16 +20,31 @@ def load_robot(path: str | pathlib.Path) -> Robot:
     suffix = path.suffix.lower()
     if suffix not in (".json", ".toml"):
         raise ValueError(f"robot file {path}: expected a .json or .toml file")
-    text = path.read_text()
+    kind = suffix[1:].upper()
+    if not path.is_file():
+        raise ValueError(f"robot file {path} is not a file")
+    size = path.stat().st_size
+    if size > MAX_ROBOT_FILE_BYTES:  # a robot description is a few hundred bytes
+        raise ValueError(f"robot file {path}: {size} bytes, at most {MAX_ROBOT_FILE_BYTES} "
+                         "expected for a robot description")
     try:
+        text = path.read_text(encoding="utf-8-sig")
         data = tomllib.loads(text) if suffix == ".toml" else json.loads(text)
+    except OSError as err:
+        raise ValueError(f"robot file {path}: cannot read it: {err}") from err
+    except UnicodeDecodeError as err:
+        raise ValueError(f"robot file {path} is not a UTF-8 text file ({err.reason} at byte "
+                         f"{err.start})") from err
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ValueError(f"robot file {path} is not valid {suffix[1:].upper()}: {err}") from err
+        raise ValueError(f"robot file {path} is not valid {kind}: {err}") from err
+    except (RecursionError, MemoryError) as err:  # the parsers recurse once per nesting level
+        raise ValueError(f"robot file {path} is not a valid robot description: its {kind} is "
+                         f"nested too deeply or too large ({type(err).__name__})") from err
     if not isinstance(data, dict):
         raise ValueError(f"robot file {path}: expected a table/object at the top level")
     try:
         return Robot.from_dict(data)
-    except TypeError as err:  # e.g. a table where a number belongs
+    except (TypeError, OverflowError) as err:  # a table where a number belongs, 10**400
         raise ValueError(f"robot file {path}: a value has the wrong type ({err})") from err
 
 

@@ -6,8 +6,11 @@
     cr-jax sweep    --cable J --to T1 --out F [...]    tension sweep           (cli/_sweep.py)
     cr-jax fit      DATA.csv --out F [...]             parameter fit           (cli/_fit.py)
 
-Exit codes: 0 success; 2 bad input (one line `cr-jax: error: ...` on stderr, no traceback);
-3 a solve did not converge (the results are still printed/written, with `converged: false`).
+Exit codes: 0 success; 1 an internal error (a bug: one line `cr-jax: error: internal error:
+TYPE: MESSAGE` on stderr instead of a traceback; please report it); 2 bad input (one line
+`cr-jax: error: ...` on stderr, no traceback); 3 a solve did not converge or a result is not
+plausible (the results are still printed/written, with `converged: false`). No input gives a
+traceback; Ctrl-C (KeyboardInterrupt) still stops the program as usual.
 
 Each subcommand module has `HELP`, `configure(parser)` and `run(args) -> int`; what they share
 (exit codes, the parser class, error printing, the `--robot` argument, checks) is in
@@ -21,7 +24,7 @@ from collections.abc import Sequence
 
 from .._config import __version__, enable_compilation_cache
 from . import _fit, _paper, _simulate, _statics, _sweep
-from ._common import EXIT_USAGE, PROG, ArgumentParser, UsageError, error
+from ._common import EXIT_INTERNAL, EXIT_USAGE, PROG, ArgumentParser, UsageError, error
 
 #: (name, module) of each subcommand, in the order of `cr-jax --help`.
 SUBCOMMANDS = (("statics", _statics), ("paper", _paper), ("simulate", _simulate),
@@ -42,7 +45,8 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 ok, 2 bad input, 3 not converged)."""
+    """Run the command line; returns the exit code (0 ok, 1 internal error, 2 bad input,
+    3 not converged)."""
     enable_compilation_cache()
     try:
         args = build_parser().parse_args(argv)
@@ -52,6 +56,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as stop:  # --help and --version
         code = stop.code
         return code if isinstance(code, int) else (0 if code is None else EXIT_USAGE)
+    except Exception as err:  # noqa: BLE001 - the last line of defence: no traceback for users
+        error(f"internal error: {type(err).__name__}: {err}")
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -24,6 +24,8 @@ from .._io import load_robot, to_jsonable
 from .._model import Robot, paper_robot
 
 EXIT_OK = 0
+#: An unexpected exception (a bug), printed as one line by `cr_jax.cli.main`.
+EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_NOT_CONVERGED = 3
 PROG = "cr-jax"
