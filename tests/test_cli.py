@@ -134,6 +134,26 @@ def test_plot_writes_png(capsys, tmp_path):
     assert data[:8] == PNG_MAGIC and len(data) > 10_000
 
 
+@pytest.mark.parametrize("command", [
+    ["statics", "--tensions", 0, 5, 0],
+    ["simulate", "--tensions", 0, 5, 0, "--duration", 0.02, "--quiet"],
+])
+def test_plot_without_a_suffix_exits_2_before_computing(capsys, tmp_path, command):
+    """Issue 13, defect 4: `--plot name` printed `name` but wrote `name.png`."""
+    target = tmp_path / "shape"
+    code, out, err = run_cli(capsys, *command, "--plot", target)
+    assert code == 2 and out == "" and "--plot" in err and "should end in one of .png" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plot_path_that_cannot_be_written_exits_2(capsys, tmp_path):
+    """A name the file system refuses (too long) is found before the solve, not after."""
+    target = tmp_path / ("x" * 300 + ".png")
+    code, out, err = run_cli(capsys, "statics", "--tensions", 0, 5, 0, "--plot", target)
+    assert code == 2 and out == "" and "--plot: cannot write" in err
+    assert len(err.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("ext", ["json", "toml"])
 def test_robot_file(capsys, small_robot_files, ext):
     code, data, err = run_json(capsys, "--tensions", 2, 1, "--robot", small_robot_files[ext])

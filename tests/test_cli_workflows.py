@@ -110,6 +110,28 @@ def test_sweep_missing_output_directory(capsys, tmp_path):
     assert code == 2 and "does not exist" in err
 
 
+@pytest.mark.parametrize("command, out_name", [
+    (["sweep", "--cable", 1, "--to", 10, "--steps", 30], "s.csv"),
+    (["fit", EXAMPLES / "example_measurements.csv"], "fit.json"),
+])
+def test_bad_plot_path_is_found_before_anything_is_written(capsys, tmp_path, command, out_name):
+    """Issue 13, defect 10: sweep wrote its CSV (fit its JSON), then exited 2 on the plot."""
+    out, plot = tmp_path / out_name, tmp_path / ("x" * 300 + ".png")
+    code, text, err = run(capsys, *command, "--out", out, "--plot", plot)
+    assert code == 2 and text == "" and "--plot: cannot write" in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [
+    ["sweep", "--cable", 1, "--to", 10, "--out", "{d}/a.png", "--plot", "{d}/a.png"],
+    ["fit", EXAMPLES / "example_measurements.csv", "--out", "{d}/a.json", "--save-robot",
+     "{d}/a.json"],
+])
+def test_two_outputs_naming_one_file_exit_2(capsys, tmp_path, command):
+    code, _, err = run(capsys, *[str(a).format(d=tmp_path) for a in command])
+    assert code == 2 and "name the same file" in err and list(tmp_path.iterdir()) == []
+
+
 def test_fit_writes_json_plot_and_robot(capsys, tmp_path):
     out, plot, robot = tmp_path / "fit.json", tmp_path / "fit.png", tmp_path / "fitted.json"
     code, text, err = run(capsys, "fit", EXAMPLES / "example_measurements.csv", "--params",

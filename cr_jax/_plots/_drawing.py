@@ -257,7 +257,8 @@ def shape_figure(
 
 
 def save_figure(fig, path, dpi: int = 150) -> pathlib.Path:
-    """Write a figure (format from the extension, PNG if none) and return the path."""
+    """Write a figure (format from the extension, PNG if none) and return the path written
+    (matplotlib appends `.png` to a name without an extension)."""
     path = pathlib.Path(path)
     fig.savefig(path, dpi=dpi)
-    return path
+    return path if path.suffix else path.with_name(path.name + ".png")

@@ -156,21 +156,52 @@ def check_sample_rate(option: str, value: float) -> None:
 
 
 def output_path(option: str, value, suffixes: Sequence[str] | None = None) -> pathlib.Path:
-    """The file an option names for writing: its folder exists, it is not a folder, and (if
-    `suffixes` is given) it ends in one of them."""
+    """The file an option names for writing, checked before anything is computed: its folder
+    exists, it is not a folder, (if `suffixes` is given) it ends in one of them, and it can be
+    opened for writing (a probe that leaves an existing file as it is and removes a new one), so
+    a bad path never leaves the other outputs written and the command failed."""
     path = pathlib.Path(value)
-    if not path.parent.is_dir():
-        raise ValueError(f"{option}: directory {path.parent} does not exist")
-    if path.is_dir():
-        raise ValueError(f"{option}: {path} is a directory, expected a file name")
-    if suffixes and path.suffix.lower() not in suffixes:
+    if suffixes and path.suffix.lower() not in suffixes and not _is_dir(option, path):
         raise ValueError(f"{option}: {path} should end in one of {', '.join(suffixes)}")
+    if not _is_dir(option, path.parent):
+        raise ValueError(f"{option}: directory {path.parent} does not exist")
+    if _is_dir(option, path):
+        raise ValueError(f"{option}: {path} is a directory, expected a file name")
+    try:
+        existed = path.exists()
+        with path.open("ab"):
+            pass
+        if not existed:
+            path.unlink()
+    except OSError as err:
+        raise ValueError(f"{option}: cannot write {path}: {err.strerror or err}") from err
     return path
+
+
+def _is_dir(option: str, path: pathlib.Path) -> bool:
+    """`path.is_dir()`, with the errors it lets through (a name too long) as `ValueError`."""
+    try:
+        return path.is_dir()
+    except OSError as err:
+        raise ValueError(f"{option}: cannot write {path}: {err.strerror or err}") from err
 
 
 def optional_output_path(option: str, value, suffixes: Sequence[str] | None = None):
     """`output_path` for an optional option: None when not given."""
     return None if value is None else output_path(option, value, suffixes)
+
+
+def distinct_outputs(**paths) -> None:
+    """`ValueError` if two output options (keyword: option name with `_` for `-`, value: path
+    or None) name the same file, which the second write would overwrite."""
+    seen: dict[pathlib.Path, str] = {}
+    for key, path in paths.items():
+        if path is None:
+            continue
+        option, resolved = "--" + key.replace("_", "-"), pathlib.Path(path).resolve()
+        if resolved in seen:
+            raise ValueError(f"{seen[resolved]} and {option} name the same file {path}")
+        seen[resolved] = option
 
 
 def write_or_fail(option: str, path, write) -> None:

@@ -24,6 +24,7 @@ from ._common import (
     add_friction_iterations_argument,
     add_robot_argument,
     check_at_least,
+    distinct_outputs,
     exit_code,
     friction_iterations_from_args,
     optional_output_path,
@@ -80,6 +81,7 @@ def run(args) -> int:
     out = output_path("--out", args.out, (".json",))
     plot = optional_output_path("--plot", args.plot, PLOT_SUFFIXES)
     save = optional_output_path("--save-robot", args.save_robot, (".json", ".toml"))
+    distinct_outputs(out=out, plot=plot, save_robot=save)
     if args.max_steps is not None:
         check_at_least("--max-steps", args.max_steps, 1)
     noise = _noise_std(args.noise_mm)

@@ -54,6 +54,10 @@ def run(args) -> int:
     if not (math.isfinite(settle) and settle >= 1.0):
         raise ValueError(f"--settle must be >= 1 s (the plotted responses last 1 s), got "
                          f"{args.settle}")
+    try:  # before computing: a folder that cannot be made fails now, not after the solves
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out: cannot create the folder {out}: {err.strerror or err}") from err
     code = EXIT_OK
     try:
         if "statics" in parts:

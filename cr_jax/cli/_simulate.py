@@ -26,6 +26,7 @@ from .._plots import draw_timelapse, new_figure, save_figure, setup_axes
 from ._common import (
     EXIT_NOT_CONVERGED,
     EXIT_OK,
+    PLOT_SUFFIXES,
     add_robot_argument,
     check_rtol,
     check_sample_rate,
@@ -64,7 +65,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (t, q, tip_position, energies, stats, ...)")
     p.add_argument("--plot", metavar="FILE", default=None,
-                   help="write a time-lapse of the shape and the tip trajectory to this PNG")
+                   help="write a time-lapse of the shape and the tip trajectory to this file "
+                        "(.png, .pdf or .svg)")
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
 
 
@@ -74,7 +76,8 @@ def _options(args):
             Integrator(solver=args.solver, rtol=args.rtol))
 
 
-def _check_args(args) -> None:
+def _check_args(args) -> pathlib.Path | None:
+    """Check the numeric options; returns the checked `--plot` path (None if not given)."""
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
     check_rtol("--rtol", args.rtol)
@@ -83,7 +86,7 @@ def _check_args(args) -> None:
     if samples > MAX_SAMPLES:
         raise ValueError(f"--duration x --sample-rate gives {samples:.0f} output samples; at "
                          f"most {MAX_SAMPLES} (lower --sample-rate)")
-    optional_output_path("--plot", args.plot)
+    return optional_output_path("--plot", args.plot, PLOT_SUFFIXES)
 
 
 def _plot(path: pathlib.Path, robot, res, title: str) -> None:
@@ -107,7 +110,7 @@ def _plot(path: pathlib.Path, robot, res, title: str) -> None:
 
 def run(args) -> int:
     """Run `cr-jax simulate`; returns the exit code (0 ok, 3 integration failed)."""
-    _check_args(args)
+    plot = _check_args(args)
     model, integrator = _options(args)
     robot, info = robot_from_args(args)
     tensions = parse_tensions(robot, args.tensions)
@@ -130,9 +133,8 @@ def run(args) -> int:
     title = (f"tensions {', '.join(f'{t:g}' for t in tensions)} N, "
              f"friction {'off' if args.no_friction else 'on'}, "
              f"damping {'off' if args.no_damping else 'on'}")
-    if args.plot is not None:
-        write_or_fail("--plot", args.plot,
-                      lambda: _plot(pathlib.Path(args.plot), robot, res, title))
+    if plot is not None:
+        write_or_fail("--plot", plot, lambda: _plot(plot, robot, res, title))
 
     if args.json:
         out = {
@@ -148,7 +150,7 @@ def run(args) -> int:
             "units": {"t": "s", "q": "(beta 1/m, gamma 1/m, epsilon rad) per subsegment",
                       "qd": "per s", "tip_position": "m (base frame)",
                       "disk_positions": "m (base frame)", "energies": "J"},
-            "plot": args.plot,
+            "plot": None if plot is None else str(plot),
         }
         print_json(out)
     else:
@@ -165,8 +167,8 @@ def run(args) -> int:
             print(f"energy: friction loss {float(np.asarray(e.friction_loss)[reached][-1]):.4g}"
                   f" J, damping loss {float(np.asarray(e.damping_loss)[reached][-1]):.4g} J, "
                   f"balance error {balance_max:.2e} J")
-        if args.plot is not None:
-            print(f"plot: {args.plot}")
+        if plot is not None:
+            print(f"plot: {plot}")
     if not res.success:
         warn(f"integration failed: {res.message} (results up to the last time reached)")
         return EXIT_NOT_CONVERGED

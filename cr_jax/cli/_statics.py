@@ -19,6 +19,7 @@ from .._io import UNITS, solution_record
 from .._plots import save_figure, shape_figure
 from .._statics import StaticsSolution, solve_statics
 from ._common import (
+    PLOT_SUFFIXES,
     add_friction_iterations_argument,
     add_robot_argument,
     check_at_least,
@@ -51,7 +52,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the full solution instead of a summary")
     p.add_argument("--plot", metavar="FILE", default=None,
-                   help="write the shape (x-z side view and y-z top view) to this PNG file")
+                   help="write the shape (x-z side view and y-z top view) to this file (.png, .pdf "
+                        "or .svg)")
 
 
 def friction_label(friction: str, k: int | None) -> str:
@@ -94,7 +96,7 @@ def run(args) -> int:
     if args.max_steps is not None:
         check_at_least("--max-steps", args.max_steps, 1)
         options["max_steps"] = args.max_steps
-    plot = optional_output_path("--plot", args.plot)
+    plot = optional_output_path("--plot", args.plot, PLOT_SUFFIXES)
 
     sol = solve_statics(robot, tensions, friction=friction, friction_iterations=k,
                         throw=False, **options)

@@ -32,6 +32,7 @@ from ._common import (
     check_at_least,
     check_rtol,
     check_sample_rate,
+    distinct_outputs,
     exit_code,
     friction_iterations_from_args,
     optional_output_path,
@@ -113,6 +114,7 @@ def run(args) -> int:
     base = None if args.tensions is None else parse_tensions(robot, args.tensions)
     out = output_path("--out", args.out)
     plot = optional_output_path("--plot", args.plot, PLOT_SUFFIXES)
+    distinct_outputs(out=out, plot=plot)
     if args.dynamics is not None:
         return _run_dynamic(args, robot, info, base, k, out, plot)
 
