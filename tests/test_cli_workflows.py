@@ -191,6 +191,24 @@ def test_fit_data_in_mm_labelled_as_m_exits_2(capsys, tmp_path):
     assert code == 2 and "mm or cm" in err
 
 
+def test_fit_with_an_implausible_rms_exits_3_unless_forced(capsys, tmp_path):
+    """Issue 13, defect 12: metres in `_mm` columns fitted to 136 mm RMS with exit code 0."""
+    lines = (EXAMPLES / "example_measurements.csv").read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
+    lines[k] = lines[k].replace("_m,", "_mm,").removesuffix("_m") + "_mm"
+    data = tmp_path / "metres_as_mm.csv"
+    data.write_text("\n".join(lines) + "\n")
+    code, _, err = run(capsys, "fit", data, "--params", "E,G,mu", "--out", tmp_path / "a.json")
+    assert code == 3
+    why = err.strip().splitlines()[-1]
+    assert why.startswith("cr-jax: warning: the fit is not plausible: RMS residual ")
+    assert "> 5 % of the 240 mm robot" in why and "--force" in why
+    assert json.loads((tmp_path / "a.json").read_text())["rms_m"] > 0.1
+    code, _, err = run(capsys, "fit", data, "--params", "E,G,mu", "--out", tmp_path / "b.json",
+                       "--force")
+    assert code == 0 and "not plausible" not in err and "implausible RMS" in err
+
+
 # -- sweep --dynamics ------------------------------------------------------------------------------
 # A 3-disk robot, 401 samples (0.05 s at 8 kHz) and chunks of 2: the compilation of
 # tests/test_dynamics_batch.py's batch.

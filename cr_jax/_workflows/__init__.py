@@ -15,6 +15,7 @@ from ._derivatives import tip_jacobian as tip_jacobian
 from ._derivatives import tip_jacobians as tip_jacobians
 from ._fit_result import FitResult as FitResult
 from ._fit_specs import FIT_PARAMETERS as FIT_PARAMETERS
+from ._identify import IMPLAUSIBLE_RMS as IMPLAUSIBLE_RMS
 from ._identify import fit_parameters as fit_parameters
 from ._inverse import InverseResult as InverseResult
 from ._inverse import inverse_statics as inverse_statics

@@ -2,11 +2,13 @@
 
     cr-jax fit DATA.csv [--params E,mu] [--robot FILE] [--method lm|adam] [--max-steps N]
                [--friction-iterations K] [--default-friction MODE] [--noise-mm S]
-               --out fit.json [--plot FILE] [--save-robot FILE]
+               [--force] --out fit.json [--plot FILE] [--save-robot FILE]
 
 Writes the fitted values, errors, 95 % intervals and residuals as JSON; the library's warnings
 (model mismatch, poorly determined parameters) are printed and saved. A fit that does not
-converge still writes its outputs and gives exit code 3.
+converge, or whose RMS residual is implausible (above 5 % of the robot length: almost always
+wrong units, frame or friction labels) unless `--force` is given, still writes its outputs and
+gives exit code 3.
 """
 
 from __future__ import annotations
@@ -16,9 +18,11 @@ import math
 import pathlib
 import warnings
 
+import numpy as np
+
 from .._io import fit_json, read_measurements, save_robot
 from .._plots import fit_figure, save_figure
-from .._workflows import FIT_PARAMETERS, fit_parameters
+from .._workflows import FIT_PARAMETERS, IMPLAUSIBLE_RMS, fit_parameters
 from ._common import (
     PLOT_SUFFIXES,
     add_friction_iterations_argument,
@@ -55,6 +59,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-mm", type=float, default=None,
                    help="known measurement noise per coordinate, mm: warn if the fit's noise "
                         "estimate is more than 3 times larger (model mismatch)")
+    p.add_argument("--force", action="store_true",
+                   help="accept (exit code 0) a converged fit whose RMS residual exceeds "
+                        f"{100 * IMPLAUSIBLE_RMS:g} %% of the robot length; without it such a "
+                        "fit gives exit code 3")
     p.add_argument("--out", metavar="FILE", required=True,
                    help="JSON with the fitted values, errors, 95%% intervals, residuals")
     p.add_argument("--plot", metavar="FILE", default=None,
@@ -110,4 +118,16 @@ def run(args) -> int:
           + ("" if save is None else f"; robot: {save}"))
     for note in notes:
         warn(note)
-    return exit_code(None if result.converged else f"the fit did not converge: {result.message}")
+    return exit_code(_problem(result, robot, args.force))
+
+
+def _problem(result, robot, force: bool) -> str | None:
+    """Why the fit fails (not converged; an implausible RMS unless `force`), or None."""
+    if not result.converged:
+        return f"the fit did not converge: {result.message}"
+    length = float(np.sum(np.asarray(robot.segment_length)))
+    if result.rms > IMPLAUSIBLE_RMS * length and not force:
+        return (f"the fit is not plausible: RMS residual {1e3 * result.rms:.3g} mm > "
+                f"{100 * IMPLAUSIBLE_RMS:g} % of the {1e3 * length:.0f} mm robot (check the "
+                "units of the position columns; --force accepts it)")
+    return None
