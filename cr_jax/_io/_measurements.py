@@ -6,8 +6,9 @@ Measurement files (CSV, one row per measured equilibrium):
 - Lines starting with `#` are comments (put the provenance there, e.g. "SYNTHETIC data").
 - Tension columns `T1_N, T2_N, ..., TC_N`: the applied base tension of every cable, N (all C
   cables required, >= 0).
-- `friction` (optional): `loading`, `unloading` or `none` — the friction bound of the sample
-  (loading = the tension was increasing when the shape was recorded). Default: `loading`.
+- `friction` (optional): `loading`, `unloading` or `none` (any letter case) — the friction bound
+  of the sample (loading = the tension was increasing when the shape was recorded). Default:
+  `loading`.
 - Positions in the robot's base frame (z0 along the straight robot, gravity along -x0):
   `disk{i}_x_<u>, disk{i}_y_<u>, disk{i}_z_<u>` for any disks i in 1..N and/or
   `tip_x_<u>, tip_y_<u>, tip_z_<u>` (= disk N), unit `<u>` in `m`, `mm` or `cm` (converted to m).
@@ -15,7 +16,9 @@ Measurement files (CSV, one row per measured equilibrium):
 - Any other column (e.g. `sample`, `residual_Nm`, `converged`) is ignored, so the CSV that
   `cr-jax sweep` writes is itself a valid measurement file.
 
-Bad files raise `ValueError` naming the row and column. Positions that cannot belong to the
+The file is UTF-8 text, with or without a byte-order mark (Excel's "CSV UTF-8"). Bad files
+raise a one-line `ValueError` naming the file, the line (its line number in the file, comments
+and blank lines counted, as an editor shows it) and the column. Positions that cannot belong to the
 robot (farther from the base than 1.5 robot lengths) raise a `ValueError` that suggests a unit
 mistake (mm labelled as m).
 """
@@ -71,26 +74,34 @@ class Measurements(eqx.Module):
                             self.disks, self.comments)
 
 
-def _parse_float(text: str, row: int, col: str) -> float:
+def _parse_float(path: pathlib.Path, text: str, line_no: int, col: str) -> float:
     try:
         v = float(text)
     except ValueError:
-        raise ValueError(f"row {row}, column {col}: {text!r} is not a number") from None
+        what = "missing value" if not text.strip() else f"{text!r} is not a number"
+        raise ValueError(f"{path}: line {line_no}, column {col}: {what}") from None
     if not math.isfinite(v):
-        raise ValueError(f"row {row}, column {col}: missing or non-finite value ({text!r})")
+        raise ValueError(f"{path}: line {line_no}, column {col}: missing or non-finite value "
+                         f"({text!r})")
     return v
 
 
 def _read_lines(path: pathlib.Path) -> tuple[list[str], list[tuple[int, str]]]:
     """The comment lines (without `#`) and the other non-blank lines with their line numbers."""
     comments, lines = [], []
-    with path.open(newline="") as fh:
-        for number, line in enumerate(fh, start=1):
-            stripped = line.strip()
-            if stripped.startswith("#"):
-                comments.append(stripped.lstrip("#").strip())
-            elif stripped:
-                lines.append((number, line))
+    try:  # utf-8-sig: a byte-order mark (Excel's "CSV UTF-8") is not part of the first name
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            for number, line in enumerate(fh, start=1):
+                stripped = line.strip()
+                if stripped.startswith("#"):
+                    comments.append(stripped.lstrip("#").strip())
+                elif stripped:
+                    lines.append((number, line))
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not a UTF-8 text (CSV) file ({err.reason} at byte "
+                         f"{err.start})") from err
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read it: {err.strerror or err}") from err
     if not lines:
         raise ValueError(f"{path}: no header line (empty file?)")
     return comments, lines
@@ -116,7 +127,7 @@ def _header_columns(path: pathlib.Path, header: list[str]) -> _Columns:
     pos_cols: dict[tuple, tuple[int, float]] = {}  # (disk key, axis) -> (col, scale)
     friction_col = None
     for k, name in enumerate(header):
-        if name == "friction":
+        if name.lower() == "friction":
             friction_col = k
             continue
         m = _TENSION.match(name)
@@ -166,18 +177,20 @@ def _parse_row(path, row, line_no, header, cols: _Columns, n_cables, default_fri
     if len(row) != len(header):
         raise ValueError(f"{path}: line {line_no} has {len(row)} fields, the header "
                          f"{len(header)}")
-    t = [_parse_float(row[cols.tension[j]], line_no, f"T{j}_N") for j in range(1, n_cables + 1)]
+    t = [_parse_float(path, row[cols.tension[j]], line_no, f"T{j}_N")
+         for j in range(1, n_cables + 1)]
     if min(t) < 0:
         raise ValueError(f"{path}: line {line_no}: negative tension {t} (cables cannot push)")
     if cols.friction is None:
         mode = default_friction
     else:
-        mode = row[cols.friction].strip()
+        mode = row[cols.friction].strip().lower()
         if mode not in FRICTION_MODES:
-            raise ValueError(f"{path}: line {line_no}, column friction: {mode!r} is not "
+            raise ValueError(f"{path}: line {line_no}, column friction: "
+                             f"{row[cols.friction].strip()!r} is not "
                              f"one of {sorted(FRICTION_MODES)}")
     pos = cols.position
-    p = [[_parse_float(row[pos[(key, a)][0]], line_no, header[pos[(key, a)][0]])
+    p = [[_parse_float(path, row[pos[(key, a)][0]], line_no, header[pos[(key, a)][0]])
           * pos[(key, a)][1] for a in range(3)] for key in cols.keys]
     return t, FRICTION_MODES[mode], p
 
