@@ -75,6 +75,23 @@ def test_sweep_json_summary_and_held_tensions(capsys, tmp_path):
     assert float(rows[-1]["T2_N"]) == 6.0 and {r["friction"] for r in rows} == {"unloading"}
 
 
+def test_decreasing_sweep_is_the_unloading_branch(capsys, tmp_path):
+    """Issue 13, defect 14: `--from 10 --to 0` was labelled loading without a word. Without
+    --friction the direction picks the branch; an explicit bound against it warns."""
+    out = tmp_path / "down.csv"
+    code, text, err = run(capsys, "sweep", "--cable", 1, "--from", 10, "--to", 0, "--steps", 10,
+                          "--out", out, "--json")
+    assert code == 0 and err == "" and json.loads(text)["friction"] == "unloading"
+    rows = read_rows(out)
+    assert {r["friction"] for r in rows} == {"unloading"} and float(rows[0]["T1_N"]) == 10.0
+    code, _, err = run(capsys, "sweep", "--cable", 1, "--from", 10, "--to", 0, "--steps", 10,
+                       "--friction", "loading", "--out", out)
+    assert code == 0 and {r["friction"] for r in read_rows(out)} == {"loading"}
+    assert err.count("\n") == 1 and err.startswith("cr-jax: warning: --friction loading on a "
+                                                   "decreasing sweep")
+    assert "is the unloading branch" in err
+
+
 def test_sweep_reports_non_convergence_with_exit_3(capsys, tmp_path):
     out = tmp_path / "s.csv"
     code, _, err = run(capsys, "sweep", "--cable", 1, "--from", 480, "--to", 500, "--steps", 3,

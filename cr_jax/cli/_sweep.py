@@ -7,7 +7,11 @@
                  --out sweep.csv [--plot FILE] [--json]
 
 The CSV has one row per equilibrium (tensions, friction, tip and disk positions in m, residual,
-converged). `--friction cycle` loads up to --to and unloads back (the hysteresis loop). With
+converged). `--friction cycle` loads up to --to and unloads back (the hysteresis loop). Without
+`--friction`, a static sweep takes the branch of its direction: loading when the tension
+increases (--to > --from), unloading when it decreases; an explicit bound against the direction
+(loading on a decreasing sweep, unloading on an increasing one) is computed as asked, with a
+one-line warning. With
 `--dynamics DURATION` the sweep is dynamic: for each tension a step from the zero-tension
 equilibrium, simulated for DURATION s (all profiles in one batched `simulate_batch`); the CSV
 then has one row per profile (tensions, final tip position, peak tip displacement, steps,
@@ -40,6 +44,7 @@ from ._common import (
     parse_tensions,
     print_json,
     robot_from_args,
+    warn,
     write_or_fail,
 )
 
@@ -60,10 +65,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=100,
                    help="equilibria from --from to --to (a cycle has twice as many)")
     p.add_argument("--friction", choices=("loading", "unloading", "none", "cycle"),
-                   default="loading",
+                   default=None,
                    help="friction bound: loading (s = -1), unloading (s = +1), none, or cycle = "
                         "loading on the way up, then unloading on the way back down (the "
-                        "hysteresis loop)")
+                        "hysteresis loop); default: the branch of the sweep's direction, "
+                        "loading if --to >= --from, else unloading (with --dynamics: loading)")
     add_friction_iterations_argument(p)
     p.add_argument("--tensions", metavar="T", type=float, nargs="+", default=None,
                    help="tensions of all cables, N, held during the sweep (the swept cable's "
@@ -106,15 +112,37 @@ def _check_sweep(args, robot) -> None:
                          f"{args.stop}")
 
 
+def _friction_of_direction(args) -> tuple[str, str | None]:
+    """The `--friction` bound and a warning (or None): the bound given, with a warning when it
+    runs against the direction of the tension, else that of the direction (loading for
+    --to >= --from, else unloading)."""
+    branch = "unloading" if args.stop < args.start else "loading"
+    if args.dynamics is not None:  # each profile is a step from zero: no direction
+        return args.friction or "loading", None
+    if args.friction is None:
+        return branch, None
+    if args.friction in ("loading", "unloading") and args.friction != branch \
+            and args.stop != args.start:
+        direction = "decreasing" if branch == "unloading" else "increasing"
+        return args.friction, (
+            f"--friction {args.friction} on a {direction} sweep (--from {args.start:g} --to "
+            f"{args.stop:g}): a {direction} tension is the {branch} branch; computing the "
+            f"{args.friction} branch as asked (leave out --friction to follow the direction)")
+    return args.friction, None
+
+
 def run(args) -> int:
     """Run `cr-jax sweep`; returns the exit code (0 ok, 3 some equilibria did not converge)."""
     robot, info = robot_from_args(args)
+    args.friction, against_direction = _friction_of_direction(args)
     _check_sweep(args, robot)
     k = friction_iterations_from_args(args)
     base = None if args.tensions is None else parse_tensions(robot, args.tensions)
     out = output_path("--out", args.out)
     plot = optional_output_path("--plot", args.plot, PLOT_SUFFIXES)
     distinct_outputs(out=out, plot=plot)
+    if against_direction is not None:
+        warn(against_direction)
     if args.dynamics is not None:
         return _run_dynamic(args, robot, info, base, k, out, plot)
 
