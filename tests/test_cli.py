@@ -253,6 +253,7 @@ def _bad_files(tmp_path):
         (["simulate", "--tensions", "1", "0", "--duration", "1"], "expected 3 tensions"),
         (["simulate", "--tensions", "1", "0", "0", "--duration", "1", "--rtol", "2"], "--rtol"),
         (["statics", "--tensions", "1", "0", "0", "--plot", "."], "is a directory"),
+        (["statics", "--tensions", "1", "0", "0", "--plot", "a\x00b.png"], "cannot write"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):
@@ -292,6 +293,18 @@ def test_hostile_robot_file_exits_2_without_traceback(capsys, tmp_path, name, co
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("cr-jax: error: robot file ")
     assert str(path) in lines[0] and fragment in lines[0]
+
+
+def test_directory_as_input_file_exits_2(capsys, tmp_path):
+    (tmp_path / "robot.json").mkdir()
+    (tmp_path / "data.csv").mkdir()
+    for argv, fragment in ((["statics", "--tensions", 1, 0, 0, "--robot", "robot.json"],
+                            "robot.json is a directory"),
+                           (["fit", "data.csv", "--out", tmp_path / "f.json"],
+                            "data.csv is a directory")):
+        argv = [tmp_path / a if str(a).endswith(("robot.json", "data.csv")) else a for a in argv]
+        code, out, err = run_cli(capsys, *argv)
+        assert code == 2 and out == "" and fragment in err and err.count("\n") == 1
 
 
 class _Broken:

@@ -44,6 +44,13 @@ def test_binary_csv_error_names_the_file(tmp_path):
     assert "\n" not in str(info.value)
 
 
+def test_csv_module_errors_name_the_file(tmp_path):
+    path = tmp_path / "long.csv"
+    path.write_text(f"{HEADER}\n2,0,0,\"{'x' * 200_000}\",0.01,0,0.23\n")
+    with pytest.raises(ValueError, match=r"long\.csv: not a readable CSV file"):
+        cr_jax.read_measurements(path, ROBOT)
+
+
 @pytest.mark.parametrize(("row", "match"), [
     ("2,0,0,loading,abc,0,0.23", "line 5, column tip_x_m: 'abc' is not a number"),
     ("2,0,0,loading,nan,0,0.23", "line 5, column tip_x_m: missing or non-finite"),

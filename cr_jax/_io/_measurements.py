@@ -200,12 +200,17 @@ def read_measurements(path, robot: Robot | None = None,
     """Read a measurement CSV (format in the module docstring). With `robot`, also check it
     against the robot (`check_measurements`). Raises `ValueError` for any problem."""
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise ValueError(f"measurement file {path} is a directory, expected a CSV file")
     if not path.is_file():
         raise ValueError(f"measurement file not found: {path}")
     if default_friction not in FRICTION_MODES:
         raise ValueError(f"default friction must be one of {sorted(FRICTION_MODES)}")
     comments, lines = _read_lines(path)
-    rows = list(csv.reader([ln for _, ln in lines]))
+    try:
+        rows = list(csv.reader([ln for _, ln in lines]))
+    except csv.Error as err:  # e.g. a field over the csv module's size limit
+        raise ValueError(f"{path}: not a readable CSV file ({err})") from err
     header = [h.strip() for h in rows[0]]
     cols = _header_columns(path, header)
     n_cables = _check_columns(path, cols)

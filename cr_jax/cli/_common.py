@@ -92,6 +92,8 @@ def robot_from_args(args) -> tuple[Robot, dict[str, Any]]:
         path = pathlib.Path(args.robot)
         if path.suffix.lower() not in (".json", ".toml"):
             raise ValueError(f"robot file {path}: expected a .json or .toml file")
+        if path.is_dir():
+            raise ValueError(f"robot file {path} is a directory, expected a file")
         if not path.is_file():
             raise ValueError(f"robot file not found: {path}")
         try:
@@ -173,17 +175,22 @@ def output_path(option: str, value, suffixes: Sequence[str] | None = None) -> pa
             pass
         if not existed:
             path.unlink()
-    except OSError as err:
-        raise ValueError(f"{option}: cannot write {path}: {err.strerror or err}") from err
+    except (OSError, ValueError) as err:  # ValueError: a NUL byte in the name
+        raise _cannot_write(option, path, err) from err
     return path
 
 
 def _is_dir(option: str, path: pathlib.Path) -> bool:
-    """`path.is_dir()`, with the errors it lets through (a name too long) as `ValueError`."""
+    """`path.is_dir()`, with the errors it lets through as one-line `ValueError`s."""
     try:
         return path.is_dir()
-    except OSError as err:
-        raise ValueError(f"{option}: cannot write {path}: {err.strerror or err}") from err
+    except (OSError, ValueError) as err:  # a name too long; a NUL byte
+        raise _cannot_write(option, path, err) from err
+
+
+def _cannot_write(option: str, path: pathlib.Path, err: Exception) -> ValueError:
+    """The one-line error for an output path the system refuses."""
+    return ValueError(f"{option}: cannot write {path}: {getattr(err, 'strerror', None) or err}")
 
 
 def optional_output_path(option: str, value, suffixes: Sequence[str] | None = None):
