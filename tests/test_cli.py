@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-import cr_jax.cli
+from cr_jax import cli
 from cr_jax.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -317,14 +317,14 @@ class _Broken:
 
 def test_unexpected_exception_is_one_line_with_exit_1(capsys, monkeypatch):
     """The last line of defence: a bug prints one line `internal error` and exits 1."""
-    monkeypatch.setattr(cr_jax.cli, "build_parser", lambda: _Broken(RuntimeError("boom\nx")))
+    monkeypatch.setattr(cli, "build_parser", lambda: _Broken(RuntimeError("boom\nx")))
     code, out, err = run_cli(capsys, "statics")
     assert code == 1 and out == ""
     assert err == "cr-jax: error: internal error: RuntimeError: boom x\n"
 
 
 def test_keyboard_interrupt_is_not_hidden(capsys, monkeypatch):
-    monkeypatch.setattr(cr_jax.cli, "build_parser", lambda: _Broken(KeyboardInterrupt()))
+    monkeypatch.setattr(cli, "build_parser", lambda: _Broken(KeyboardInterrupt()))
     with pytest.raises(KeyboardInterrupt):
         main(["statics"])
 
