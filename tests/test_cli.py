@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import cr_jax
+from cr_jax import cli
 from cr_jax.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -133,6 +134,26 @@ def test_plot_writes_png(capsys, tmp_path):
     assert data[:8] == PNG_MAGIC and len(data) > 10_000
 
 
+@pytest.mark.parametrize("command", [
+    ["statics", "--tensions", 0, 5, 0],
+    ["simulate", "--tensions", 0, 5, 0, "--duration", 0.02, "--quiet"],
+])
+def test_plot_without_a_suffix_exits_2_before_computing(capsys, tmp_path, command):
+    """Issue 13, defect 4: `--plot name` printed `name` but wrote `name.png`."""
+    target = tmp_path / "shape"
+    code, out, err = run_cli(capsys, *command, "--plot", target)
+    assert code == 2 and out == "" and "--plot" in err and "should end in one of .png" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plot_path_that_cannot_be_written_exits_2(capsys, tmp_path):
+    """A name the file system refuses (too long) is found before the solve, not after."""
+    target = tmp_path / ("x" * 300 + ".png")
+    code, out, err = run_cli(capsys, "statics", "--tensions", 0, 5, 0, "--plot", target)
+    assert code == 2 and out == "" and "--plot: cannot write" in err
+    assert len(err.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("ext", ["json", "toml"])
 def test_robot_file(capsys, small_robot_files, ext):
     code, data, err = run_json(capsys, "--tensions", 2, 1, "--robot", small_robot_files[ext])
@@ -232,6 +253,7 @@ def _bad_files(tmp_path):
         (["simulate", "--tensions", "1", "0", "--duration", "1"], "expected 3 tensions"),
         (["simulate", "--tensions", "1", "0", "0", "--duration", "1", "--rtol", "2"], "--rtol"),
         (["statics", "--tensions", "1", "0", "0", "--plot", "."], "is a directory"),
+        (["statics", "--tensions", "1", "0", "0", "--plot", "a\x00b.png"], "cannot write"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):
@@ -253,6 +275,58 @@ def test_malformed_robot_file_exits_2(capsys, tmp_path, which, fragment):
     assert code == 2 and out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("cr-jax: error: ") and fragment in lines[0]
+
+
+@pytest.mark.parametrize("name, content, fragment", [
+    ("deep.json", "[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ("deep.toml", "a = " + "[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ("binary.json", b"\xff\xfe\x00\x81\x00garbage", "not a UTF-8 text file"),
+    ("huge.json", json.dumps({**cr_jax.paper_robot().to_dict(), "youngs_modulus": 10**400}),
+     "wrong type"),
+])
+def test_hostile_robot_file_exits_2_without_traceback(capsys, tmp_path, name, content, fragment):
+    """Issue 13, defect 2: a deeply nested file gave a RecursionError traceback."""
+    path = tmp_path / name
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    code, out, err = run_cli(capsys, "statics", "--tensions", 1, 0, 0, "--robot", path)
+    assert code == 2 and out == "" and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cr-jax: error: robot file ")
+    assert str(path) in lines[0] and fragment in lines[0]
+
+
+def test_directory_as_input_file_exits_2(capsys, tmp_path):
+    (tmp_path / "robot.json").mkdir()
+    (tmp_path / "data.csv").mkdir()
+    for argv, fragment in ((["statics", "--tensions", 1, 0, 0, "--robot", "robot.json"],
+                            "robot.json is a directory"),
+                           (["fit", "data.csv", "--out", tmp_path / "f.json"],
+                            "data.csv is a directory")):
+        argv = [tmp_path / a if str(a).endswith(("robot.json", "data.csv")) else a for a in argv]
+        code, out, err = run_cli(capsys, *argv)
+        assert code == 2 and out == "" and fragment in err and err.count("\n") == 1
+
+
+class _Broken:
+    def __init__(self, exception):
+        self.exception = exception
+
+    def parse_args(self, argv):
+        raise self.exception
+
+
+def test_unexpected_exception_is_one_line_with_exit_1(capsys, monkeypatch):
+    """The last line of defence: a bug prints one line `internal error` and exits 1."""
+    monkeypatch.setattr(cli, "build_parser", lambda: _Broken(RuntimeError("boom\nx")))
+    code, out, err = run_cli(capsys, "statics")
+    assert code == 1 and out == ""
+    assert err == "cr-jax: error: internal error: RuntimeError: boom x\n"
+
+
+def test_keyboard_interrupt_is_not_hidden(capsys, monkeypatch):
+    monkeypatch.setattr(cli, "build_parser", lambda: _Broken(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        main(["statics"])
 
 
 def test_non_physical_robot_file_exits_2(capsys, tmp_path):

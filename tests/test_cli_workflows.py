@@ -75,6 +75,23 @@ def test_sweep_json_summary_and_held_tensions(capsys, tmp_path):
     assert float(rows[-1]["T2_N"]) == 6.0 and {r["friction"] for r in rows} == {"unloading"}
 
 
+def test_decreasing_sweep_is_the_unloading_branch(capsys, tmp_path):
+    """Issue 13, defect 14: `--from 10 --to 0` was labelled loading without a word. Without
+    --friction the direction picks the branch; an explicit bound against it warns."""
+    out = tmp_path / "down.csv"
+    code, text, err = run(capsys, "sweep", "--cable", 1, "--from", 10, "--to", 0, "--steps", 10,
+                          "--out", out, "--json")
+    assert code == 0 and err == "" and json.loads(text)["friction"] == "unloading"
+    rows = read_rows(out)
+    assert {r["friction"] for r in rows} == {"unloading"} and float(rows[0]["T1_N"]) == 10.0
+    code, _, err = run(capsys, "sweep", "--cable", 1, "--from", 10, "--to", 0, "--steps", 10,
+                       "--friction", "loading", "--out", out)
+    assert code == 0 and {r["friction"] for r in read_rows(out)} == {"loading"}
+    assert err.count("\n") == 1 and err.startswith("cr-jax: warning: --friction loading on a "
+                                                   "decreasing sweep")
+    assert "is the unloading branch" in err
+
+
 def test_sweep_reports_non_convergence_with_exit_3(capsys, tmp_path):
     out = tmp_path / "s.csv"
     code, _, err = run(capsys, "sweep", "--cable", 1, "--from", 480, "--to", 500, "--steps", 3,
@@ -108,6 +125,28 @@ def test_sweep_missing_output_directory(capsys, tmp_path):
     code, _, err = run(capsys, "sweep", "--cable", 1, "--to", 1, "--out",
                        tmp_path / "no" / "s.csv")
     assert code == 2 and "does not exist" in err
+
+
+@pytest.mark.parametrize("command, out_name", [
+    (["sweep", "--cable", 1, "--to", 10, "--steps", 30], "s.csv"),
+    (["fit", EXAMPLES / "example_measurements.csv"], "fit.json"),
+])
+def test_bad_plot_path_is_found_before_anything_is_written(capsys, tmp_path, command, out_name):
+    """Issue 13, defect 10: sweep wrote its CSV (fit its JSON), then exited 2 on the plot."""
+    out, plot = tmp_path / out_name, tmp_path / ("x" * 300 + ".png")
+    code, text, err = run(capsys, *command, "--out", out, "--plot", plot)
+    assert code == 2 and text == "" and "--plot: cannot write" in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [
+    ["sweep", "--cable", 1, "--to", 10, "--out", "{d}/a.png", "--plot", "{d}/a.png"],
+    ["fit", EXAMPLES / "example_measurements.csv", "--out", "{d}/a.json", "--save-robot",
+     "{d}/a.json"],
+])
+def test_two_outputs_naming_one_file_exit_2(capsys, tmp_path, command):
+    code, _, err = run(capsys, *[str(a).format(d=tmp_path) for a in command])
+    assert code == 2 and "name the same file" in err and list(tmp_path.iterdir()) == []
 
 
 def test_fit_writes_json_plot_and_robot(capsys, tmp_path):
@@ -167,6 +206,24 @@ def test_fit_data_in_mm_labelled_as_m_exits_2(capsys, tmp_path):
     bad.write_text("\n".join([header] + scaled) + "\n")
     code, _, err = run(capsys, "fit", bad, "--out", tmp_path / "fit.json")
     assert code == 2 and "mm or cm" in err
+
+
+def test_fit_with_an_implausible_rms_exits_3_unless_forced(capsys, tmp_path):
+    """Issue 13, defect 12: metres in `_mm` columns fitted to 136 mm RMS with exit code 0."""
+    lines = (EXAMPLES / "example_measurements.csv").read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if not ln.startswith("#"))
+    lines[k] = lines[k].replace("_m,", "_mm,").removesuffix("_m") + "_mm"
+    data = tmp_path / "metres_as_mm.csv"
+    data.write_text("\n".join(lines) + "\n")
+    code, _, err = run(capsys, "fit", data, "--params", "E,G,mu", "--out", tmp_path / "a.json")
+    assert code == 3
+    why = err.strip().splitlines()[-1]
+    assert why.startswith("cr-jax: warning: the fit is not plausible: RMS residual ")
+    assert "> 5 % of the 240 mm robot" in why and "--force" in why
+    assert json.loads((tmp_path / "a.json").read_text())["rms_m"] > 0.1
+    code, _, err = run(capsys, "fit", data, "--params", "E,G,mu", "--out", tmp_path / "b.json",
+                       "--force")
+    assert code == 0 and "not plausible" not in err and "implausible RMS" in err
 
 
 # -- sweep --dynamics ------------------------------------------------------------------------------
