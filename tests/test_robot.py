@@ -105,6 +105,20 @@ def test_tie_disk_out_of_range(tie):
         cr_jax.Robot(**base_kwargs(tie_disk=(3, tie, 2)))
 
 
+@pytest.mark.parametrize("tie", [7.6, 3.0, "3", True, np.float64(2.0)])
+def test_tie_disk_must_be_integers(tie):
+    # Once truncated silently (7.6 -> 7) or parsed ("8" -> 8).
+    with pytest.raises(ValueError, match=r"tie_disk: expected integers"):
+        cr_jax.Robot(**base_kwargs(tie_disk=(3, tie, 2)))
+    with pytest.raises(ValueError, match=r"tie_disk: expected integers"):
+        cr_jax.Robot(**base_kwargs(n_disks=8, tie_disk=tie, hole_angle=[0.0]))
+
+
+def test_tie_disk_accepts_python_and_numpy_integers():
+    assert cr_jax.Robot(**base_kwargs(tie_disk=np.array([3, 2, 1]))).tie_disk == (3, 2, 1)
+    assert cr_jax.Robot(**base_kwargs(tie_disk=[np.int32(2), 3, 1])).tie_disk == (2, 3, 1)
+
+
 def test_tie_disk_wrong_length():
     with pytest.raises(ValueError, match=r"tie_disk: expected 3 entries"):
         cr_jax.Robot(**base_kwargs(tie_disk=(3, 3)))
@@ -180,7 +194,7 @@ def test_solve_statics_rejects_friction_factor_outside_unit_interval(paper_robot
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction=value)
 
 
-@pytest.mark.parametrize("k", [0, -1])
+@pytest.mark.parametrize("k", [0, -1, 2.7, 3.0, "3", True])
 def test_solve_statics_rejects_bad_friction_iterations(paper_robot, k):
     with pytest.raises(ValueError, match=r"friction_iterations must be >= 1"):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction_iterations=k)

@@ -69,6 +69,19 @@ def _as_array(name: str, value, shape: tuple[int, ...]) -> jax.Array:
     return arr.astype(jnp.float64)
 
 
+def _tie_disks(value, n: int) -> tuple[int, ...]:
+    """`tie_disk` as a tuple of ints; anything but integers (a float such as 7.6, a string such
+    as "8", a bool) is a `ValueError`, not silently truncated or parsed."""
+    entries = np.atleast_1d(np.asarray(value, dtype=object))
+    if entries.ndim != 1:
+        raise ValueError(f"Robot.tie_disk: expected one disk number per cable, got {value!r}")
+    for t in entries:
+        if isinstance(t, (bool, np.bool_)) or not isinstance(t, (int, np.integer)):
+            raise ValueError(f"Robot.tie_disk: expected integers (disk numbers 1..{n}), "
+                             f"got {t!r}")
+    return tuple(int(t) for t in entries)
+
+
 class Robot(eqx.Module):
     """A cable-driven continuum robot: N disks on an elastic core, C cables.
 
@@ -134,7 +147,7 @@ class Robot(eqx.Module):
             raise ValueError("Robot.hole_angle: expected a 1-D array with one angle per cable")
         if tie_disk is None:
             tie_disk = (n,) * c
-        tie = tuple(int(t) for t in np.atleast_1d(np.asarray(tie_disk)))
+        tie = _tie_disks(tie_disk, n)
         if len(tie) != c:
             raise ValueError(f"Robot.tie_disk: expected {c} entries (one per cable), "
                              f"got {len(tie)}")
