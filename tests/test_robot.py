@@ -206,8 +206,9 @@ def test_solve_statics_rejects_bad_q0(paper_robot, shape):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), q0=np.zeros(shape))
 
 
-@pytest.mark.parametrize("settings", [dict(max_steps=0), dict(atol=-1.0), dict(max_step=0.0),
-                                      dict(rtol=math.nan)])
+@pytest.mark.parametrize("settings", [dict(max_steps=0), dict(max_steps=-3), dict(atol=-1.0),
+                                      dict(atol=math.nan), dict(max_step=0.0),
+                                      dict(max_step=-0.5), dict(rtol=math.nan)])
 def test_solve_statics_rejects_bad_solver_keywords(paper_robot, settings):
     with pytest.raises(ValueError, match=rf"StaticsSolver: {next(iter(settings))}"):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), **settings)

@@ -200,6 +200,15 @@ def test_sweep_rejects_bad_input(kwargs, match):
         cr_jax.sweep_statics(ROBOT, **kwargs)
 
 
+@pytest.mark.parametrize(("bad", "match"), [(np.nan, "row 2 is not finite"),
+                                            (-1.0, "row 2 has a negative tension")])
+def test_sweep_names_the_bad_row_before_solving(bad, match):
+    tensions = np.ones((4, 3))
+    tensions[2, 1] = bad
+    with pytest.raises(ValueError, match=match):
+        cr_jax.sweep_statics(ROBOT, tensions)
+
+
 def test_paths_reject_bad_input():
     with pytest.raises(ValueError, match="cable"):
         cr_jax.tension_path(ROBOT, 4, 0.0, 1.0, 5)
@@ -207,6 +216,12 @@ def test_paths_reject_bad_input():
         cr_jax.tension_path(ROBOT, 1, 0.0, 1.0, 0)
     with pytest.raises(ValueError, match="stop > start"):
         cr_jax.cycle_path(ROBOT, 1, 2.0, 1.0, 5)
+    # A cycle needs two tensions per branch, as `cr-jax sweep --friction cycle` asks.
+    for steps in (1, 0, 2.5):
+        with pytest.raises(ValueError, match="steps"):
+            cr_jax.cycle_path(ROBOT, 1, 0.0, 1.0, steps)
+        with pytest.raises(ValueError, match="steps"):
+            cr_jax.hysteresis_loop(ROBOT, 1, 1.0, steps)
     with pytest.raises(ValueError, match=">= 0"):
         cr_jax.tension_path(ROBOT, 1, -1.0, 1.0, 5)
     with pytest.raises(ValueError, match="3 modes for a path of 2"):

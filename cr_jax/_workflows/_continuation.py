@@ -102,7 +102,7 @@ def continuation(
 def hysteresis_loop(robot: Robot, cable: int, stop: float, steps: int, *, start: float = 0.0,
                     base=None, **kwargs) -> SweepResult:
     """Loading (tension of `cable` from start up to stop, "loading" bound) then unloading (back
-    down, "unloading" bound), by continuation: 2 x `steps` equilibria. `kwargs` go to
+    down, "unloading" bound), by continuation: 2 x `steps` equilibria (`steps` >= 2). `kwargs` go to
     `continuation` (`friction_iterations`, `load`, `q0`, `solver`, `block_size`, `progress`)."""
     path, modes = cycle_path(robot, cable, start, stop, steps, base)
     return continuation(robot, path, friction=modes, **kwargs)

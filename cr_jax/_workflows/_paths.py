@@ -50,8 +50,11 @@ def cycle_path(robot: Robot, cable: int, start: float, stop: float, steps: int, 
     friction bound, then the same tensions back down on the "unloading" bound.
 
     **Returns:** `(tensions (2 steps, C), friction list of 2 steps labels)`. The turning tension
-    appears twice, once on each friction bound.
+    appears twice, once on each friction bound. `steps` >= 2 (a branch of one tension is no
+    cycle; `cr-jax sweep` asks the same).
     """
+    if check_positive_int("steps", steps) < 2:
+        raise ValueError(f"a cycle needs steps >= 2 per branch, got {steps!r}")
     if float(stop) <= float(start):
         raise ValueError(f"a cycle needs stop > start, got start={start}, stop={stop}")
     up = tension_path(robot, cable, start, stop, steps, base)
