@@ -50,15 +50,17 @@ def as_float64(value, name: str):
         raise ValueError(f"{name}: expected numbers, got {value!r}") from err
 
 
-def check_tensions(robot, tensions, name: str = "tensions"):
-    """Applied tensions (C,) N: finite and >= 0. Returns numpy float64 (a checked jax array
-    when traced)."""
+def check_tensions(robot, tensions, name: str = "tensions", *, check_traced: bool = True):
+    """Applied tensions (C,) N: finite and >= 0. Returns numpy float64; when traced, a jax
+    array checked by `eqx.error_if` (`check_traced`) or unchecked (the caller handles them)."""
     t = as_float64(tensions, name)
     if t.shape != (robot.n_cables,):
         raise ValueError(
             f"{name}: expected shape ({robot.n_cables},) (one per cable), got {t.shape}"
         )
     if is_tracer(t):
+        if not check_traced:
+            return t
         return eqx.error_if(t, jnp.any(~jnp.isfinite(t) | (t < 0)),
                             f"{name} must be finite and >= 0 (cables cannot push)")
     if not np.all(np.isfinite(t)):

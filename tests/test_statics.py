@@ -207,7 +207,21 @@ def test_non_convergence_raises_or_reports_status(paper_robot):
     assert not bool(sol.converged)
     assert int(sol.iterations) == 1
     assert float(sol.residual) > 1e-6
-    assert sol.message != "converged" and sol.message
+    assert sol.message == cr_jax.STATUS_MESSAGES[1] == "step limit reached without meeting " \
+        "the tolerance"
+
+
+def test_restart_limit_has_its_own_status(paper_robot):
+    # 500 N folds the robot: the line search fails again and again long before the 200-step
+    # limit. That once read "step limit reached" (status 1).
+    sol = solve((500.0, 0.0, 0.0), throw=False)
+    assert int(sol.status) == 4 and int(sol.num_steps) < 200
+    assert sol.message == "line search failed repeatedly (restart limit)"
+    with pytest.raises(cr_jax.NonConvergenceError, match="restart limit"):
+        solve((500.0, 0.0, 0.0))
+    # The codes 0-2 keep their meaning.
+    assert [cr_jax.STATUS_MESSAGES[k].split()[0] for k in range(5)] == [
+        "converged", "step", "non-finite", "invalid", "line"]
 
 
 @jax.jit
@@ -229,6 +243,27 @@ def test_vmap_over_tensions(paper_robot):
     np.testing.assert_array_equal(np.asarray(sols_u.status), 0)
     single = helpers.paper_solution((10.0, 0.0, 0.0), "unloading")
     assert q_distance(sols_u.q[1], single.q, paper_robot) < 1e-9
+
+
+def test_invalid_row_under_vmap_gets_a_status_not_an_error(paper_robot):
+    """throw=False: a NaN or negative row of a vmapped batch is reported as status 3 (not
+    solved, finite output) instead of killing the batch, and the other rows are unaffected."""
+    batch = jnp.array([[10.0, 0.0, 0.0], [math.nan, 1.0, 0.0], [2.0, -1.0, 0.0], [0.0, 2.0, 9.0]])
+    s = friction_sign(paper_robot, "loading")
+    sols = batch_solve(paper_robot, batch, s)
+    np.testing.assert_array_equal(np.asarray(sols.status), [0, 3, 3, 0])
+    np.testing.assert_array_equal(np.asarray(sols.num_steps)[1:3], 0)
+    assert np.all(np.isinf(np.asarray(sols.residual)[1:3]))
+    for field in ("q", "disk_positions", "disk_rotations", "segment_tensions"):
+        assert np.all(np.isfinite(np.asarray(getattr(sols, field)))), field
+    assert sols.message == cr_jax.STATUS_MESSAGES[3]
+    assert cr_jax.STATUS_MESSAGES[3].startswith("invalid input (non-finite or negative tensions)")
+    for k in (0, 3):
+        single = helpers.paper_solution(tuple(float(x) for x in batch[k]), "loading")
+        assert q_distance(sols.q[k], single.q, paper_robot) < 1e-9
+    # The same bad tensions given eagerly remain a one-line ValueError, with or without throw.
+    with pytest.raises(ValueError, match="finite"):
+        solve((math.nan, 1.0, 0.0), throw=False)
 
 
 # -- implicit derivatives -----------------------------------------------------------------------

@@ -128,7 +128,7 @@ def test_hysteresis_loop_lies_between_the_friction_bounds():
 
 
 def test_non_converged_solves_are_reported_and_continuation_recovers():
-    # 500 N folds the robot onto itself: the solver stops at its step limit. Its residual is
+    # 500 N folds the robot onto itself: the solver stops on a failure status. Its residual is
     # reported, the positions stay finite, and the next step restarts from the last equilibrium.
     path = np.array([[5.0, 0.0, 0.0], [500.0, 0.0, 0.0], [6.0, 0.0, 0.0]])
     result = cr_jax.continuation(ROBOT, path, friction="loading")

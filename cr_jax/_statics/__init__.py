@@ -8,7 +8,12 @@ its scale) -> `_broyden` (quasi-Newton) and `_implicit` (implicit JVP) -> `_solv
 
 from ._options import StaticsSolver as StaticsSolver
 from ._options import resolve_solver as resolve_solver
+from ._solution import CONVERGED as CONVERGED
+from ._solution import INVALID_INPUT as INVALID_INPUT
+from ._solution import NON_FINITE as NON_FINITE
+from ._solution import RESTART_LIMIT as RESTART_LIMIT
 from ._solution import STATUS_MESSAGES as STATUS_MESSAGES
+from ._solution import STEP_LIMIT as STEP_LIMIT
 from ._solution import NonConvergenceError as NonConvergenceError
 from ._solution import StaticsSolution as StaticsSolution
 from ._solution import check_converged as check_converged

@@ -18,6 +18,16 @@ import jax.numpy as jnp
 
 from ._options import StaticsSolver
 from ._residual import angle_scale, forward_difference_jacobian, statics_residual
+from ._solution import (
+    CONVERGED,
+    INVALID_INPUT,
+    NON_FINITE,
+    RESTART_LIMIT,
+    STEP_LIMIT,
+)
+
+#: Failed line searches (each rebuilds the Jacobian) after which the solve gives up.
+MAX_RESTARTS = 10
 
 
 @functools.cache
@@ -108,16 +118,20 @@ def broyden_update(inv, ds, dr):
     return jnp.where(usable, inv + update, inv)
 
 
-def quasi_newton(q0, params, iterations, solver: StaticsSolver, straight_start: bool):
+def quasi_newton(q0, params, iterations, solver: StaticsSolver, straight_start: bool,
+                 skip=False):
     """Broyden's method with an Armijo backtracking line search (`line_search`) and a step limit,
-    from q0 (N, 3). Each step costs one residual, not a Jacobian.
+    from q0 (N, 3). Each step costs one residual, not a Jacobian. `skip` (a traced bool) takes
+    no step and reports status `INVALID_INPUT` (a member of a batch with invalid input).
 
     The initial inverse Jacobian and, whenever the line search fails, a new one come from forward
     differences of the residual (accurate to ~1e-7, plenty for a quasi-Newton method; a residual
     in the graph instead of a `jacfwd` keeps compile time low). The rebuild sits in a
     `while_loop`, so under `vmap` it costs nothing unless some element of the batch needs it.
 
-    **Returns:** `(q (N, 3), residual () N m per rad, steps (), status ())`.
+    **Returns:** `(q (N, 3), residual () N m per rad, steps (), status ())`, with the status
+    codes of `_solution.py`: converged, step limit, non-finite residual, restart limit (more than
+    `MAX_RESTARTS` failed line searches), invalid input (`skip`).
     """
     robot = params[0]
     n, shape = q0.size, q0.shape
@@ -159,7 +173,8 @@ def quasi_newton(q0, params, iterations, solver: StaticsSolver, straight_start: 
 
     def active(state):
         _, r, _, k, ok, _, restarts = state
-        return (~ok) & (k < solver.max_steps) & (restarts <= 10) & jnp.all(jnp.isfinite(r))
+        return ((~ok) & (k < solver.max_steps) & (restarts <= MAX_RESTARTS)
+                & jnp.all(jnp.isfinite(r)) & ~skip)
 
     def step(state):
         state = jax.lax.while_loop(lambda s: s[5], refresh, state)
@@ -184,8 +199,10 @@ def quasi_newton(q0, params, iterations, solver: StaticsSolver, straight_start: 
     else:
         inv0 = safe_inverse(forward_difference_jacobian(residual, q0, r0, h))
     state = (q0, r0, inv0, 0, ok0, False, 0)
-    q, r, _, k, ok, _, _ = jax.lax.while_loop(active, step, state)
+    q, r, _, k, ok, _, restarts = jax.lax.while_loop(active, step, state)
     res, _, _ = measure(q, r)
     finite = jnp.all(jnp.isfinite(r))
-    status = jnp.where(ok, 0, jnp.where(finite, 1, 2))
-    return q.reshape(shape), res, k, status
+    failed = jnp.where(restarts > MAX_RESTARTS, RESTART_LIMIT, STEP_LIMIT)
+    status = jnp.where(ok, CONVERGED, jnp.where(finite, failed, NON_FINITE))
+    status = jnp.where(skip, INVALID_INPUT, status)
+    return q.reshape(shape), jnp.where(skip, jnp.inf, res), k, status

@@ -9,11 +9,21 @@ import numpy as np
 
 from .._validation import is_tracer
 
+#: `StaticsSolution.status` codes (each failure names its cause, so that later causes, such as a
+#: failed continuation or a self-intersecting shape, get codes of their own).
+CONVERGED = 0
+STEP_LIMIT = 1
+NON_FINITE = 2
+INVALID_INPUT = 3
+RESTART_LIMIT = 4
+
 #: `StaticsSolution.status` codes and what they mean.
 STATUS_MESSAGES = {
-    0: "converged",
-    1: "step limit reached without meeting the tolerance",
-    2: "non-finite residual (the robot folded onto itself or the input is non-physical)",
+    CONVERGED: "converged",
+    STEP_LIMIT: "step limit reached without meeting the tolerance",
+    NON_FINITE: "non-finite residual (the robot folded onto itself or the input is non-physical)",
+    INVALID_INPUT: "invalid input (non-finite or negative tensions): not solved",
+    RESTART_LIMIT: "line search failed repeatedly (restart limit)",
 }
 
 
@@ -31,7 +41,12 @@ class StaticsSolution(eqx.Module):
     - `residual` (): max |Q| scaled to N m per radian of subsegment bend/twist.
     - `num_steps` (): quasi-Newton steps taken (`iterations` is the older name; not to be
       confused with `friction_iterations`, the rounds of the friction fixed point).
-    - `status` (): 0 converged, 1 step limit, 2 non-finite (`STATUS_MESSAGES`).
+    - `status` (): 0 converged; 1 step limit (`StaticsSolver.max_steps`) reached; 2 non-finite
+      residual; 3 invalid input: non-finite or negative tensions in a traced call with
+      `throw=False` (a member of a `vmap` batch; eagerly such tensions are a `ValueError`), not
+      solved: `q` is the start, `num_steps` 0, `residual` inf, `segment_tensions` 0; 4 restart
+      limit: the line search failed more than 10 times (each failure rebuilds the Jacobian).
+      `STATUS_MESSAGES` holds the messages.
     """
 
     q: jax.Array
@@ -63,7 +78,7 @@ class StaticsSolution(eqx.Module):
 
     @property
     def message(self) -> str:
-        """The meaning of `status` (of the worst one in a batch)."""
+        """The meaning of `status` (of the highest code in a batch)."""
         return STATUS_MESSAGES[int(np.max(np.asarray(self.status)))]
 
 

@@ -20,27 +20,34 @@ from ._options import StaticsSolver, resolve_solver
 from ._solution import StaticsSolution, check_converged
 
 
-def statics_arguments(robot: Robot, tensions, friction, friction_iterations, q0):
+def statics_arguments(robot: Robot, tensions, friction, friction_iterations, q0, throw=True):
     """The checked arguments of a statics solve, in the form the compiled solve takes.
 
     **Arguments:** `tensions` (C,) N; `friction`: the friction bound ("loading" | "unloading" |
     "none", a factor s in [-1, 1] or an (N-1, C) array of them); `friction_iterations`: None or
-    an int >= 1; `q0`: None, (N, 3) or anything with a `.q`.
+    an int >= 1; `q0`: None, (N, 3) or anything with a `.q`; `throw`: traced tensions that are
+    not finite or negative raise a runtime error (True) or are left to the solve, which reports
+    status `INVALID_INPUT` for them (False).
 
     **Returns:** `(tensions (C,), s (N-1, C), friction_iterations, q0 (N, 3) or None)`; a bad
     argument raises a one-line `ValueError`.
     """
-    return (check_tensions(robot, tensions), friction_sign(robot, friction),
+    return (check_tensions(robot, tensions, check_traced=throw), friction_sign(robot, friction),
             check_friction_iterations(friction_iterations), check_configuration(robot, q0))
 
 
 def _solve(robot, tensions, s, load, q0, iterations, solver):
+    # Tensions that are not finite or negative get here only traced with `throw=False` (e.g. one
+    # row of a vmapped batch): that member is not solved (status INVALID_INPUT) and computes
+    # with zero tensions, so no NaN reaches the other members or any derivative.
+    invalid = ~jnp.all(jnp.isfinite(tensions) & (tensions >= 0))
+    tensions = jnp.where(invalid, 0.0, tensions)
     params = (robot, tensions, s, load)
     straight = q0 is None
     if straight:
         q0 = jnp.zeros((robot.n_disks, 3))
     frozen = jax.lax.stop_gradient((q0, params))
-    q_raw, res, k, status = quasi_newton(*frozen, iterations, solver, straight)
+    q_raw, res, k, status = quasi_newton(*frozen, iterations, solver, straight, invalid)
     q = implicit_solution(q_raw, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
     _, _, seg = cable_state(robot, kin, tensions, s, iterations)
@@ -89,14 +96,15 @@ def solve_statics(
     - `solver`: the solver settings, a `StaticsSolver` (tolerances, step limits); default
       `StaticsSolver()`.
     - `throw`: raise `NonConvergenceError` if not converged (use False under `vmap` and read
-      `status`).
+      `status`; then a member with non-finite or negative tensions gets status 3 instead of
+      failing the whole batch).
     - `atol`, `rtol`, `max_steps`, `max_step`: the fields of `StaticsSolver`, given one by one
       (the older form; not together with `solver`).
 
     **Returns:** a `StaticsSolution`.
     """
     tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
-                                                    friction_iterations, q0)
+                                                    friction_iterations, q0, throw)
     solver = resolve_solver(solver, atol=atol, rtol=rtol, max_steps=max_steps, max_step=max_step)
     sol = solve_compiled(robot, tensions, s, load, q0, iterations, solver)
     return check_converged(sol, sol, "solve_statics") if throw else sol

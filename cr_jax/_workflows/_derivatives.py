@@ -134,7 +134,7 @@ def tip_jacobian(
     Pure: usable under `jit`, `vmap` (use `throw=False`) and differentiable again.
     """
     tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
-                                                    friction_iterations, q0)
+                                                    friction_iterations, q0, throw)
     out = _tip_jacobian_compiled(robot, tensions, s, load, q0, iterations, resolve_solver(solver))
     return check_converged(out, out.solution, "tip_jacobian", _AT_NON_EQUILIBRIUM) if throw else out
 

@@ -44,8 +44,9 @@ class SweepResult(eqx.Module):
     - `solutions`: the equilibria as one batched `StaticsSolution`, whose fields and properties
       the result also has: `q` (B, N, 3); `disk_positions` (B, N, 3) m; `disk_rotations`
       (B, N, 3, 3); `segment_tensions` (B, N, C) N; `residual` (B,) N m per rad; `num_steps`
-      (B,) quasi-Newton steps (also `iterations`); `status` (B,): 0 converged, 1 step limit,
-      2 non-finite; `converged` (B,); `tip_position` (B, 3) m; `tip_rotation` (B, 3, 3).
+      (B,) quasi-Newton steps (also `iterations`); `status` (B,): the codes of
+      `StaticsSolution.status` (0 converged, 1 step limit, 2 non-finite, 3 invalid input,
+      4 restart limit); `converged` (B,); `tip_position` (B, 3) m; `tip_rotation` (B, 3, 3).
     """
 
     tensions: jax.Array
@@ -59,7 +60,7 @@ class SweepResult(eqx.Module):
     residual = _of_solutions("residual", "(B,) max |Q|, N m per rad.")
     num_steps = _of_solutions("num_steps", "(B,) quasi-Newton steps.")
     iterations = _of_solutions("num_steps", "(B,) quasi-Newton steps (older name of num_steps).")
-    status = _of_solutions("status", "(B,) 0 converged, 1 step limit, 2 non-finite.")
+    status = _of_solutions("status", "(B,) codes of `StaticsSolution.status` (0 converged).")
     converged = _of_solutions("converged", "(B,) status == 0.")
     tip_position = _of_solutions("tip_position", "(B, 3) m.")
     tip_rotation = _of_solutions("tip_rotation", "(B, 3, 3).")
