@@ -165,6 +165,23 @@ def test_model_mismatch_friction_law_drives_mu_to_zero():
     # (constant tension does not depend on it); that choice belongs to the user.
 
 
+def test_shapes_that_do_not_fit_the_tensions_end_as_a_failed_fit():
+    # The example shapes with every tension set to 0: only a straight robot (E -> infinity) comes
+    # near them. The LM steps once overflowed math.exp (an OverflowError traceback from
+    # `cr-jax fit`); now E stops at its bound and the fit says it did not converge.
+    data = example().subset(slice(0, 8))
+    zero = cr_jax.Measurements(np.zeros_like(data.tensions), data.friction, data.positions,
+                               data.disks)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = cr_jax.fit_parameters(ROBOT, zero, ("E", "G"))
+    assert not fit.converged and "bound" in fit.message and "'E'" in fit.message
+    assert np.all(np.isfinite(fit.values)) and np.isfinite(fit.rms)
+    assert fit.values[0] == pytest.approx(float(ROBOT.youngs_modulus[0]) * math.exp(50.0))
+    assert any("implausible RMS" in str(w.message) for w in caught)
+    json.dumps(fit.to_dict())  # a result can still be written
+
+
 def test_adam_reduces_the_cost_but_lm_is_far_faster():
     data = example().subset(slice(0, 10))
     adam = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), method="adam", max_steps=15,

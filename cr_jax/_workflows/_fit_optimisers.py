@@ -8,11 +8,13 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from ._fit_specs import FitModel
+from ._fit_specs import FitModel, bounded_step
 
 
 def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
     """Levenberg-Marquardt (Marquardt's diagonal scaling, gain-ratio damping update) from u0.
+    A step is cut where it would take a log-factor past its bound (`bounded_step`); a trial
+    whose statics solve fails counts as a rejected step.
 
     **Returns:** `(u, cost history (½|r|² m² per accepted step), steps, converged, message)`.
     """
@@ -45,6 +47,7 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
+            step = bounded_step(model.specs, u, step)
             res_t, jac_t, ok_t, *_ = model(u + step)
             r_t = res_t.reshape(-1)
             cost_t = 0.5 * float(r_t @ r_t) if ok_t.all() else math.inf
@@ -73,6 +76,7 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
 
 def adam(model: FitModel, u0, max_steps, tol, verbose, learning_rate):
     """Adam (optax) on the gradient Jᵀr from the model; the best point seen is returned.
+    Updates are cut at the bound of the log-factors (`bounded_step`).
 
     **Returns:** `(u, cost history per step, steps, converged, message)`.
     """
@@ -96,7 +100,7 @@ def adam(model: FitModel, u0, max_steps, tol, verbose, learning_rate):
         if np.max(np.abs(np.asarray(updates))) < tol:
             message, converged = "converged (update below tolerance)", True
             break
-        u = u + np.asarray(updates)
+        u = u + bounded_step(model.specs, u, np.asarray(updates))
         if verbose and k % 25 == 0:
             print(f"  adam step {k}: cost {cost:.6e} m^2")
     return best[1], history, k, converged, message

@@ -50,6 +50,9 @@ _PER_SEGMENT = {"E_segments": "youngs_modulus", "G_segments": "shear_modulus"}
 _EXCLUSIVE = ({"E", "EJ", "E_segments"}, {"G", "G_segments"})
 
 OFFSET_SCALE = 1e-3  # the offset is fitted in mm (keeps the unknowns of order one)
+#: Bound on the log-factors |u| of the positive parameters: a factor e^50 ~ 5e21 from the start
+#: is no estimate (the data do not bound the parameter), and exp overflows at ~709.
+MAX_LOG_FACTOR = 50.0
 
 
 def _chosen(params) -> list[str]:
@@ -104,8 +107,33 @@ def reported_value(robot: Robot, name: str, spec: ParameterSpec) -> float:
     return float(np.mean(v))
 
 
+def log_factor_mask(specs) -> np.ndarray:
+    """(P,) bool: which unknowns are log-factors (bounded by `MAX_LOG_FACTOR`), not offsets."""
+    return np.array([spec.kind != "offset" for _, spec in specs])
+
+
+def bounded_step(specs, u: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """`step` cut so that every log-factor of u + step stays within ±`MAX_LOG_FACTOR` (the
+    entries that stay inside are left bit for bit)."""
+    trial = u + step
+    over = log_factor_mask(specs) & (np.abs(trial) > MAX_LOG_FACTOR)
+    if not over.any():
+        return step
+    return np.where(over, np.sign(trial) * MAX_LOG_FACTOR - u, step)
+
+
+def at_bound(specs, u: np.ndarray) -> list[str]:
+    """Names of the log-factors of u at their bound ±`MAX_LOG_FACTOR`."""
+    hit = log_factor_mask(specs) & (np.abs(u) >= MAX_LOG_FACTOR * (1.0 - 1e-12))
+    return [name for (name, _), h in zip(specs, hit) if h]
+
+
 def apply_unknowns(robot: Robot, specs, u: np.ndarray):
-    """Robot and offset (3,) m for unknowns u (log-factors relative to `robot`, offset in mm)."""
+    """Robot and offset (3,) m for unknowns u (log-factors relative to `robot`, each within
+    ±`MAX_LOG_FACTOR`, else a `ValueError`; offset in mm)."""
+    outside = log_factor_mask(specs) & ~(np.abs(u) <= MAX_LOG_FACTOR)
+    if outside.any():
+        raise ValueError(f"fit: log-factors {u[outside].tolist()} outside ±{MAX_LOG_FACTOR:g}")
     leaves = {}
     offset = np.zeros(3)
     for (_, spec), uk in zip(specs, u):

@@ -32,7 +32,7 @@ from .._model import Robot
 from .._statics import StaticsSolver, resolve_solver
 from ._fit_optimisers import adam, levenberg_marquardt
 from ._fit_result import FitResult, covariance, parameter_estimates
-from ._fit_specs import FitModel, expand_parameters
+from ._fit_specs import MAX_LOG_FACTOR, FitModel, at_bound, expand_parameters
 
 #: A fit whose RMS residual exceeds this fraction of the robot length gets a warning.
 IMPLAUSIBLE_RMS = 0.05
@@ -100,7 +100,9 @@ def fit_parameters(
       sigma above 3 x this warns of a model mismatch.
 
     **Returns:** a `FitResult`. Warns (`UserWarning`) if the RMS residual exceeds 5 % of the robot
-    length or a parameter is not identifiable from the data (singular JᵀJ).
+    length or a parameter is not identifiable from the data (singular JᵀJ). Positive parameters
+    stay within a factor e^±50 of their start; a fit that ends at that bound (or where the
+    statics solve fails) has `converged` False and says so in `message`.
     """
     data, specs = _check_inputs(robot, data, params, method, noise_std)
     names = tuple(n for n, _ in specs)
@@ -120,6 +122,10 @@ def fit_parameters(
     seconds = time.perf_counter() - start
     if not ok.all():
         converged, message = False, "the statics solve failed at the fitted parameters"
+    elif bound := at_bound(specs, u):
+        converged, message = False, (
+            f"{bound} stopped at the bound of the fit (a factor e^±{MAX_LOG_FACTOR:g} from the "
+            "start): the data do not bound them (does the model fit the data?)")
     r, j = res.reshape(-1), jac.reshape(-1, p)
     sigma2 = float(r @ r) / (m - p)
     cov_u, poorly = covariance(j, sigma2)
