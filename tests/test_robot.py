@@ -214,6 +214,45 @@ def test_solve_statics_rejects_bad_solver_keywords(paper_robot, settings):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), **settings)
 
 
+def negative_modulus(robot):
+    return eqx.tree_at(lambda r: r.youngs_modulus, robot, -robot.youngs_modulus)
+
+
+@pytest.mark.parametrize("entry", [
+    lambda r: cr_jax.solve_statics(r, (1.0, 0.0, 0.0)),
+    lambda r: cr_jax.solve_statics(r, (1.0, 0.0, 0.0), throw=False),
+    lambda r: cr_jax.tip_jacobian(r, (1.0, 0.0, 0.0)),
+    lambda r: cr_jax.sweep_statics(r, [[1.0, 0.0, 0.0]]),
+    lambda r: cr_jax.continuation(r, [[1.0, 0.0, 0.0]]),
+    lambda r: cr_jax.hysteresis_loop(r, 1, 2.0, 3),
+    lambda r: cr_jax.parameter_jacobian(r, (1.0, 0.0, 0.0)),
+    lambda r: cr_jax.tip_jacobians(r, [[1.0, 0.0, 0.0]]),
+    lambda r: cr_jax.modal_analysis(r),
+    lambda r: cr_jax.inverse_statics(r, (0.0, 0.0, 0.2)),
+    lambda r: cr_jax.fit_parameters(r, cr_jax.Measurements(
+        np.zeros((2, 3)), np.zeros(2), np.zeros((2, 1, 3)), (8,)), ("mu",)),
+])
+def test_robot_changed_by_tree_at_is_checked_at_the_statics_api(paper_robot, entry):
+    # eqx.tree_at skips Robot.__init__: a negative E once solved to status 0.
+    with pytest.raises(ValueError, match=r"Robot\.youngs_modulus must be > 0"):
+        entry(negative_modulus(paper_robot))
+
+
+def test_check_robot_cache_tells_robots_apart(paper_robot):
+    cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0))  # paper_robot now cached as checked
+    for _ in range(3):  # new objects (ids may be reused once the old ones are gone)
+        with pytest.raises(ValueError, match=r"youngs_modulus must be > 0"):
+            cr_jax.solve_statics(negative_modulus(paper_robot), (1.0, 0.0, 0.0))
+    wrong_shape = eqx.tree_at(lambda r: r.shear_modulus, paper_robot, jnp.ones(3))
+    with pytest.raises(ValueError, match=r"Robot\.shear_modulus: expected shape \(8,\)"):
+        cr_jax.solve_statics(wrong_shape, (1.0, 0.0, 0.0))
+    nan_gravity = eqx.tree_at(lambda r: r.gravity, paper_robot, jnp.array([0.0, jnp.nan, 0.0]))
+    with pytest.raises(ValueError, match=r"Robot\.gravity must be finite"):
+        cr_jax.sweep_statics(nan_gravity, [[1.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"robot: expected a Robot, got dict"):
+        cr_jax.solve_statics(paper_robot.to_dict(), (1.0, 0.0, 0.0))
+
+
 def test_segment_tensions_iterated_rejects_zero_iterations(small_robot):
     eta = jnp.zeros((3, 3))
     with pytest.raises(ValueError, match=r"friction iterations must be >= 1"):

@@ -62,4 +62,5 @@ from ._motion import disk_velocities as disk_velocities
 from ._options import ModelOptions as ModelOptions
 from ._options import model_options as model_options
 from ._robot import Robot as Robot
+from ._robot import check_robot as check_robot
 from ._robot import paper_robot as paper_robot

@@ -168,7 +168,16 @@ class Robot(eqx.Module):
         self.check()
 
     def check(self) -> Robot:
-        """Raise `ValueError` for non-physical or non-finite parameters (concrete values only)."""
+        """Raise `ValueError` for a field of the wrong shape, or non-physical or non-finite
+        parameters (concrete values only). `Robot(...)` runs it; a robot changed with
+        `eqx.tree_at` is checked where it enters the statics API (`check_robot`)."""
+        expected = {name: (self.n_disks,) for name in _PER_DISK}
+        expected.update({name: (len(self.tie_disk),) for name in _PER_CABLE})
+        expected.update({name: () for name in _SCALARS}, gravity=(3,))
+        for name, shape in expected.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise ValueError(f"Robot.{name}: expected shape {shape}, got "
+                                 f"{np.shape(getattr(self, name))}")
         for name in _POSITIVE + _NON_NEGATIVE + ("hole_angle", "gravity"):
             value = getattr(self, name)
             if not _is_concrete(value):
@@ -260,6 +269,31 @@ class Robot(eqx.Module):
         if missing:
             raise ValueError(f"Robot description: missing keys {missing}")
         return cls(**data)
+
+
+#: The last robots that passed `check_robot`, by id. Holding each robot keeps its id from being
+#: reused by another object while it is here, so a hit is the same (immutable) robot.
+_CHECKED: dict[int, Robot] = {}
+_CHECKED_SIZE = 16
+
+
+def check_robot(robot) -> Robot:
+    """`robot`, checked by `Robot.check` where it enters the statics API (a `ValueError` for a
+    non-physical field): `Robot(...)` checks when it is made, but `eqx.tree_at` makes a new
+    robot without `__init__`. Called once per solve in control loops, so each robot object is
+    checked once: a hit in the cache of the last 16 checked robots costs a dict lookup (a
+    `Robot` is immutable; a numpy leaf changed in place afterwards is not seen). Robots with
+    traced leaves are checked (their shapes) but not cached."""
+    if _CHECKED.get(id(robot)) is robot:
+        return robot
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot: expected a Robot, got {type(robot).__name__}")
+    robot.check()
+    if all(_is_concrete(leaf) for leaf in jax.tree_util.tree_leaves(robot)):
+        _CHECKED[id(robot)] = robot
+        if len(_CHECKED) > _CHECKED_SIZE:
+            del _CHECKED[next(iter(_CHECKED))]
+    return robot
 
 
 def paper_robot(**overrides) -> Robot:

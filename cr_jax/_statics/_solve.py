@@ -12,7 +12,14 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._model import ExternalLoad, Robot, cable_state, forward_kinematics, friction_sign
+from .._model import (
+    ExternalLoad,
+    Robot,
+    cable_state,
+    check_robot,
+    forward_kinematics,
+    friction_sign,
+)
 from .._validation import check_configuration, check_friction_iterations, check_tensions
 from ._broyden import quasi_newton
 from ._implicit import implicit_solution
@@ -30,8 +37,9 @@ def statics_arguments(robot: Robot, tensions, friction, friction_iterations, q0,
     status `INVALID_INPUT` for them (False).
 
     **Returns:** `(tensions (C,), s (N-1, C), friction_iterations, q0 (N, 3) or None)`; a bad
-    argument raises a one-line `ValueError`.
+    argument (a non-physical `robot` too, `check_robot`) raises a one-line `ValueError`.
     """
+    check_robot(robot)
     return (check_tensions(robot, tensions, check_traced=throw), friction_sign(robot, friction),
             check_friction_iterations(friction_iterations), check_configuration(robot, q0))
 

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._batching import Progress, concatenate, progress_enabled
-from .._model import ExternalLoad, Robot
+from .._model import ExternalLoad, Robot, check_robot
 from .._statics import StaticsSolver, resolve_solver, solve_statics
 from .._validation import (
     any_tracer,
@@ -74,6 +74,7 @@ def continuation(
 
     **Returns:** a `SweepResult` in path order.
     """
+    check_robot(robot)
     iterations = check_friction_iterations(friction_iterations)
     solver = resolve_solver(solver)
     q_start = check_configuration(robot, q0)

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._batching import chunked_map
-from .._model import ExternalLoad, Robot, friction_sign
+from .._model import ExternalLoad, Robot, check_robot, friction_sign
 from .._statics import (
     StaticsSolution,
     StaticsSolver,
@@ -207,6 +207,7 @@ def derivative_kernel(robot: Robot, tensions, s, friction_iterations=None, progr
     if any_tracer(robot, tensions, s, solver):
         raise ValueError("the batched derivative helpers run eagerly; under jit/vmap/grad use "
                          "jax.vmap(tip_jacobian) or jax.jacfwd(solve_statics) directly")
+    check_robot(robot)
     iterations = check_friction_iterations(friction_iterations)
     solver = resolve_solver(solver)
     t = np.asarray(tensions, dtype=np.float64)

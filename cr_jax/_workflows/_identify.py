@@ -28,7 +28,7 @@ import warnings
 import numpy as np
 
 from .._io import Measurements, check_measurements
-from .._model import Robot
+from .._model import Robot, check_robot
 from .._statics import StaticsSolver, resolve_solver
 from ._fit_optimisers import adam, levenberg_marquardt
 from ._fit_result import FitResult, covariance, parameter_estimates
@@ -40,6 +40,7 @@ IMPLAUSIBLE_RMS = 0.05
 
 def _check_inputs(robot, data, params, method, noise_std):
     """The checked measurements and the unknowns (name, spec) of a fit."""
+    check_robot(robot)
     if noise_std is not None and not (math.isfinite(noise_std) and noise_std > 0):
         raise ValueError(f"fit: noise_std must be a positive length in m, got {noise_std}")
     if method not in ("lm", "adam"):

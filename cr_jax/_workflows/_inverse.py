@@ -27,7 +27,7 @@ import math
 import equinox as eqx
 import numpy as np
 
-from .._model import Robot, friction_sign
+from .._model import Robot, check_robot, friction_sign
 from .._statics import StaticsSolution, StaticsSolver, resolve_solver
 from .._validation import check_friction_iterations
 from ._derivatives import tip_jacobian
@@ -243,6 +243,7 @@ def inverse_statics(
     **Returns:** an `InverseResult` (`reached=False` with the remaining distance when the target
     is out of reach).
     """
+    check_robot(robot)
     p_star, r_star = _check_target(robot, target_position, target_rotation)
     iterations = check_friction_iterations(friction_iterations)
     t, w_rot = _check_options(robot, initial_tensions, max_tension, tol, rotation_tol,

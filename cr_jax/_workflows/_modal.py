@@ -24,6 +24,7 @@ import numpy as np
 from .._model import (
     ExternalLoad,
     Robot,
+    check_robot,
     damping_forces,
     friction_sign,
     mass_matrix,
@@ -107,6 +108,7 @@ def modal_analysis(
 
     **Returns:** a `ModalResult`.
     """
+    check_robot(robot)
     if tensions is None:
         tensions = np.zeros(robot.n_cables)
     tensions = check_tensions(robot, tensions)

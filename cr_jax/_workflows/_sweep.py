@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._batching import chunked_map
-from .._model import FRICTION_MODES, ExternalLoad, Robot, friction_sign
+from .._model import FRICTION_MODES, ExternalLoad, Robot, check_robot, friction_sign
 from .._statics import (
     STATUS_MESSAGES,
     StaticsSolution,
@@ -121,6 +121,7 @@ def sweep_statics(
 
     **Returns:** a `SweepResult` (numpy-backed when called eagerly).
     """
+    check_robot(robot)
     iterations = check_friction_iterations(friction_iterations)
     s = friction_sign(robot, friction)
     solver = resolve_solver(solver)
