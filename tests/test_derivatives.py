@@ -76,6 +76,35 @@ def test_tip_jacobian_matches_central_differences(friction):
     assert np.max(np.abs(w + np.swapaxes(w, 0, 1))) < 1e-10 * np.max(np.abs(w))
 
 
+@jax.jit
+def exact_implicit_tip_jacobian(robot, q, tensions, s):
+    """∂p_tip/∂q · (-J⁻¹ ∂Q/∂T) (3, C) at q (N, 3), with J = ∂Q/∂q and ∂Q/∂T by autodiff of
+    `generalized_forces` (jitted: eagerly the 3N-tangent jacfwd takes ~15 s)."""
+    n = q.size
+
+    def forces(q, t):
+        return cr_jax.generalized_forces(robot, q, t, friction=s).reshape(n)
+
+    def tip(q):
+        return cr_jax.forward_kinematics(q, robot.segment_length).positions[-1]
+
+    j_q = jax.jacfwd(forces, argnums=0)(q, tensions).reshape(n, n)
+    j_t = jax.jacfwd(forces, argnums=1)(q, tensions)
+    return jax.jacfwd(tip)(q).reshape(3, n) @ -jnp.linalg.solve(j_q, j_t)
+
+
+def test_tip_jacobian_is_the_exact_implicit_derivative():
+    """The implicit function theorem checked directly, with nothing of the solver's own
+    derivative code: at q*, dq*/dT = -J⁻¹ ∂Q/∂T with the exact autodiff Jacobian J = ∂Q/∂q of the
+    public `generalized_forces`, and the tip Jacobian is ∂p_tip/∂q · dq*/dT. The central
+    differences above allow ~1e-5 relative; an implicit JVP without its refinement step is
+    ~1e-8 off, which this catches (observed agreement ~1e-15 relative)."""
+    s = cr_jax.friction_sign(ROBOT, "loading")
+    jac = cr_jax.tip_jacobian(ROBOT, T0, friction="loading")
+    exact = exact_implicit_tip_jacobian(ROBOT, jnp.asarray(jac.solution.q), jnp.asarray(T0), s)
+    assert_close_to_scale(jac.position, exact, rtol=1e-12)
+
+
 def test_manipulability_and_the_near_null_common_mode():
     jac = cr_jax.tip_jacobian(ROBOT, T0)
     j = np.asarray(jac.position)
