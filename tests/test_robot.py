@@ -105,6 +105,20 @@ def test_tie_disk_out_of_range(tie):
         cr_jax.Robot(**base_kwargs(tie_disk=(3, tie, 2)))
 
 
+@pytest.mark.parametrize("tie", [7.6, 3.0, "3", True, np.float64(2.0)])
+def test_tie_disk_must_be_integers(tie):
+    # Once truncated silently (7.6 -> 7) or parsed ("8" -> 8).
+    with pytest.raises(ValueError, match=r"tie_disk: expected integers"):
+        cr_jax.Robot(**base_kwargs(tie_disk=(3, tie, 2)))
+    with pytest.raises(ValueError, match=r"tie_disk: expected integers"):
+        cr_jax.Robot(**base_kwargs(n_disks=8, tie_disk=tie, hole_angle=[0.0]))
+
+
+def test_tie_disk_accepts_python_and_numpy_integers():
+    assert cr_jax.Robot(**base_kwargs(tie_disk=np.array([3, 2, 1]))).tie_disk == (3, 2, 1)
+    assert cr_jax.Robot(**base_kwargs(tie_disk=[np.int32(2), 3, 1])).tie_disk == (2, 3, 1)
+
+
 def test_tie_disk_wrong_length():
     with pytest.raises(ValueError, match=r"tie_disk: expected 3 entries"):
         cr_jax.Robot(**base_kwargs(tie_disk=(3, 3)))
@@ -180,7 +194,7 @@ def test_solve_statics_rejects_friction_factor_outside_unit_interval(paper_robot
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction=value)
 
 
-@pytest.mark.parametrize("k", [0, -1])
+@pytest.mark.parametrize("k", [0, -1, 2.7, 3.0, "3", True])
 def test_solve_statics_rejects_bad_friction_iterations(paper_robot, k):
     with pytest.raises(ValueError, match=r"friction_iterations must be >= 1"):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction_iterations=k)
@@ -192,11 +206,51 @@ def test_solve_statics_rejects_bad_q0(paper_robot, shape):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), q0=np.zeros(shape))
 
 
-@pytest.mark.parametrize("settings", [dict(max_steps=0), dict(atol=-1.0), dict(max_step=0.0),
-                                      dict(rtol=math.nan)])
+@pytest.mark.parametrize("settings", [dict(max_steps=0), dict(max_steps=-3), dict(atol=-1.0),
+                                      dict(atol=math.nan), dict(max_step=0.0),
+                                      dict(max_step=-0.5), dict(rtol=math.nan)])
 def test_solve_statics_rejects_bad_solver_keywords(paper_robot, settings):
     with pytest.raises(ValueError, match=rf"StaticsSolver: {next(iter(settings))}"):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), **settings)
+
+
+def negative_modulus(robot):
+    return eqx.tree_at(lambda r: r.youngs_modulus, robot, -robot.youngs_modulus)
+
+
+@pytest.mark.parametrize("entry", [
+    lambda r: cr_jax.solve_statics(r, (1.0, 0.0, 0.0)),
+    lambda r: cr_jax.solve_statics(r, (1.0, 0.0, 0.0), throw=False),
+    lambda r: cr_jax.tip_jacobian(r, (1.0, 0.0, 0.0)),
+    lambda r: cr_jax.sweep_statics(r, [[1.0, 0.0, 0.0]]),
+    lambda r: cr_jax.continuation(r, [[1.0, 0.0, 0.0]]),
+    lambda r: cr_jax.hysteresis_loop(r, 1, 2.0, 3),
+    lambda r: cr_jax.parameter_jacobian(r, (1.0, 0.0, 0.0)),
+    lambda r: cr_jax.tip_jacobians(r, [[1.0, 0.0, 0.0]]),
+    lambda r: cr_jax.modal_analysis(r),
+    lambda r: cr_jax.inverse_statics(r, (0.0, 0.0, 0.2)),
+    lambda r: cr_jax.fit_parameters(r, cr_jax.Measurements(
+        np.zeros((2, 3)), np.zeros(2), np.zeros((2, 1, 3)), (8,)), ("mu",)),
+])
+def test_robot_changed_by_tree_at_is_checked_at_the_statics_api(paper_robot, entry):
+    # eqx.tree_at skips Robot.__init__: a negative E once solved to status 0.
+    with pytest.raises(ValueError, match=r"Robot\.youngs_modulus must be > 0"):
+        entry(negative_modulus(paper_robot))
+
+
+def test_check_robot_cache_tells_robots_apart(paper_robot):
+    cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0))  # paper_robot now cached as checked
+    for _ in range(3):  # new objects (ids may be reused once the old ones are gone)
+        with pytest.raises(ValueError, match=r"youngs_modulus must be > 0"):
+            cr_jax.solve_statics(negative_modulus(paper_robot), (1.0, 0.0, 0.0))
+    wrong_shape = eqx.tree_at(lambda r: r.shear_modulus, paper_robot, jnp.ones(3))
+    with pytest.raises(ValueError, match=r"Robot\.shear_modulus: expected shape \(8,\)"):
+        cr_jax.solve_statics(wrong_shape, (1.0, 0.0, 0.0))
+    nan_gravity = eqx.tree_at(lambda r: r.gravity, paper_robot, jnp.array([0.0, jnp.nan, 0.0]))
+    with pytest.raises(ValueError, match=r"Robot\.gravity must be finite"):
+        cr_jax.sweep_statics(nan_gravity, [[1.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"robot: expected a Robot, got dict"):
+        cr_jax.solve_statics(paper_robot.to_dict(), (1.0, 0.0, 0.0))
 
 
 def test_segment_tensions_iterated_rejects_zero_iterations(small_robot):

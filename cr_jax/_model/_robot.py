@@ -69,6 +69,19 @@ def _as_array(name: str, value, shape: tuple[int, ...]) -> jax.Array:
     return arr.astype(jnp.float64)
 
 
+def _tie_disks(value, n: int) -> tuple[int, ...]:
+    """`tie_disk` as a tuple of ints; anything but integers (a float such as 7.6, a string such
+    as "8", a bool) is a `ValueError`, not silently truncated or parsed."""
+    entries = np.atleast_1d(np.asarray(value, dtype=object))
+    if entries.ndim != 1:
+        raise ValueError(f"Robot.tie_disk: expected one disk number per cable, got {value!r}")
+    for t in entries:
+        if isinstance(t, (bool, np.bool_)) or not isinstance(t, (int, np.integer)):
+            raise ValueError(f"Robot.tie_disk: expected integers (disk numbers 1..{n}), "
+                             f"got {t!r}")
+    return tuple(int(t) for t in entries)
+
+
 class Robot(eqx.Module):
     """A cable-driven continuum robot: N disks on an elastic core, C cables.
 
@@ -134,7 +147,7 @@ class Robot(eqx.Module):
             raise ValueError("Robot.hole_angle: expected a 1-D array with one angle per cable")
         if tie_disk is None:
             tie_disk = (n,) * c
-        tie = tuple(int(t) for t in np.atleast_1d(np.asarray(tie_disk)))
+        tie = _tie_disks(tie_disk, n)
         if len(tie) != c:
             raise ValueError(f"Robot.tie_disk: expected {c} entries (one per cable), "
                              f"got {len(tie)}")
@@ -155,7 +168,16 @@ class Robot(eqx.Module):
         self.check()
 
     def check(self) -> Robot:
-        """Raise `ValueError` for non-physical or non-finite parameters (concrete values only)."""
+        """Raise `ValueError` for a field of the wrong shape, or non-physical or non-finite
+        parameters (concrete values only). `Robot(...)` runs it; a robot changed with
+        `eqx.tree_at` is checked where it enters the statics API (`check_robot`)."""
+        expected = {name: (self.n_disks,) for name in _PER_DISK}
+        expected.update({name: (len(self.tie_disk),) for name in _PER_CABLE})
+        expected.update({name: () for name in _SCALARS}, gravity=(3,))
+        for name, shape in expected.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise ValueError(f"Robot.{name}: expected shape {shape}, got "
+                                 f"{np.shape(getattr(self, name))}")
         for name in _POSITIVE + _NON_NEGATIVE + ("hole_angle", "gravity"):
             value = getattr(self, name)
             if not _is_concrete(value):
@@ -247,6 +269,31 @@ class Robot(eqx.Module):
         if missing:
             raise ValueError(f"Robot description: missing keys {missing}")
         return cls(**data)
+
+
+#: The last robots that passed `check_robot`, by id. Holding each robot keeps its id from being
+#: reused by another object while it is here, so a hit is the same (immutable) robot.
+_CHECKED: dict[int, Robot] = {}
+_CHECKED_SIZE = 16
+
+
+def check_robot(robot) -> Robot:
+    """`robot`, checked by `Robot.check` where it enters the statics API (a `ValueError` for a
+    non-physical field): `Robot(...)` checks when it is made, but `eqx.tree_at` makes a new
+    robot without `__init__`. Called once per solve in control loops, so each robot object is
+    checked once: a hit in the cache of the last 16 checked robots costs a dict lookup (a
+    `Robot` is immutable; a numpy leaf changed in place afterwards is not seen). Robots with
+    traced leaves are checked (their shapes) but not cached."""
+    if _CHECKED.get(id(robot)) is robot:
+        return robot
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot: expected a Robot, got {type(robot).__name__}")
+    robot.check()
+    if all(_is_concrete(leaf) for leaf in jax.tree_util.tree_leaves(robot)):
+        _CHECKED[id(robot)] = robot
+        if len(_CHECKED) > _CHECKED_SIZE:
+            del _CHECKED[next(iter(_CHECKED))]
+    return robot
 
 
 def paper_robot(**overrides) -> Robot:

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._batching import Progress, concatenate, progress_enabled
-from .._model import ExternalLoad, Robot
+from .._model import ExternalLoad, Robot, check_robot
 from .._statics import StaticsSolver, resolve_solver, solve_statics
 from .._validation import (
     any_tracer,
@@ -74,6 +74,7 @@ def continuation(
 
     **Returns:** a `SweepResult` in path order.
     """
+    check_robot(robot)
     iterations = check_friction_iterations(friction_iterations)
     solver = resolve_solver(solver)
     q_start = check_configuration(robot, q0)
@@ -102,7 +103,7 @@ def continuation(
 def hysteresis_loop(robot: Robot, cable: int, stop: float, steps: int, *, start: float = 0.0,
                     base=None, **kwargs) -> SweepResult:
     """Loading (tension of `cable` from start up to stop, "loading" bound) then unloading (back
-    down, "unloading" bound), by continuation: 2 x `steps` equilibria. `kwargs` go to
+    down, "unloading" bound), by continuation: 2 x `steps` equilibria (`steps` >= 2). `kwargs` go to
     `continuation` (`friction_iterations`, `load`, `q0`, `solver`, `block_size`, `progress`)."""
     path, modes = cycle_path(robot, cable, start, stop, steps, base)
     return continuation(robot, path, friction=modes, **kwargs)

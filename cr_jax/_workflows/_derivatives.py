@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._batching import chunked_map
-from .._model import ExternalLoad, Robot, friction_sign
+from .._model import ExternalLoad, Robot, check_robot, friction_sign
 from .._statics import (
     StaticsSolution,
     StaticsSolver,
@@ -134,7 +134,7 @@ def tip_jacobian(
     Pure: usable under `jit`, `vmap` (use `throw=False`) and differentiable again.
     """
     tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
-                                                    friction_iterations, q0)
+                                                    friction_iterations, q0, throw)
     out = _tip_jacobian_compiled(robot, tensions, s, load, q0, iterations, resolve_solver(solver))
     return check_converged(out, out.solution, "tip_jacobian", _AT_NON_EQUILIBRIUM) if throw else out
 
@@ -207,6 +207,7 @@ def derivative_kernel(robot: Robot, tensions, s, friction_iterations=None, progr
     if any_tracer(robot, tensions, s, solver):
         raise ValueError("the batched derivative helpers run eagerly; under jit/vmap/grad use "
                          "jax.vmap(tip_jacobian) or jax.jacfwd(solve_statics) directly")
+    check_robot(robot)
     iterations = check_friction_iterations(friction_iterations)
     solver = resolve_solver(solver)
     t = np.asarray(tensions, dtype=np.float64)
