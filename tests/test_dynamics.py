@@ -192,6 +192,25 @@ def test_bad_profiles_raise(make):
         make()
 
 
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: cr_jax.StepTension([1.0, 0.0, 0.0], time=np.nan), "StepTension: time"),
+        (lambda: cr_jax.StepTension([1.0, 0.0, 0.0], time=np.inf), "StepTension: time"),
+        (lambda: cr_jax.RampTension([1.0, 0.0, 0.0], 0.1, start=np.nan), "RampTension: start"),
+        (lambda: cr_jax.RampTension([1.0, 0.0, 0.0], np.inf), "RampTension: duration"),
+        (lambda: cr_jax.RampTension([1.0, 0.0, 0.0], np.nan), "RampTension: duration"),
+        (lambda: cr_jax.FunctionTension(lambda t: jnp.ones(3), 3, jumps=[np.nan]),
+         "FunctionTension: jumps"),
+    ],
+)
+def test_profile_times_must_be_finite(make, match):
+    """A NaN or infinite step time, ramp start or duration would never come (the profile
+    would silently never change): rejected when the profile is made."""
+    with pytest.raises(ValueError, match=match + ".*finite"):
+        make()
+
+
 def test_bad_inputs_raise(robot):
     with pytest.raises(ValueError, match="cables"):
         cr_jax.simulate(robot, [1.0, 2.0], 0.1)

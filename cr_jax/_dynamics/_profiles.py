@@ -31,6 +31,17 @@ def _check_values(name: str, values, n_cables: int | None = None) -> jax.Array:
     return jnp.asarray(v)
 
 
+def _check_time(name: str, value) -> float:
+    """A static time field (s) as a float: finite (a NaN or infinite time never comes)."""
+    try:
+        t = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number of seconds, got {value!r}") from None
+    if not np.isfinite(t):
+        raise ValueError(f"{name} must be a finite number of seconds, got {value!r}")
+    return t
+
+
 class TensionProfile(eqx.Module):
     """Applied cable tensions at the base as a function of time: `profile(t)` -> (C,) N.
 
@@ -80,7 +91,7 @@ class StepTension(TensionProfile):
         self.values = _check_values("StepTension", np.atleast_1d(values))
         b = np.zeros(self.values.shape) if before is None else np.atleast_1d(before)
         self.before = _check_values("StepTension.before", b, self.values.shape[0])
-        self.time = float(time)
+        self.time = _check_time("StepTension: time", time)
 
     def __call__(self, t):
         return jnp.where(t >= self.time, self.values, self.before)
@@ -107,10 +118,10 @@ class RampTension(TensionProfile):
         self.values = _check_values("RampTension", np.atleast_1d(values))
         b = np.zeros(self.values.shape) if initial is None else np.atleast_1d(initial)
         self.initial = _check_values("RampTension.initial", b, self.values.shape[0])
-        if not float(duration) > 0:
+        self.start = _check_time("RampTension: start", start)
+        self.duration = _check_time("RampTension: duration", duration)
+        if not self.duration > 0:
             raise ValueError(f"RampTension: duration must be > 0 s, got {duration}")
-        self.start = float(start)
-        self.duration = float(duration)
 
     def __call__(self, t):
         frac = jnp.clip((t - self.start) / self.duration, 0.0, 1.0)
@@ -172,7 +183,7 @@ class FunctionTension(TensionProfile):
             raise ValueError("FunctionTension: fn must be callable, t -> tensions (C,)")
         self.fn = fn
         self.cables = int(n_cables)
-        self.jumps = tuple(float(x) for x in jumps)
+        self.jumps = tuple(_check_time("FunctionTension: jumps", x) for x in jumps)
         out = jax.eval_shape(fn, jnp.zeros(()))
         if getattr(out, "shape", None) != (self.cables,):
             raise ValueError(f"FunctionTension: fn(t) must return shape ({self.cables},), got "
