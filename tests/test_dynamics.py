@@ -170,8 +170,8 @@ def test_tension_profiles_evaluate():
     np.testing.assert_allclose(samp(0.5), [1.0, 0.0, 0.0])
     np.testing.assert_allclose(samp(1.5), [2.0, 2.0, 0.0])
     np.testing.assert_allclose(samp(5.0), [2.0, 4.0, 0.0])
-    fun = cr_jax.FunctionTension(lambda t: jnp.array([jnp.sin(t), 1.0, -1.0]), n_cables=3)
-    np.testing.assert_allclose(fun(0.5), [np.sin(0.5), 1.0, 0.0])  # negative = slack
+    fun = cr_jax.FunctionTension(lambda t: jnp.array([jnp.sin(t), 1.0, 0.0]), n_cables=3)
+    np.testing.assert_allclose(fun(0.5), [np.sin(0.5), 1.0, 0.0])
     robot = cr_jax.paper_robot(n_disks=3)
     assert isinstance(cr_jax.as_profile(robot, [1.0, 2.0, 3.0]), cr_jax.ConstantTension)
     assert isinstance(cr_jax.as_profile(robot, lambda t: jnp.ones(3) * t), cr_jax.FunctionTension)
@@ -209,6 +209,25 @@ def test_profile_times_must_be_finite(make, match):
     would silently never change): rejected when the profile is made."""
     with pytest.raises(ValueError, match=match + ".*finite"):
         make()
+
+
+@pytest.mark.parametrize(
+    ("tensions", "match"),
+    [
+        (lambda t: jnp.array([5.0, -5.0, 0.0]), "cable 2 at t = 0 s is -5 N"),
+        (cr_jax.FunctionTension(lambda t: -5.0 * jnp.ones(3), 3), "cable 1 at t = 0 s is -5 N"),
+        (lambda t: jnp.where(t > 0.005, jnp.array([1.0, 1.0, jnp.nan]), 1.0),
+         "cable 3 at t = 0.006 s is nan N"),
+    ],
+)
+def test_negative_or_nan_tensions_raise_before_integrating(robot, tensions, match):
+    """A cable cannot push, and a NaN tension would only run the solver into its step limit:
+    both are input errors found at the output times before integrating (no compilation),
+    in `simulate` and in `tip_trajectory_fn`."""
+    with pytest.raises(ValueError, match="^tensions: the tension of " + match):
+        cr_jax.simulate(robot, tensions, 0.01)
+    with pytest.raises(ValueError, match="^profile: the tension of " + match):
+        cr_jax.tip_trajectory_fn(robot, tensions, 0.01)
 
 
 def test_bad_inputs_raise(robot):

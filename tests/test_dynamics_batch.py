@@ -120,6 +120,26 @@ def test_batch_bad_profiles(robot3, profiles, match):
         cr_jax.simulate_batch(robot3, profiles, 0.01)
 
 
+class CosineTension(cr_jax.TensionProfile):
+    """A custom profile that goes negative: amplitude (C,) N times cos(2 pi 50 Hz t)."""
+
+    amplitude: jax.Array
+
+    def __call__(self, t):
+        return self.amplitude * jnp.cos(2 * jnp.pi * 50.0 * t)
+
+    @property
+    def n_cables(self):
+        return self.amplitude.shape[-1]
+
+
+def test_batch_negative_tension_of_a_custom_profile_names_time_and_cable(robot3):
+    profiles = [CosineTension(jnp.zeros(3)), CosineTension(jnp.array([0.0, 2.0, 0.0]))]
+    with pytest.raises(ValueError, match=r"^profiles\[1\]: the tension of cable 2 at t = "
+                                         r"0\.006 s is -0\.618.* N; .*>= 0"):
+        cr_jax.simulate_batch(robot3, profiles, 0.01)
+
+
 def test_batch_bad_batched_profiles(robot3):
     step = cr_jax.stack_profiles([cr_jax.StepTension([1.0, 0, 0]), cr_jax.StepTension([2.0, 0, 0])])
     assert step.values.shape == (2, 3) and step.before.shape == (2, 3)

@@ -4,7 +4,8 @@
 the same static fields, or such a batched profile; `as_profile_batch` turns any of them into the
 batched profile, `check_batch_values` checks every member at the boundary, `batch_jump_times`
 merges the members' jump times (every member steps onto all of them) and `chunk_of` cuts a
-fixed-size, padded chunk for one compiled `vmap`.
+fixed-size, padded chunk for one compiled `vmap`. `check_profile_values` is the same check for
+the one profile of `simulate` and `tip_trajectory_fn`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model import Robot
-from .._validation import any_tracer, check_tension_batch
+from .._validation import any_tracer, check_tension_batch, is_tracer
 from ._profiles import ConstantTension, RampTension, SampledTension, StepTension, TensionProfile
 
 #: Fields of the built-in profiles that hold tensions (N): checked to be >= 0.
@@ -98,12 +99,13 @@ def as_profile_batch(robot: Robot, profiles) -> tuple[TensionProfile, int]:
     return batched, b
 
 
-def check_batch_values(batched: TensionProfile, times: jax.Array) -> None:
-    """Finite leaves; tension fields >= 0; sampled times increasing; the tensions at the output
-    times finite and >= 0 (covers custom profiles). Errors name the first bad profile."""
-    def first_bad(mask) -> int:
-        return int(np.argwhere(mask.reshape(mask.shape[0], -1).any(axis=1))[0][0])
+def _first_bad(mask) -> int:
+    return int(np.argwhere(mask.reshape(mask.shape[0], -1).any(axis=1))[0][0])
 
+
+def _check_leaves(batched: TensionProfile, label) -> None:
+    """Finite array leaves, tension fields >= 0, sampled times increasing (member `k` is
+    named `label(k)`)."""
     name = type(batched).__name__
     for field in getattr(batched, "__dataclass_fields__", {}):
         x = getattr(batched, field)
@@ -113,24 +115,60 @@ def check_batch_values(batched: TensionProfile, times: jax.Array) -> None:
         if not np.issubdtype(x.dtype, np.number):
             continue
         if not np.all(np.isfinite(x)):
-            k = first_bad(~np.isfinite(x))
-            raise ValueError(f"profiles[{k}] ({name}.{field}): values must be finite, got "
+            k = _first_bad(~np.isfinite(x))
+            raise ValueError(f"{label(k)} ({name}.{field}): values must be finite, got "
                              f"{x[k].tolist()}")
         if field in _TENSION_FIELDS and np.any(x < 0):
-            k = first_bad(x < 0)
-            raise ValueError(f"profiles[{k}] ({name}.{field}): tensions must be >= 0 (cables "
+            k = _first_bad(x < 0)
+            raise ValueError(f"{label(k)} ({name}.{field}): tensions must be >= 0 (cables "
                              f"cannot push), got {x[k].tolist()}")
     if isinstance(batched, SampledTension):
         t = np.asarray(batched.times)
         if np.any(np.diff(t, axis=-1) <= 0):
-            k = first_bad(np.diff(t, axis=-1) <= 0)
-            raise ValueError(f"profiles[{k}] (SampledTension.times): times must be strictly "
+            k = _first_bad(np.diff(t, axis=-1) <= 0)
+            raise ValueError(f"{label(k)} (SampledTension.times): times must be strictly "
                              "increasing")
-    values = np.asarray(jax.vmap(lambda p: jax.vmap(p)(times))(batched))
-    if not np.all(np.isfinite(values)) or np.any(values < 0):
-        k = first_bad(~np.isfinite(values) | (values < 0))
-        raise ValueError(f"profiles[{k}]: the tensions must be finite and >= 0 at every output "
-                         "time")
+
+
+def _check_at_times(evaluate, times: jax.Array, label) -> None:
+    """The tensions `evaluate(times)` (B, T, C) N are finite and >= 0: the check that also
+    covers custom profiles and functions. Skipped for a function of traced values (under
+    `jit`/`grad`), which has no values to check."""
+    with jax.ensure_compile_time_eval():  # concrete also inside a caller's jit
+        values = evaluate(times)
+    if is_tracer(values):
+        return
+    values = np.asarray(values)
+    bad = ~np.isfinite(values) | (values < 0)
+    if np.any(bad):
+        k, i, c = np.argwhere(bad)[0]
+        raise ValueError(f"{label(k)}: the tension of cable {c + 1} at t = "
+                         f"{float(times[i]):g} s is {values[k, i, c]:g} N; tensions must be "
+                         "finite and >= 0 (cables cannot push)")
+
+
+def check_batch_values(batched: TensionProfile, times: jax.Array) -> None:
+    """Finite leaves; tension fields >= 0; sampled times increasing; the tensions at the output
+    times `times` (s) finite and >= 0 (covers custom profiles). Errors name the first bad
+    profile."""
+    def label(k):
+        return f"profiles[{k}]"
+
+    _check_leaves(batched, label)
+    _check_at_times(lambda ts: jax.vmap(lambda p: jax.vmap(p)(ts))(batched), times, label)
+
+
+def check_profile_values(profile: TensionProfile, times: jax.Array, name: str) -> None:
+    """`check_batch_values` for the one concrete profile of `simulate` and
+    `tip_trajectory_fn` (`name`: its argument, for messages): before integrating, so that a
+    negative or NaN tension is an input error, not a silent clamp or a run to the step limit.
+    """
+    def label(k):
+        return name
+
+    _check_leaves(jax.tree_util.tree_map(lambda x: x[None] if eqx.is_array(x) else x, profile),
+                  label)
+    _check_at_times(lambda ts: jax.vmap(profile)(ts)[None], times, label)
 
 
 def batch_jump_times(batched: TensionProfile, b: int) -> list[float] | set[float]:

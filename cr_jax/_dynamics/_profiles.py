@@ -171,8 +171,9 @@ class SampledTension(TensionProfile):
 
 
 class FunctionTension(TensionProfile):
-    """Any JAX-traceable `fn(t) -> (C,)` N. Negative values are treated as a slack cable (0 N);
-    list kinks or jumps of `fn` in `jumps` (s) so the solver steps onto them."""
+    """Any JAX-traceable `fn(t) -> (C,)` N, finite and >= 0 (cables cannot push: `simulate`
+    rejects a negative or NaN value at an output time); list kinks or jumps of `fn` in `jumps`
+    (s) so the solver steps onto them."""
 
     fn: Callable = eqx.field(static=True)
     cables: int = eqx.field(static=True)
@@ -190,7 +191,7 @@ class FunctionTension(TensionProfile):
                              f"{getattr(out, 'shape', type(out))}")
 
     def __call__(self, t):
-        return jnp.maximum(jnp.asarray(self.fn(t), dtype=jnp.float64), 0.0)
+        return jnp.asarray(self.fn(t), dtype=jnp.float64)
 
     @property
     def n_cables(self):

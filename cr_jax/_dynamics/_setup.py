@@ -1,7 +1,8 @@
 """The preparation shared by `simulate`, `simulate_batch` and `tip_trajectory_fn`: the checks of
 the robot, the options (`options_from`) and the output times in one place (`prepare`), the
-initial state (`initial_state`, `initial_traceable`, `initial_vector`) and the jump times
-handed to the step-size controller (`jump_times_between`)."""
+tension profile checked at the output times (`checked_profile`), the initial state
+(`initial_state`, `initial_traceable`, `initial_vector`) and the jump times handed to the
+step-size controller (`jump_times_between`)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ from .._model import ModelOptions, Robot
 from .._statics import StaticsSolution, solve_statics
 from .._validation import any_tracer, check_configuration
 from ._options import Integrator, options_from
+from ._profile_batch import check_profile_values
+from ._profiles import TensionProfile, as_profile
 from ._solve import SolveSettings, solve_settings
 from ._state import energy_size, pack_state
 
@@ -63,6 +66,15 @@ def initial_traceable(robot: Robot, initial) -> tuple[jax.Array, jax.Array]:
 def initial_vector(robot: Robot, q0, qd0, model: ModelOptions) -> jax.Array:
     """The scaled initial state y0, with zero energy accumulators."""
     return pack_state(robot, q0, qd0, jnp.zeros(energy_size(model)))
+
+
+def checked_profile(robot: Robot, tensions, times: jax.Array, name: str) -> TensionProfile:
+    """`as_profile(robot, tensions)`, its tensions checked to be finite and >= 0 at the output
+    times `times` (s) when it is concrete (`check_profile_values`; `name`: the argument)."""
+    profile = as_profile(robot, tensions)
+    if not any_tracer(profile):
+        check_profile_values(profile, times, name)
+    return profile
 
 
 def output_times(duration=None, ts=None, sample_rate: float = 1000.0) -> jax.Array:

@@ -23,9 +23,14 @@ import jax.numpy as jnp
 from .._model import ModelOptions, Robot, observables
 from ._diffrax_adapter import result_code
 from ._options import Integrator
-from ._profiles import as_profile
 from ._results import Energies, IntegrationError, SimulationResult
-from ._setup import initial_traceable, initial_vector, jump_times_between, prepare
+from ._setup import (
+    checked_profile,
+    initial_traceable,
+    initial_vector,
+    jump_times_between,
+    prepare,
+)
 from ._solve import SolveSettings, integrate
 from ._state import energy_size, unpack_state
 
@@ -95,7 +100,8 @@ def simulate(
 
     **Arguments:**
     - `tensions`: a `TensionProfile`, a JAX-traceable `t -> (C,)` function, or constant (C,) N
-      (see `as_profile`).
+      (see `as_profile`); finite and >= 0 (cables cannot push): checked at the output times
+      before integrating (`ValueError` naming the time and the cable) unless traced.
     - `duration` (s) with `sample_rate` (Hz, default 1 kHz) or explicit output times `ts` (s);
       the integration runs from ts[0] to ts[-1].
     - `initial`: see `initial_state` (default: zero-tension static equilibrium, at rest).
@@ -114,7 +120,7 @@ def simulate(
     **Returns:** a `SimulationResult`.
     """
     prep = prepare("simulate", robot, duration, ts, sample_rate, model, integrator, legacy)
-    profile = as_profile(robot, tensions)
+    profile = checked_profile(robot, tensions, prep.times, "tensions")
     q0, qd0 = initial_traceable(robot, initial)
     y0 = initial_vector(robot, q0, qd0, prep.model)
     jump_ts = jump_times_between(profile.jump_times, prep.t0, prep.t1)

@@ -41,8 +41,15 @@ import numpy as np
 from .._model import ModelOptions, Robot, forward_kinematics
 from .._validation import any_tracer
 from ._options import DERIVATIVE_INTEGRATOR, Integrator
-from ._profiles import TensionProfile, as_profile
-from ._setup import initial_state, initial_traceable, initial_vector, jump_times_between, prepare
+from ._profiles import TensionProfile
+from ._setup import (
+    checked_profile,
+    initial_state,
+    initial_traceable,
+    initial_vector,
+    jump_times_between,
+    prepare,
+)
 from ._solve import integrate
 from ._state import unpack_state
 
@@ -101,7 +108,9 @@ def tip_trajectory_fn(
     positions (m, base frame) of disk `disk` (1-based; default the tip) at the output times.
 
     **Arguments:**
-    - `profile`: the tension profile (or constant tensions (C,)) whose fields are varied.
+    - `profile`: the tension profile (or constant tensions (C,)) whose fields are varied;
+      checked like the `tensions` of `simulate` (its values at the output times, not those
+      later passed to `fn`).
     - `wrt`: names of the parameters `fn` takes, in a dict: fields of the profile ("values",
       "before" of a `StepTension`; "values" (K, C) of a `SampledTension`; ...) and/or array
       leaves of the Robot ("youngs_modulus", "shear_modulus", "friction_coefficient",
@@ -123,7 +132,7 @@ def tip_trajectory_fn(
     prep = prepare("tip_trajectory_fn", robot, duration, ts, sample_rate, model, integrator,
                    legacy, default_integrator=DERIVATIVE_INTEGRATOR)
     model = dataclasses.replace(prep.model, energy=False)
-    template = as_profile(robot, profile)
+    template = checked_profile(robot, profile, prep.times, "profile")
     wrt, p_names, r_names, params, start = _parameters(robot, template, wrt, initial)
     if disk is None:
         disk = robot.n_disks
