@@ -253,6 +253,8 @@ def test_failed_integration_reports_status(robot):
     res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], **kw)
     assert not res.success and int(res.status) != 0
     assert "maximum number" in res.message.lower()
+    # ... and where to raise the budget, in Python and on the command line.
+    assert "Integrator(max_steps=...)" in res.message and "--max-steps" in res.message
     reached = np.asarray(res.reached)
     assert reached[0] and not reached[-1]
     # What was reached is finite; what was not is marked NaN, never silently wrong.
@@ -444,6 +446,7 @@ def test_cli_simulate_is_simulate(capsys, robot, robot_file):
     (["1", "0", "0"], ["--rtol", "0"], r"--rtol must be in \(0, 1\)"),
     (["1", "0", "0"], ["--duration", "-1"], "--duration must be a positive"),
     (["1", "0"], [], "expected 3 tensions"),
+    (["1", "0", "0"], ["--max-steps", "0"], "--max-steps must be >= 1"),
 ])
 def test_cli_simulate_bad_input_exits_2(capsys, robot_file, tensions, flags, match):
     argv = ["simulate", "--robot", robot_file, "--quiet", "--tensions", *tensions]
@@ -451,3 +454,17 @@ def test_cli_simulate_bad_input_exits_2(capsys, robot_file, tensions, flags, mat
     assert cli_main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err
+
+
+def test_cli_simulate_max_steps(capsys, robot_file):
+    """`--max-steps` is the solver's step budget; a run that uses it up exits 3 with a warning
+    that names the option (the compilation of `test_failed_integration_reports_status`)."""
+    code = cli_main(["simulate", "--tensions", "0", "0", "0", "--duration", "1",
+                     "--sample-rate", "400", "--initial", "straight", "--no-friction",
+                     "--no-damping", "--solver", "tsit5", "--rtol", "1e-10", "--max-steps", "20",
+                     "--robot", robot_file, "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 3
+    assert re.search(r"steps: 20 \(", captured.out), captured.out
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and "maximum number" in err and "--max-steps N" in err, err

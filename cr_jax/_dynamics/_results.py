@@ -11,6 +11,13 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from ._diffrax_adapter import result_code
+
+#: diffrax's status code of a run that used up its step budget.
+MAX_STEPS_REACHED = int(result_code(diffrax.RESULTS.max_steps_reached))
+#: Where the step budget is set, appended to diffrax's advice to raise `max_steps`.
+MAX_STEPS_HINT = " (`Integrator(max_steps=...)`; `cr-jax simulate --max-steps N`)"
+
 
 class Energies(eqx.Module):
     """Energy bookkeeping at the output times, each (T,) J.
@@ -56,7 +63,8 @@ class SimulationResult(eqx.Module):
     - `energies`: `Energies` (None if `energy=False`).
     - `num_steps`, `num_accepted_steps`, `num_rejected_steps`: solver statistics.
     - `status`: diffrax result code (0 = success); `reached` (T,) bool: outputs actually computed
-      (a failed run fills the others with NaN). `message` describes the status.
+      (a failed run fills the others with NaN). `message` describes the status (for a run
+      that used up its step budget, where to raise it).
     """
 
     ts: jax.Array
@@ -84,7 +92,12 @@ class SimulationResult(eqx.Module):
 
     @property
     def message(self) -> str:
-        return "successful" if self.success else diffrax.RESULTS[self.result]
+        if self.success:
+            return "successful"
+        message = diffrax.RESULTS[self.result]
+        if int(np.asarray(self.status)) == MAX_STEPS_REACHED:
+            message += MAX_STEPS_HINT
+        return message
 
     @property
     def tip_position(self) -> jax.Array:

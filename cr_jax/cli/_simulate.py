@@ -27,6 +27,7 @@ from ._common import (
     EXIT_NOT_CONVERGED,
     EXIT_OK,
     add_robot_argument,
+    check_at_least,
     check_rtol,
     check_sample_rate,
     optional_output_path,
@@ -60,6 +61,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help=f"diffrax solver (default {DEFAULT_SOLVER}; kvaerno3/4/5 are implicit)")
     p.add_argument("--sample-rate", metavar="HZ", type=float, default=1000.0,
                    help="output samples per second (default 1000)")
+    p.add_argument("--max-steps", metavar="N", type=int, default=Integrator().max_steps,
+                   help="step budget of the solver (default %(default)s); a run that uses it "
+                        "up fails with exit code 3")
     add_robot_argument(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (t, q, tip_position, energies, stats, ...)")
@@ -71,13 +75,14 @@ def configure(p: argparse.ArgumentParser) -> None:
 def _options(args):
     """The (`ModelOptions`, `Integrator`) of the flags; bad values raise their `ValueError`."""
     return (ModelOptions(friction=not args.no_friction, damping=not args.no_damping),
-            Integrator(solver=args.solver, rtol=args.rtol))
+            Integrator(solver=args.solver, rtol=args.rtol, max_steps=args.max_steps))
 
 
 def _check_args(args) -> None:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
     check_rtol("--rtol", args.rtol)
+    check_at_least("--max-steps", args.max_steps, 1)
     check_sample_rate("--sample-rate", args.sample_rate)
     samples = args.duration * args.sample_rate + 1
     if samples > MAX_SAMPLES:
