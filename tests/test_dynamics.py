@@ -230,6 +230,14 @@ def test_negative_or_nan_tensions_raise_before_integrating(robot, tensions, matc
         cr_jax.tip_trajectory_fn(robot, tensions, 0.01)
 
 
+def test_negative_tension_is_found_under_jit(robot):
+    """The check evaluates a concrete profile also inside a caller's `jit` (before tracing the
+    integration)."""
+    with pytest.raises(ValueError, match="cable 1 at t = 0 s is -5 N"):
+        jax.make_jaxpr(lambda a: cr_jax.simulate(robot, lambda t: -5.0 * jnp.ones(3), 0.01,
+                                                 initial=(a, a)).q)(jnp.zeros((3, 3)))
+
+
 def test_bad_inputs_raise(robot):
     with pytest.raises(ValueError, match="cables"):
         cr_jax.simulate(robot, [1.0, 2.0], 0.1)

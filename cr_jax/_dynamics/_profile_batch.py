@@ -142,9 +142,10 @@ def _check_at_times(evaluate, times: jax.Array, label) -> None:
     bad = ~np.isfinite(values) | (values < 0)
     if np.any(bad):
         k, i, c = np.argwhere(bad)[0]
-        raise ValueError(f"{label(k)}: the tension of cable {c + 1} at t = "
-                         f"{float(times[i]):g} s is {values[k, i, c]:g} N; tensions must be "
-                         "finite and >= 0 (cables cannot push)")
+        t = float(np.asarray(times)[i])  # concrete output times, also under a caller's jit
+        raise ValueError(f"{label(k)}: the tension of cable {c + 1} at t = {t:g} s is "
+                         f"{values[k, i, c]:g} N; tensions must be finite and >= 0 (cables "
+                         "cannot push)")
 
 
 def check_batch_values(batched: TensionProfile, times: jax.Array) -> None:
