@@ -170,8 +170,8 @@ def test_tension_profiles_evaluate():
     np.testing.assert_allclose(samp(0.5), [1.0, 0.0, 0.0])
     np.testing.assert_allclose(samp(1.5), [2.0, 2.0, 0.0])
     np.testing.assert_allclose(samp(5.0), [2.0, 4.0, 0.0])
-    fun = cr_jax.FunctionTension(lambda t: jnp.array([jnp.sin(t), 1.0, -1.0]), n_cables=3)
-    np.testing.assert_allclose(fun(0.5), [np.sin(0.5), 1.0, 0.0])  # negative = slack
+    fun = cr_jax.FunctionTension(lambda t: jnp.array([jnp.sin(t), 1.0, 0.0]), n_cables=3)
+    np.testing.assert_allclose(fun(0.5), [np.sin(0.5), 1.0, 0.0])
     robot = cr_jax.paper_robot(n_disks=3)
     assert isinstance(cr_jax.as_profile(robot, [1.0, 2.0, 3.0]), cr_jax.ConstantTension)
     assert isinstance(cr_jax.as_profile(robot, lambda t: jnp.ones(3) * t), cr_jax.FunctionTension)
@@ -190,6 +190,52 @@ def test_tension_profiles_evaluate():
 def test_bad_profiles_raise(make):
     with pytest.raises(ValueError):
         make()
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: cr_jax.StepTension([1.0, 0.0, 0.0], time=np.nan), "StepTension: time"),
+        (lambda: cr_jax.StepTension([1.0, 0.0, 0.0], time=np.inf), "StepTension: time"),
+        (lambda: cr_jax.RampTension([1.0, 0.0, 0.0], 0.1, start=np.nan), "RampTension: start"),
+        (lambda: cr_jax.RampTension([1.0, 0.0, 0.0], np.inf), "RampTension: duration"),
+        (lambda: cr_jax.RampTension([1.0, 0.0, 0.0], np.nan), "RampTension: duration"),
+        (lambda: cr_jax.FunctionTension(lambda t: jnp.ones(3), 3, jumps=[np.nan]),
+         "FunctionTension: jumps"),
+    ],
+)
+def test_profile_times_must_be_finite(make, match):
+    """A NaN or infinite step time, ramp start or duration would never come (the profile
+    would silently never change): rejected when the profile is made."""
+    with pytest.raises(ValueError, match=match + ".*finite"):
+        make()
+
+
+@pytest.mark.parametrize(
+    ("tensions", "match"),
+    [
+        (lambda t: jnp.array([5.0, -5.0, 0.0]), "cable 2 at t = 0 s is -5 N"),
+        (cr_jax.FunctionTension(lambda t: -5.0 * jnp.ones(3), 3), "cable 1 at t = 0 s is -5 N"),
+        (lambda t: jnp.where(t > 0.005, jnp.array([1.0, 1.0, jnp.nan]), 1.0),
+         "cable 3 at t = 0.006 s is nan N"),
+    ],
+)
+def test_negative_or_nan_tensions_raise_before_integrating(robot, tensions, match):
+    """A cable cannot push, and a NaN tension would only run the solver into its step limit:
+    both are input errors found at the output times before integrating (no compilation),
+    in `simulate` and in `tip_trajectory_fn`."""
+    with pytest.raises(ValueError, match="^tensions: the tension of " + match):
+        cr_jax.simulate(robot, tensions, 0.01)
+    with pytest.raises(ValueError, match="^profile: the tension of " + match):
+        cr_jax.tip_trajectory_fn(robot, tensions, 0.01)
+
+
+def test_negative_tension_is_found_under_jit(robot):
+    """The check evaluates a concrete profile also inside a caller's `jit` (before tracing the
+    integration)."""
+    with pytest.raises(ValueError, match="cable 1 at t = 0 s is -5 N"):
+        jax.make_jaxpr(lambda a: cr_jax.simulate(robot, lambda t: -5.0 * jnp.ones(3), 0.01,
+                                                 initial=(a, a)).q)(jnp.zeros((3, 3)))
 
 
 def test_bad_inputs_raise(robot):
@@ -215,6 +261,8 @@ def test_failed_integration_reports_status(robot):
     res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], **kw)
     assert not res.success and int(res.status) != 0
     assert "maximum number" in res.message.lower()
+    # ... and where to raise the budget, in Python and on the command line.
+    assert "Integrator(max_steps=...)" in res.message and "--max-steps" in res.message
     reached = np.asarray(res.reached)
     assert reached[0] and not reached[-1]
     # What was reached is finite; what was not is marked NaN, never silently wrong.
@@ -406,6 +454,7 @@ def test_cli_simulate_is_simulate(capsys, robot, robot_file):
     (["1", "0", "0"], ["--rtol", "0"], r"--rtol must be in \(0, 1\)"),
     (["1", "0", "0"], ["--duration", "-1"], "--duration must be a positive"),
     (["1", "0"], [], "expected 3 tensions"),
+    (["1", "0", "0"], ["--max-steps", "0"], "--max-steps must be >= 1"),
 ])
 def test_cli_simulate_bad_input_exits_2(capsys, robot_file, tensions, flags, match):
     argv = ["simulate", "--robot", robot_file, "--quiet", "--tensions", *tensions]
@@ -413,3 +462,17 @@ def test_cli_simulate_bad_input_exits_2(capsys, robot_file, tensions, flags, mat
     assert cli_main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err
+
+
+def test_cli_simulate_max_steps(capsys, robot_file):
+    """`--max-steps` is the solver's step budget; a run that uses it up exits 3 with a warning
+    that names the option (the compilation of `test_failed_integration_reports_status`)."""
+    code = cli_main(["simulate", "--tensions", "0", "0", "0", "--duration", "1",
+                     "--sample-rate", "400", "--initial", "straight", "--no-friction",
+                     "--no-damping", "--solver", "tsit5", "--rtol", "1e-10", "--max-steps", "20",
+                     "--robot", robot_file, "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 3
+    assert re.search(r"steps: 20 \(", captured.out), captured.out
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and "maximum number" in err and "--max-steps N" in err, err
