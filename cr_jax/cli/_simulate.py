@@ -2,7 +2,8 @@
 
     cr-jax simulate --tensions T1 T2 T3 --duration S [--initial equilibrium|straight]
                     [--no-friction] [--no-damping] [--rtol R] [--solver NAME]
-                    [--sample-rate HZ] [--robot FILE] [--json] [--plot FILE] [--quiet]
+                    [--sample-rate HZ] [--max-steps N] [--robot FILE] [--json] [--plot FILE]
+                    [--quiet]
 
 The flags become a `ModelOptions` and an `Integrator` (`_options`), so their values are checked
 by the same code as `simulate`'s options. Bad input raises `ValueError` (the CLI prints one line
