@@ -117,7 +117,7 @@ def execute_notebook(path: pathlib.Path) -> dict:
             try:
                 cell["outputs"] = run_cell(source, namespace, f"{path.name}[cell {k}]", count)
             except Exception as err:
-                raise RuntimeError(f"{path.name}: code cell {k} failed: {err!r}") from err
+                raise RuntimeError(f"{path.name}: cell {k} failed: {err!r}") from err
             cell["execution_count"] = count
             cell.setdefault("metadata", {})[HASH_KEY] = source_hash(source)
     finally:
