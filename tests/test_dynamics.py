@@ -13,6 +13,7 @@ import json
 import re
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -476,3 +477,18 @@ def test_cli_simulate_max_steps(capsys, robot_file):
     assert re.search(r"steps: 20 \(", captured.out), captured.out
     err = captured.err.strip()
     assert len(err.splitlines()) == 1 and "maximum number" in err and "--max-steps N" in err, err
+
+
+def test_robot_changed_by_tree_at_is_checked_by_the_dynamics(robot):
+    """A Robot edited with eqx.tree_at skips Robot.__init__: the dynamics entry points check it
+    before anything is compiled (issue 13, defect 8, as for the statics)."""
+    bad = eqx.tree_at(lambda r: r.youngs_modulus, robot, -robot.youngs_modulus)
+    profile = cr_jax.StepTension([1.0] + [0.0] * (robot.n_cables - 1))
+    # From "straight": no statics solve (which checks the robot too) comes first.
+    calls = [lambda: cr_jax.simulate(bad, profile, 0.01, initial="straight"),
+             lambda: cr_jax.simulate_batch(bad, np.ones((2, robot.n_cables)), 0.01,
+                                           initial="straight"),
+             lambda: cr_jax.tip_trajectory_fn(bad, profile, 0.01, initial="straight")]
+    for call in calls:
+        with pytest.raises(ValueError, match=r"Robot\.youngs_modulus must be > 0"):
+            call()

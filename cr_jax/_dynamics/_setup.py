@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import ModelOptions, Robot
+from .._model import ModelOptions, Robot, check_robot
 from .._statics import StaticsSolution, solve_statics
 from .._validation import any_tracer, check_configuration
 from ._options import Integrator, options_from
@@ -125,6 +125,7 @@ def prepare(entry: str, robot, duration, ts, sample_rate, model, integrator, leg
     the output times (concrete also under `jit`)."""
     if not isinstance(robot, Robot):
         raise ValueError(f"{entry}: robot must be a cr_jax.Robot")
+    check_robot(robot)  # a Robot edited with eqx.tree_at skipped Robot.__init__'s checks
     model, integrator = options_from(entry, model, integrator, legacy,
                                      default_integrator=default_integrator)
     with jax.ensure_compile_time_eval():  # concrete also under jit
