@@ -176,8 +176,9 @@ def test_robot_file_json_and_toml_agree(capsys, small_robot_files):
 
 
 def test_non_convergence_is_reported(capsys):
-    """A solve that stops short (one quasi-Newton step: `--max-steps 1`; the limit is traced, so
-    this reuses the compiled solver) is printed with converged false and exit code 3."""
+    """A solve that stops short (`--max-steps 1`: one quasi-Newton step, which leaves the load
+    continuation it falls back on no step; the limit is traced, so this reuses the compiled
+    solver) is printed with converged false and exit code 3."""
     code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0, "--max-steps", 1, "--json")
     assert code == 3
     data = json.loads(out)

@@ -197,7 +197,8 @@ def test_grad_of_vmap_matches_forward_mode_and_central_differences():
 
 
 def test_non_converged_derivatives_raise_or_report():
-    with pytest.raises(cr_jax.NonConvergenceError, match="did not converge"):
+    # 500 N: the load path from straight folds the robot (status 6) at ~80 N.
+    with pytest.raises(cr_jax.NonConvergenceError, match="no plausible equilibrium"):
         cr_jax.tip_jacobian(ROBOT, [500.0, 0.0, 0.0])
     jac = cr_jax.tip_jacobian(ROBOT, [500.0, 0.0, 0.0], throw=False)
     assert int(jac.solution.status) != 0 and float(jac.solution.residual) > 1e-6

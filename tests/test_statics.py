@@ -199,29 +199,43 @@ def test_warm_start_takes_fewer_newton_steps(paper_robot):
     assert int(again.iterations) <= 1
 
 
+QUASI_NEWTON_ONLY = dict(continuation=False)
+
+
 def test_non_convergence_raises_or_reports_status(paper_robot):
+    one_step = cr_jax.StaticsSolver(max_steps=1, **QUASI_NEWTON_ONLY)
     with pytest.raises(cr_jax.NonConvergenceError):
-        solve((10.0, 0.0, 0.0), max_steps=1)
-    sol = solve((10.0, 0.0, 0.0), max_steps=1, throw=False)
+        solve((10.0, 0.0, 0.0), solver=one_step)
+    sol = solve((10.0, 0.0, 0.0), solver=one_step, throw=False)
     assert int(sol.status) == 1
     assert not bool(sol.converged)
     assert int(sol.iterations) == 1
     assert float(sol.residual) > 1e-6
     assert sol.message == cr_jax.STATUS_MESSAGES[1] == "step limit reached without meeting " \
         "the tolerance"
+    # The limit bounds the whole solve: the continuation fallback (the default) gets the steps
+    # the quasi-Newton solve left, none here.
+    sol = solve((10.0, 0.0, 0.0), max_steps=1, throw=False)
+    assert (int(sol.status), int(sol.num_steps), float(sol.load_fraction)) == (1, 1, 1.0)
+    # With 6 steps the quasi-Newton solve stops, and the continuation takes over: from straight,
+    # a trust-region Newton step on the full load converges within the 6 (status 0).
+    sol = solve((10.0, 0.0, 0.0), max_steps=6, throw=False)
+    assert int(sol.status) == 0 and int(sol.num_steps) <= 6
+    assert q_distance(sol.q, solve((10.0, 0.0, 0.0)).q, paper_robot) < 1e-9
 
 
 def test_restart_limit_has_its_own_status(paper_robot):
     # 500 N folds the robot: the line search fails again and again long before the 200-step
     # limit. That once read "step limit reached" (status 1).
-    sol = solve((500.0, 0.0, 0.0), throw=False)
+    quasi_newton = cr_jax.StaticsSolver(**QUASI_NEWTON_ONLY)
+    sol = solve((500.0, 0.0, 0.0), throw=False, solver=quasi_newton)
     assert int(sol.status) == 4 and int(sol.num_steps) < 200
     assert sol.message == "line search failed repeatedly (restart limit)"
     with pytest.raises(cr_jax.NonConvergenceError, match="restart limit"):
-        solve((500.0, 0.0, 0.0))
+        solve((500.0, 0.0, 0.0), solver=quasi_newton)
     # The codes 0-2 keep their meaning.
-    assert [cr_jax.STATUS_MESSAGES[k].split()[0] for k in range(5)] == [
-        "converged", "step", "non-finite", "invalid", "line"]
+    assert [cr_jax.STATUS_MESSAGES[k].split()[0] for k in range(7)] == [
+        "converged", "step", "non-finite", "invalid", "line", "no", "no"]
 
 
 @jax.jit

@@ -18,6 +18,7 @@ UNITS = {
     "disk_rotations": "1",
     "segment_tensions": "N",
     "tensions": "N",
+    "load_fraction": "1 (of the applied tensions, gravity and load reached by the solve)",
     "residual": "N m (max |Q| per radian of subsegment bend/twist)",
     "frame": "base frame: z0 along the straight robot, gravity along -x0",
 }
@@ -52,6 +53,7 @@ def solution_record(sol) -> dict[str, Any]:
             "converged": status == 0,
             "status": status,
             "message": sol.message,
+            "load_fraction": float(np.asarray(sol.load_fraction)),
         }
     )
 

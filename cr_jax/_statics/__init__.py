@@ -2,13 +2,16 @@
 derivatives.
 
 `_options` (StaticsSolver) -> `_solution` (StaticsSolution, status codes) -> `_residual` (Q and
-its scale) -> `_broyden` (quasi-Newton) and `_implicit` (implicit JVP) -> `_solve`
-(solve_statics).
+its scale) -> `_broyden` (quasi-Newton), `_continuation` (its fallback: load continuation with a
+trust-region Newton corrector), `_plausibility` (disk collisions) and `_implicit` (implicit
+JVP) -> `_solve` (solve_statics).
 """
 
 from ._options import StaticsSolver as StaticsSolver
 from ._options import resolve_solver as resolve_solver
+from ._solution import CONTINUATION_FAILED as CONTINUATION_FAILED
 from ._solution import CONVERGED as CONVERGED
+from ._solution import IMPLAUSIBLE_SHAPE as IMPLAUSIBLE_SHAPE
 from ._solution import INVALID_INPUT as INVALID_INPUT
 from ._solution import NON_FINITE as NON_FINITE
 from ._solution import RESTART_LIMIT as RESTART_LIMIT

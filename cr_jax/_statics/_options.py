@@ -55,13 +55,22 @@ class StaticsSolver(eqx.Module):
     - `atol` N m per rad, `rtol` (1): the solve stops when max|Q| <= atol + rtol · max|K q|,
       with Q (the generalized static force) and K q (its elastic part) scaled to N m per radian
       of subsegment bend or twist. Both >= 0, not both 0.
-    - `max_steps`: the quasi-Newton step limit, an integer >= 1; a solve that reaches it reports
-      `status` 1.
+    - `max_steps`: the step limit of the whole solve (quasi-Newton steps and, after them, the
+      iterations of the continuation fallback), an integer >= 1; a solve that reaches it
+      reports `status` 1.
     - `max_step` rad: the largest change of bend or twist of any subsegment in one step, > 0.
+    - `continuation`: when the quasi-Newton solve fails, solve again by load continuation from
+      the straight robot with a trust-region Newton corrector and the exact Jacobian (True, the
+      default; it has the steps the quasi-Newton solve left of `max_steps`), or report the
+      failure at once (False).
+      A failed continuation reports `status` 5 and the load fraction it reached.
+    - `min_hole_gap` (1): a converged shape in which consecutive holes of a cable are closer
+      than this fraction of the subsegment length (neighbouring disks would collide), or whose
+      backbone passes through itself, reports `status` 6; in [0, 1), 0 turns the check off.
 
     The values are stored as numpy scalars (float64, int32): JAX traces them as data, so a
     solve with other settings reuses the compiled program, and a `StaticsSolver` can be passed
-    into a jitted function as an argument (a pytree of four scalars). Invalid settings raise
+    into a jitted function as an argument (a pytree of five scalars). Invalid settings raise
     `ValueError` when it is made.
     """
 
@@ -69,6 +78,8 @@ class StaticsSolver(eqx.Module):
     rtol: float = eqx.field(default=1e-10, converter=_as_float64)
     max_steps: int = eqx.field(default=200, converter=_as_int32)
     max_step: float = eqx.field(default=0.5, converter=_as_float64)
+    continuation: bool = eqx.field(default=True, static=True)
+    min_hole_gap: float = eqx.field(default=0.1, converter=_as_float64)
 
     def __check_init__(self):
         for name, low in (("atol", ">= 0"), ("rtol", ">= 0"), ("max_step", "> 0")):
@@ -82,6 +93,13 @@ class StaticsSolver(eqx.Module):
         if not any(map(is_tracer, (self.atol, self.rtol))) and self.atol == self.rtol == 0:
             raise ValueError("StaticsSolver: atol and rtol cannot both be 0 (the solve could "
                              "never stop)")
+        gap = self.min_hole_gap
+        if not is_tracer(gap) and not (isinstance(gap, np.float64) and 0 <= gap < 1):
+            raise ValueError(f"StaticsSolver: min_hole_gap must be a number in [0, 1), "
+                             f"got {_shown(gap)}")
+        if not isinstance(self.continuation, bool):
+            raise ValueError(f"StaticsSolver: continuation must be True or False, "
+                             f"got {self.continuation!r}")
         steps = self.max_steps
         if not is_tracer(steps) and not (isinstance(steps, np.int32) and steps >= 1):
             raise ValueError(f"StaticsSolver: max_steps must be an integer in 1..{_INT32_MAX}, "

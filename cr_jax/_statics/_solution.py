@@ -16,6 +16,8 @@ STEP_LIMIT = 1
 NON_FINITE = 2
 INVALID_INPUT = 3
 RESTART_LIMIT = 4
+CONTINUATION_FAILED = 5
+IMPLAUSIBLE_SHAPE = 6
 
 #: `StaticsSolution.status` codes and what they mean.
 STATUS_MESSAGES = {
@@ -24,6 +26,11 @@ STATUS_MESSAGES = {
     NON_FINITE: "non-finite residual (the robot folded onto itself or the input is non-physical)",
     INVALID_INPUT: "invalid input (non-finite or negative tensions): not solved",
     RESTART_LIMIT: "line search failed repeatedly (restart limit)",
+    CONTINUATION_FAILED: "no equilibrium connected to the straight robot: the load continuation "
+                         "stopped short of the full load (a fold of the load path)",
+    IMPLAUSIBLE_SHAPE: "no plausible equilibrium: the shape, or the loading path from straight "
+                       "to it, has neighbouring disks colliding or the backbone passing through "
+                       "itself",
 }
 
 
@@ -45,8 +52,19 @@ class StaticsSolution(eqx.Module):
       residual; 3 invalid input: non-finite or negative tensions in a traced call with
       `throw=False` (a member of a `vmap` batch; eagerly such tensions are a `ValueError`), not
       solved: `q` is the start, `num_steps` 0, `residual` inf, `segment_tensions` 0; 4 restart
-      limit: the line search failed more than 10 times (each failure rebuilds the Jacobian).
-      `STATUS_MESSAGES` holds the messages.
+      limit: the line search failed more than 10 times (each failure rebuilds the Jacobian);
+      5 continuation failed: neither the quasi-Newton solve nor the load continuation from
+      straight reached the full load (`q` is the last equilibrium found, at `load_fraction`);
+      (A continuation that runs out of `max_steps` reports 1, with its `load_fraction`.)
+      6 implausible shape: converged, but neighbouring disks collide or the backbone passes
+      through itself (`StaticsSolver.min_hole_gap`), or the load continuation's path from
+      straight reached such a shape at `load_fraction` (`q` is that shape: the rest of the
+      path is not physical). Statuses 1, 2 and 4 are the quasi-Newton
+      solve's own, reported when `StaticsSolver(continuation=False)`. `STATUS_MESSAGES` holds
+      the messages.
+    - `load_fraction` (): the fraction of the applied loads (tensions, gravity, external load)
+      the solve stopped at: 1, unless the load continuation stopped short (status 1, 5 or 6),
+      and then `q` is the equilibrium at that fraction.
     """
 
     q: jax.Array
@@ -56,6 +74,7 @@ class StaticsSolution(eqx.Module):
     residual: jax.Array
     num_steps: jax.Array
     status: jax.Array
+    load_fraction: jax.Array
 
     @property
     def iterations(self) -> jax.Array:
@@ -91,8 +110,14 @@ def check_converged(result, solution: StaticsSolution, what: str, consequence: s
     if is_tracer(status):
         return eqx.error_if(result, status != 0, f"{what}: the statics solve did not converge")
     if int(np.max(np.asarray(status))) != 0:
+        worst = int(np.max(np.asarray(status)))
+        reached = ""
+        fraction = float(np.min(np.asarray(solution.load_fraction)))
+        if worst in (CONTINUATION_FAILED, IMPLAUSIBLE_SHAPE) and fraction < 1:
+            reached = f"; the load continuation stopped at {fraction:.4g} of the applied load"
+        headline = "failed" if worst == IMPLAUSIBLE_SHAPE else "did not converge"
         raise NonConvergenceError(
-            f"{what}: the statics solve did not converge ({solution.message} after "
+            f"{what}: the statics solve {headline} ({solution.message} after "
             f"{int(np.max(np.asarray(solution.num_steps)))} steps, residual "
-            f"{float(np.max(np.asarray(solution.residual))):.3e} N m){consequence}")
+            f"{float(np.max(np.asarray(solution.residual))):.3e} N m{reached}){consequence}")
     return result

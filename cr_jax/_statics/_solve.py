@@ -11,6 +11,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._model import (
     ExternalLoad,
@@ -20,11 +21,27 @@ from .._model import (
     forward_kinematics,
     friction_sign,
 )
-from .._validation import check_configuration, check_friction_iterations, check_tensions
+from .._validation import (
+    any_tracer,
+    check_configuration,
+    check_friction_iterations,
+    check_tensions,
+)
 from ._broyden import quasi_newton
+from ._continuation import load_continuation
 from ._implicit import implicit_solution
 from ._options import StaticsSolver, resolve_solver
-from ._solution import StaticsSolution, check_converged
+from ._plausibility import implausible_shape
+from ._solution import (
+    CONVERGED,
+    IMPLAUSIBLE_SHAPE,
+    INVALID_INPUT,
+    NON_FINITE,
+    RESTART_LIMIT,
+    STEP_LIMIT,
+    StaticsSolution,
+    check_converged,
+)
 
 
 def statics_arguments(robot: Robot, tensions, friction, friction_iterations, q0, throw=True):
@@ -44,7 +61,12 @@ def statics_arguments(robot: Robot, tensions, friction, friction_iterations, q0,
             check_friction_iterations(friction_iterations), check_configuration(robot, q0))
 
 
-def _solve(robot, tensions, s, load, q0, iterations, solver):
+#: The phases of a solve (a static argument of the compiled solve): the quasi-Newton solve
+#: alone, the load continuation alone, or the first with the second as its fallback.
+QUASI_NEWTON, CONTINUATION, BOTH = "quasi-newton", "continuation", "both"
+
+
+def _solve(robot, tensions, s, load, q0, iterations, solver, phases):
     # Tensions that are not finite or negative get here only traced with `throw=False` (e.g. one
     # row of a vmapped batch): that member is not solved (status INVALID_INPUT) and computes
     # with zero tensions, so no NaN reaches the other members or any derivative.
@@ -55,7 +77,17 @@ def _solve(robot, tensions, s, load, q0, iterations, solver):
     if straight:
         q0 = jnp.zeros((robot.n_disks, 3))
     frozen = jax.lax.stop_gradient((q0, params))
-    q_raw, res, k, status = quasi_newton(*frozen, iterations, solver, straight, invalid)
+    if phases == CONTINUATION:
+        first = (q0, jnp.inf, 0, jnp.where(invalid, INVALID_INPUT, STEP_LIMIT))
+    else:
+        first = quasi_newton(*frozen, iterations, solver, straight, invalid)
+    q_raw, res, k, status = first
+    fraction = jnp.ones(())
+    if phases != QUASI_NEWTON:
+        q_raw, res, k, status, fraction = _fallback(frozen[1], iterations, solver, first,
+                                                    phases == CONTINUATION)
+    implausible = implausible_shape(robot, forward_kinematics(q_raw, robot.segment_length),
+                                    solver.min_hole_gap)
     q = implicit_solution(q_raw, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
     _, _, seg = cable_state(robot, kin, tensions, s, iterations)
@@ -66,13 +98,54 @@ def _solve(robot, tensions, s, load, q0, iterations, solver):
         segment_tensions=seg,
         residual=res,
         num_steps=k,
-        status=status,
+        status=jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status),
+        load_fraction=fraction,
     )
+
+
+def _fallback(params, iterations, solver, first, always):
+    # The load continuation for whatever the quasi-Newton solve did not converge, or converged
+    # to an implausible shape (quasi-Newton steps can jump to a distant, folded solution; the
+    # continuation follows the loading path from straight); never for invalid input. Under
+    # `vmap` its loop runs only while some member needs it.
+    q, res, k, status = first
+    robot = params[0]
+    retry = (status != INVALID_INPUT) & (k < solver.max_steps)
+    if not always:
+        implausible = implausible_shape(robot, forward_kinematics(q, robot.segment_length),
+                                        solver.min_hole_gap)
+        retry = retry & ((status != CONVERGED) | implausible)
+    q_c, res_c, k_c, status_c, fraction = load_continuation(params, iterations, solver, retry,
+                                                            solver.max_steps - k)
+    pick = lambda new, old: jnp.where(retry, new, old)  # noqa: E731
+    return (pick(q_c, q), pick(res_c, res), k + k_c, pick(status_c, status),
+            pick(fraction, 1.0))
 
 
 # The settings in `solver` are numpy scalars (see `StaticsSolver`): traced, not static, so
 # changing them does not recompile.
 solve_compiled = eqx.filter_jit(_solve)
+
+#: Statuses after which an eager solve runs the load continuation (`StaticsSolver.continuation`).
+RETRY_STATUSES = (STEP_LIMIT, NON_FINITE, RESTART_LIMIT, IMPLAUSIBLE_SHAPE)
+
+
+def solve_eager_or_traced(robot, tensions, s, load, q0, iterations, solver):
+    """The compiled solve with the fallback the solver asks for. Traced (under `jit`, `vmap` or
+    a derivative), the continuation is part of the compiled program. Eagerly it is compiled and
+    run only for a solve that needs it, so that a first solve compiles no faster path than it
+    uses (the continuation adds ~3 s of compilation)."""
+    if not solver.continuation:
+        return solve_compiled(robot, tensions, s, load, q0, iterations, solver, QUASI_NEWTON)
+    if any_tracer(robot, tensions, s, load, q0, solver):
+        return solve_compiled(robot, tensions, s, load, q0, iterations, solver, BOTH)
+    sol = solve_compiled(robot, tensions, s, load, q0, iterations, solver, QUASI_NEWTON)
+    left = int(solver.max_steps) - int(sol.num_steps)
+    if int(sol.status) not in RETRY_STATUSES or left < 1:
+        return sol
+    rest = eqx.tree_at(lambda r: r.max_steps, solver, np.int32(left))
+    retry = solve_compiled(robot, tensions, s, load, None, iterations, rest, CONTINUATION)
+    return eqx.tree_at(lambda r: r.num_steps, retry, retry.num_steps + sol.num_steps)
 
 
 def solve_statics(
@@ -114,5 +187,5 @@ def solve_statics(
     tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
                                                     friction_iterations, q0, throw)
     solver = resolve_solver(solver, atol=atol, rtol=rtol, max_steps=max_steps, max_step=max_step)
-    sol = solve_compiled(robot, tensions, s, load, q0, iterations, solver)
+    sol = solve_eager_or_traced(robot, tensions, s, load, q0, iterations, solver)
     return check_converged(sol, sol, "solve_statics") if throw else sol

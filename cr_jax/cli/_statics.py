@@ -82,7 +82,10 @@ def _print_summary(info, robot, sol, record, tensions, friction_text, plot) -> N
     verdict = "yes" if record["converged"] else f"NO ({record['message']})"
     res = record["residual"]
     res_text = "nan" if res is None else f"{res:.3e}"
-    print(f"converged: {verdict}; {record['iterations']} solver steps, residual {res_text} N m")
+    reached = record["load_fraction"]
+    stopped = "" if reached == 1 else f"; reached {reached:.4g} of the applied load"
+    print(f"converged: {verdict}; {record['iterations']} solver steps, residual {res_text} N m"
+          f"{stopped}")
     if plot is not None:
         print(f"plot: {plot}")
 
