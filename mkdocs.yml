@@ -1,6 +1,9 @@
 site_name: cr_jax
 site_description: A differentiable JAX simulator of cable-driven continuum robots
 docs_dir: docs
+# The hook's source lives in docs/ but is not a page of the site.
+exclude_docs: |
+  hooks/
 
 theme:
   name: material
@@ -10,9 +13,14 @@ theme:
     - content.code.copy
 
 nav:
-  - Home: index.md
+  - Getting started: index.md
   - Model: model.md
   - API: api.md
+  # docs/hooks/notebooks.py appends "Notebooks": one page per notebooks/*.ipynb, generated at
+  # build time from the executed notebook.
+
+hooks:
+  - docs/hooks/notebooks.py
 
 plugins:
   - search
