@@ -1,7 +1,8 @@
 """Benchmark of the statics solver on the paper robot (8 disks, 3 cables, loading friction).
 
 Reports, in one run: compile time; median warm single-solve time; batched throughput with vmap for
-1,000 and 10,000 tension vectors; the same for the tip Jacobian with respect to the tensions
+1,000 and 10,000 tension vectors (also without the load-continuation fallback, to show what it
+costs when no member needs it); the same for the tip Jacobian with respect to the tensions
 (implicit differentiation); and, as the baseline, a plain Newton method that forms the dense
 autodiff Jacobian at every step (8 fixed steps, the same residual).
 
@@ -107,6 +108,9 @@ def main(argv=None) -> int:
         return sol.tip_position, sol.status
 
     batched = jax.jit(jax.vmap(solve_batch))
+    quasi_newton = cr.StaticsSolver(continuation=False)
+    batched_quasi_newton = jax.jit(jax.vmap(
+        lambda t: cr.solve_statics(robot, t, throw=False, solver=quasi_newton).tip_position))
     batched_jac = jax.jit(jax.vmap(jax.jacfwd(tip)))
     s = friction_sign(robot, "loading")
     baseline = jax.jit(jax.vmap(dense_newton_baseline(robot, s)))
@@ -122,7 +126,8 @@ def main(argv=None) -> int:
         batch = jnp.asarray(rng.uniform(0, 10, (n, 3)))
         row = {}
         for name, fn in (("solve", batched), ("tip_jacobian", batched_jac),
-                         ("baseline_dense_newton", baseline)):
+                         ("baseline_dense_newton", baseline),
+                         ("solve_without_fallback", batched_quasi_newton)):
             t_first = first_call(fn, batch)
             t_med = median_time(fn, batch, repeats=3 if n >= 10000 else 5)
             row[name] = {"compile_s": t_first - t_med, "median_s": t_med, "per_second": n / t_med}
@@ -152,6 +157,8 @@ def main(argv=None) -> int:
               f"{row['baseline_dense_newton']['per_second']:.0f} eq/s "
               f"-> {row['speedup_vs_baseline']:.1f} x; all converged: {row['all_converged']}"
               f"   [target >= 20000 eq/s]")
+        print(f"  the same without the continuation fallback (StaticsSolver(continuation="
+              f"False)): {row['solve_without_fallback']['per_second']:.0f} eq/s")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)

@@ -117,14 +117,16 @@ def test_every_status_is_truthful(study_case):
         robot, member = take(robots, i), take(sol, i)
         residual = float(scaled_residual(robot, member.q, tensions[i], s[i], fraction[i]))
         bound = tolerance(robot, member.q)
-        # A reported equilibrium (status 0, 5 and 6: at its load fraction) is one.
-        if status[i] in (0, 5, 6):
+        # A reported equilibrium (status 0 and 6, and 1 and 5 where the continuation stopped
+        # short: at its load fraction) is one.
+        if status[i] in (0, 6) or fraction[i] < 1.0:
             assert residual <= 1.01 * bound, (i, status[i], residual, bound)
         if status[i] == 0:
             assert plausible(robot, member), i
         elif status[i] == 6:
             assert not plausible(robot, member), i
-        else:  # 1 and 5: stopped short of the full load, at a plausible shape
-            assert fraction[i] < 1.0 and plausible(robot, member), i
+        else:  # 1 and 5: not an equilibrium of the full load; a plausible shape on the path
+            assert status[i] == 1 or fraction[i] < 1.0, i
+            assert fraction[i] == 1.0 or plausible(robot, member), i
             full = float(scaled_residual(robot, member.q, tensions[i], s[i], 1.0))
             assert full > tolerance(robot, member.q), i

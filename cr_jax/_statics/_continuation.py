@@ -35,9 +35,9 @@ from ._residual import angle_scale, statics_residual
 from ._solution import CONTINUATION_FAILED, CONVERGED, IMPLAUSIBLE_SHAPE, STEP_LIMIT
 
 #: Smallest load-fraction step of the continuation before it gives up.
-MIN_LOAD_STEP = 2.0**-12
+MIN_LOAD_STEP = 2.0**-10
 #: Levenberg–Marquardt iterations one corrector may take before its load step is halved.
-MAX_CORRECTOR_STEPS = 30
+MAX_CORRECTOR_STEPS = 12
 #: Damping beyond which a corrector counts as failed (the merit has a minimum with Q != 0).
 MAX_DAMPING = 1e8
 

@@ -86,10 +86,10 @@ def _solve(robot, tensions, s, load, q0, iterations, solver, phases):
     if phases != QUASI_NEWTON:
         q_raw, res, k, status, fraction = _fallback(frozen[1], iterations, solver, first,
                                                     phases == CONTINUATION)
-    implausible = implausible_shape(robot, forward_kinematics(q_raw, robot.segment_length),
-                                    solver.min_hole_gap)
     q = implicit_solution(q_raw, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
+    if phases == QUASI_NEWTON:  # (the fallback has checked its shapes)
+        status = _flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
     _, _, seg = cable_state(robot, kin, tensions, s, iterations)
     return StaticsSolution(
         q=q,
@@ -98,9 +98,15 @@ def _solve(robot, tensions, s, load, q0, iterations, solver, phases):
         segment_tensions=seg,
         residual=res,
         num_steps=k,
-        status=jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status),
+        status=status,
         load_fraction=fraction,
     )
+
+
+def _flag_implausible(robot, kin, solver, status):
+    # A converged shape that fails the plausibility check gets status IMPLAUSIBLE_SHAPE.
+    implausible = implausible_shape(robot, kin, solver.min_hole_gap)
+    return jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status)
 
 
 def _fallback(params, iterations, solver, first, always):
@@ -112,9 +118,9 @@ def _fallback(params, iterations, solver, first, always):
     robot = params[0]
     retry = (status != INVALID_INPUT) & (k < solver.max_steps)
     if not always:
-        implausible = implausible_shape(robot, forward_kinematics(q, robot.segment_length),
-                                        solver.min_hole_gap)
-        retry = retry & ((status != CONVERGED) | implausible)
+        status = _flag_implausible(robot, forward_kinematics(q, robot.segment_length), solver,
+                                   status)
+        retry = retry & (status != CONVERGED)
     q_c, res_c, k_c, status_c, fraction = load_continuation(params, iterations, solver, retry,
                                                             solver.max_steps - k)
     pick = lambda new, old: jnp.where(retry, new, old)  # noqa: E731
