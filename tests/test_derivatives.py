@@ -197,8 +197,9 @@ def test_grad_of_vmap_matches_forward_mode_and_central_differences():
 
 
 def test_non_converged_derivatives_raise_or_report():
-    # 500 N: the load path from straight folds the robot (status 6) at ~80 N.
-    with pytest.raises(cr_jax.NonConvergenceError, match="no plausible equilibrium"):
+    # 500 N folds the robot: no equilibrium within the step limit (quasi-Newton restarts, then
+    # a load continuation that runs out of steps).
+    with pytest.raises(cr_jax.NonConvergenceError, match="the statics solve"):
         cr_jax.tip_jacobian(ROBOT, [500.0, 0.0, 0.0])
     jac = cr_jax.tip_jacobian(ROBOT, [500.0, 0.0, 0.0], throw=False)
     assert int(jac.solution.status) != 0 and float(jac.solution.residual) > 1e-6
