@@ -71,9 +71,11 @@ from ._model import (
 # -- statics ------------------------------------------------------------------------------------
 from ._statics import (
     STATUS_MESSAGES as STATUS_MESSAGES,
+    CompiledStatics as CompiledStatics,
     NonConvergenceError as NonConvergenceError,
     StaticsSolution as StaticsSolution,
     StaticsSolver as StaticsSolver,
+    compile_statics as compile_statics,
     solve_statics as solve_statics,
 )
 

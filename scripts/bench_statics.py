@@ -1,6 +1,7 @@
 """Benchmark of the statics solver on the paper robot (8 disks, 3 cables, loading friction).
 
-Reports, in one run: compile time; median warm single-solve time; batched throughput with vmap for
+Reports, in one run: compile time; median warm single-solve time (`solve_statics`, and a call of
+`compile_statics(robot)`); batched throughput with vmap for
 1,000 and 10,000 tension vectors (also without the load-continuation fallback, to show what it
 costs when no member needs it); the same for the tip Jacobian with respect to the tensions
 (implicit differentiation); and, as the baseline, a plain Newton method that forms the dense
@@ -84,6 +85,12 @@ def main(argv=None) -> int:
     it = iter(tensions * 2)
     t_single = median_time(lambda: cr.solve_statics(robot, next(it)).q, repeats=repeats)
     results["single_solve"] = {"compile_s": t_first - t_single, "median_ms": 1e3 * t_single}
+    compiled = cr.compile_statics(robot)
+    t_first = first_call(lambda t: compiled(t).q, tensions[0])
+    it = iter(tensions * 2)
+    t_compiled = median_time(lambda: compiled(next(it)).q, repeats=repeats)
+    results["single_solve_compiled"] = {"compile_s": t_first - t_compiled,
+                                        "median_ms": 1e3 * t_compiled}
 
     # -- tip Jacobian d(tip)/dT by implicit differentiation --------------------------------
     def tip(t):
@@ -142,6 +149,9 @@ def main(argv=None) -> int:
     single = results["single_solve"]
     print(f"single solve (public API): median {single['median_ms']:.3f} ms, "
           f"compile {single['compile_s']:.2f} s   [target <= 0.5 ms, compile <= 5 s]")
+    comp = results["single_solve_compiled"]
+    print(f"single solve (cr.compile_statics(robot), then a call): median "
+          f"{comp['median_ms']:.3f} ms, compile {comp['compile_s']:.2f} s   [target <= 0.3 ms]")
     tj = results["tip_jacobian"]
     print(f"tip Jacobian dtip/dT (jit): median {tj['median_ms']:.3f} ms = "
           f"{tj['ratio_to_solve']:.2f} x one jitted solve ({tj['solve_same_jit_ms']:.3f} ms), "

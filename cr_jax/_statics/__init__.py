@@ -4,9 +4,12 @@ derivatives.
 `_options` (StaticsSolver) -> `_solution` (StaticsSolution, status codes) -> `_residual` (Q and
 its scale) -> `_broyden` (quasi-Newton), `_continuation` (its fallback: load continuation with a
 trust-region Newton corrector), `_plausibility` (disk collisions) and `_implicit` (implicit
-JVP) -> `_solve` (solve_statics).
+JVP) -> `_solve` (solve_statics) -> `_compiled` (compile_statics: a fixed robot's solve as a
+compiled callable).
 """
 
+from ._compiled import CompiledStatics as CompiledStatics
+from ._compiled import compile_statics as compile_statics
 from ._options import StaticsSolver as StaticsSolver
 from ._options import resolve_solver as resolve_solver
 from ._solution import CONTINUATION_FAILED as CONTINUATION_FAILED

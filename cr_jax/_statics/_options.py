@@ -112,10 +112,15 @@ def resolve_solver(solver: StaticsSolver | None = None, **keywords) -> StaticsSo
     `max_step`; None means not given). Giving both is a `ValueError`."""
     given = {name: value for name, value in keywords.items() if value is not None}
     if solver is None:
-        return StaticsSolver(**given)
+        # Making a StaticsSolver costs ~0.15 ms (converters and checks): the default is made once.
+        return StaticsSolver(**given) if given else DEFAULT_SOLVER
     if not isinstance(solver, StaticsSolver):
         raise ValueError(f"solver must be a StaticsSolver, got {type(solver).__name__}")
     if given:
         raise ValueError(f"give the solver settings either as solver= or as {', '.join(given)}"
                          ", not both")
     return solver
+
+
+#: `StaticsSolver()`, shared by every call that gives no solver settings.
+DEFAULT_SOLVER = StaticsSolver()

@@ -66,7 +66,9 @@ def statics_arguments(robot: Robot, tensions, friction, friction_iterations, q0,
 QUASI_NEWTON, CONTINUATION, BOTH = "quasi-newton", "continuation", "both"
 
 
-def _solve(robot, tensions, s, load, q0, iterations, solver, phases):
+def solve_program(robot, tensions, s, load, q0, iterations, solver, phases):
+    """The traceable solve (what `solve_compiled` compiles); `phases` is one of QUASI_NEWTON,
+    CONTINUATION and BOTH. The arguments as `statics_arguments` returns them."""
     # Tensions that are not finite or negative get here only traced with `throw=False` (e.g. one
     # row of a vmapped batch): that member is not solved (status INVALID_INPUT) and computes
     # with zero tensions, so no NaN reaches the other members or any derivative.
@@ -128,29 +130,32 @@ def _fallback(params, iterations, solver, first, always):
             pick(fraction, 1.0))
 
 
-# The settings in `solver` are numpy scalars (see `StaticsSolver`): traced, not static, so
-# changing them does not recompile.
-solve_compiled = eqx.filter_jit(_solve)
+# Every argument is a pytree of arrays (the robot's routing and `solver.continuation` are
+# static fields, part of the tree structure) but `iterations` and `phases`; the settings in
+# `solver` are numpy scalars (see `StaticsSolver`): traced, not static, so changing them does
+# not recompile. `jax.jit` dispatches a call ~0.1 ms faster than `eqx.filter_jit`.
+solve_compiled = jax.jit(solve_program, static_argnums=(5, 7))
 
 #: Statuses after which an eager solve runs the load continuation (`StaticsSolver.continuation`).
 RETRY_STATUSES = (STEP_LIMIT, NON_FINITE, RESTART_LIMIT, IMPLAUSIBLE_SHAPE)
 
 
-def solve_eager_or_traced(robot, tensions, s, load, q0, iterations, solver):
-    """The compiled solve with the fallback the solver asks for. Traced (under `jit`, `vmap` or
-    a derivative), the continuation is part of the compiled program. Eagerly it is compiled and
-    run only for a solve that needs it, so that a first solve compiles no faster path than it
-    uses (the continuation adds ~3 s of compilation)."""
+def solve_with_fallback(compiled, solver: StaticsSolver, traced: bool):
+    """A solve with the fallback `solver` asks for. `compiled(phases, solver, warm)` runs the
+    compiled solve (`warm`: from the caller's start, else from straight). Traced (under `jit`,
+    `vmap` or a derivative), the continuation is part of the compiled program. Eagerly it is
+    compiled and run only for a solve that needs it, so that a first solve compiles no path it
+    does not use (the continuation adds ~3 s of compilation)."""
     if not solver.continuation:
-        return solve_compiled(robot, tensions, s, load, q0, iterations, solver, QUASI_NEWTON)
-    if any_tracer(robot, tensions, s, load, q0, solver):
-        return solve_compiled(robot, tensions, s, load, q0, iterations, solver, BOTH)
-    sol = solve_compiled(robot, tensions, s, load, q0, iterations, solver, QUASI_NEWTON)
+        return compiled(QUASI_NEWTON, solver, True)
+    if traced:
+        return compiled(BOTH, solver, True)
+    sol = compiled(QUASI_NEWTON, solver, True)
     left = int(solver.max_steps) - int(sol.num_steps)
     if int(sol.status) not in RETRY_STATUSES or left < 1:
         return sol
     rest = eqx.tree_at(lambda r: r.max_steps, solver, np.int32(left))
-    retry = solve_compiled(robot, tensions, s, load, None, iterations, rest, CONTINUATION)
+    retry = compiled(CONTINUATION, rest, False)
     return eqx.tree_at(lambda r: r.num_steps, retry, retry.num_steps + sol.num_steps)
 
 
@@ -193,5 +198,10 @@ def solve_statics(
     tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
                                                     friction_iterations, q0, throw)
     solver = resolve_solver(solver, atol=atol, rtol=rtol, max_steps=max_steps, max_step=max_step)
-    sol = solve_eager_or_traced(robot, tensions, s, load, q0, iterations, solver)
+    def compiled(phases, settings, warm):
+        return solve_compiled(robot, tensions, s, load, q0 if warm else None, iterations,
+                              settings, phases)
+
+    traced = any_tracer(robot, tensions, s, load, q0, solver)
+    sol = solve_with_fallback(compiled, solver, traced)
     return check_converged(sol, sol, "solve_statics") if throw else sol
