@@ -7,7 +7,9 @@ Nothing here reuses cr_jax's solver; the references are written from the paper a
 from __future__ import annotations
 
 import functools
+import importlib.util
 import math
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -246,3 +248,13 @@ def angle_scale(robot) -> np.ndarray:
     """(N, 3) factors turning coordinates into radians: (L0, L0, 1)."""
     length = np.asarray(robot.segment_length)
     return np.stack([length, length, np.ones_like(length)], -1)
+
+
+def load_script(name: str):
+    """The module `scripts/<name>.py` (the scripts are not a package), for tests that use the
+    code of a script: the notebook runner, the convergence study."""
+    path = pathlib.Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

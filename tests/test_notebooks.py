@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import base64
 import binascii
-import importlib.util
 import json
 import pathlib
 
+import helpers
 import pytest
 
 import cr_jax
@@ -36,15 +36,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 RERUN = "run `python scripts/run_notebooks.py` to regenerate the stored outputs"
 
 
-def _load_runner():
-    spec = importlib.util.spec_from_file_location("run_notebooks",
-                                                  ROOT / "scripts" / "run_notebooks.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-runner = _load_runner()
+runner = helpers.load_script("run_notebooks")
 
 
 def read_book(path: pathlib.Path) -> dict:

@@ -9,10 +9,8 @@ the disk poses with numpy.
 
 from __future__ import annotations
 
-import importlib.util
-import pathlib
-
 import equinox as eqx
+import helpers
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -20,19 +18,10 @@ import pytest
 
 import cr_jax
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 COUNT = 240
 
 
-def _load_study():
-    spec = importlib.util.spec_from_file_location("statics_convergence",
-                                                  ROOT / "scripts" / "statics_convergence.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-study = _load_study()
+study = helpers.load_script("statics_convergence")
 
 
 @jax.jit
