@@ -185,8 +185,9 @@ def solve_statics(
       number of friction rounds (1 = constant tension, the paper uses 3).
     - `load`: optional `ExternalLoad` (base-frame forces/moments on the disks).
     - `q0`: initial guess (N, 3) or a previous `StaticsSolution` (warm start); default straight.
-    - `solver`: the solver settings, a `StaticsSolver` (tolerances, step limits); default
-      `StaticsSolver()`.
+    - `solver`: the solver settings, a `StaticsSolver` (tolerances, step limits, the load-
+      continuation fallback used when the quasi-Newton solve fails, the plausibility check);
+      default `StaticsSolver()`.
     - `throw`: raise `NonConvergenceError` if not converged (use False under `vmap` and read
       `status`; then a member with non-finite or negative tensions gets status 3 instead of
       failing the whole batch).
