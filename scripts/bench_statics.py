@@ -8,6 +8,7 @@ costs when no member needs it); the same for the tip Jacobian with respect to th
 autodiff Jacobian at every step (8 fixed steps, the same residual).
 
     python scripts/bench_statics.py [--quick] [--json FILE]
+    python scripts/bench_statics.py --scaling [--json FILE]   # N = 4..64 disks, C = 3..12 cables
 
 Median times are after compilation. Compile time is the first call minus one warm call.
 """
@@ -66,11 +67,57 @@ def dense_newton_baseline(robot, s):
     return solve
 
 
+#: The scaling study: disks at three cables, then cables at the paper's eight disks.
+SCALING_CASES = [(n, 3) for n in (4, 8, 16, 32, 64)] + [(8, 6), (8, 12)]
+
+
+def scaling_table(batch: int = 1000, repeats: int = 20) -> list[dict]:
+    """Solve and compile time against the number of disks N and cables C: the paper's disks and
+    core with N subsegments of 240 mm / N (the same total length), C cables equally spaced on
+    the 12.5 mm circle, random tensions of 0-10 N (loading friction); a jitted single solve and
+    a `vmap` batch of `batch` solves, each with its compile time."""
+    rng = np.random.default_rng(1)
+    rows = []
+    for n, c in SCALING_CASES:
+        robot = cr.paper_robot(n_disks=n, segment_length=0.24 / n,
+                               hole_angle=2 * np.pi * np.arange(c) / c)
+        tensions = [jnp.asarray(rng.uniform(0, 10, c)) for _ in range(repeats)]
+        batch_t = jnp.asarray(rng.uniform(0, 10, (batch, c)))
+
+        def tip(t, robot=robot):
+            sol = cr.solve_statics(robot, t, throw=False)
+            return sol.tip_position, sol.status
+
+        single, batched = jax.jit(tip), jax.jit(jax.vmap(tip))
+        t_first = first_call(single, tensions[0])
+        it = iter(tensions * 2)
+        t_single = median_time(lambda: single(next(it)), repeats=repeats)
+        b_first = first_call(batched, batch_t)
+        t_batch = median_time(batched, batch_t, repeats=3)
+        converged = float(np.mean(np.asarray(batched(batch_t)[1]) == 0))
+        rows.append({"disks": n, "cables": c, "single_ms": 1e3 * t_single,
+                     "single_compile_s": t_first - t_single, "batch_per_s": batch / t_batch,
+                     "batch_compile_s": b_first - t_batch, "converged": converged})
+        row = rows[-1]
+        print(f"N = {n:2d}, C = {c:2d}: single {row['single_ms']:.3f} ms (compile "
+              f"{row['single_compile_s']:.1f} s); batch of {batch}: {row['batch_per_s']:.0f} eq/s "
+              f"(compile {row['batch_compile_s']:.1f} s); converged {converged:.1%}", flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, batch 1000 only")
     parser.add_argument("--json", help="also write the results to this JSON file")
+    parser.add_argument("--scaling", action="store_true",
+                        help="only the scaling of solve and compile time with disks and cables")
     args = parser.parse_args(argv)
+    if args.scaling:
+        rows = scaling_table()
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(rows, fh, indent=2)
+        return 0
     repeats = 20 if args.quick else 100
     sizes = (1000,) if args.quick else (1000, 10000)
 
