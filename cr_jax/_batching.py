@@ -58,13 +58,31 @@ def concatenate(parts: list, n: int):
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
 
 
+def batch_sharding():
+    """A sharding of a batch's leading axis across all local devices (a 1-D mesh "batch"), or
+    None on a single device. A compiled, vmapped function given a chunk placed this way runs
+    on every device, each on its share of the chunk (XLA's SPMD partitioner splits the
+    computation as its input is split)."""
+    devices = jax.local_devices()
+    if len(devices) < 2:
+        return None
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
 def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: str = "sweep"):
     """Apply a batched function `fn(chunk (chunk_size, ...)) -> pytree` over `batch` (B, ...)
     in equal chunks (the last one padded by repeating the last row), then concatenate and trim.
 
-    Equal chunk shapes mean one compilation for any B; results come back as numpy arrays.
+    Equal chunk shapes mean one compilation for any B; results come back as numpy arrays. With
+    several local devices each chunk is split across them (`batch_sharding`; `chunk_size` is
+    rounded up to a multiple of the device count).
     """
     chunk_size = check_positive_int("chunk_size", chunk_size)
+    sharding = batch_sharding()
+    if sharding is not None:
+        devices = sharding.mesh.size
+        chunk_size = -(-chunk_size // devices) * devices
     n = batch.shape[0]
     n_chunks = -(-n // chunk_size)
     bar = Progress(n, label, progress_enabled(progress, n))
@@ -74,7 +92,7 @@ def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: st
         if piece.shape[0] < chunk_size:
             pad = np.repeat(piece[-1:], chunk_size - piece.shape[0], axis=0)
             piece = np.concatenate([piece, pad])
-        out = fn(jnp.asarray(piece))
+        out = fn(jnp.asarray(piece) if sharding is None else jax.device_put(piece, sharding))
         parts.append(jax.tree_util.tree_map(np.asarray, out))
         bar.update(min((k + 1) * chunk_size, n))
     return concatenate(parts, n)

@@ -1,0 +1,46 @@
+"""Sweeps split their batch across all local devices (`jax.sharding`, a 1-D mesh over the batch
+axis). Tested on CPU with two forced host devices, in a subprocess (the device count is fixed
+when jax starts): the sharded sweep must equal one `vmap` on one device."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+SCRIPT = textwrap.dedent("""
+    import jax
+    import numpy as np
+    import cr_jax as cr
+
+    assert jax.local_device_count() == 2, jax.devices()
+    placed = []  # every placement the sweep asks for
+    device_put = jax.device_put
+    def spy(x, device=None, *args, **kwargs):
+        placed.append(device)
+        return device_put(x, device, *args, **kwargs)
+    jax.device_put = spy
+    robot = cr.paper_robot(n_disks=4)
+    tensions = np.random.default_rng(0).uniform(0.0, 5.0, (7, 3))
+    # chunk_size 3 is rounded up to 4, a multiple of the 2 devices; 7 rows make 2 chunks.
+    sweep = cr.sweep_statics(robot, tensions, chunk_size=3)
+    jax.device_put = device_put
+    shardings = [p for p in placed if isinstance(p, jax.sharding.NamedSharding)]
+    assert len(shardings) == 2 and all(p.mesh.size == 2 for p in shardings), placed
+    one_device = jax.jit(jax.vmap(lambda t: cr.solve_statics(robot, t, throw=False)))
+    ref = one_device(jax.device_put(tensions, jax.devices()[0]))
+    assert np.all(sweep.status == 0), sweep.status
+    np.testing.assert_allclose(sweep.q, np.asarray(ref.q), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(sweep.num_steps, np.asarray(ref.num_steps))
+    print("sharded sweep == one device")
+""")
+
+
+def test_sweep_sharded_over_two_devices_equals_one_device():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "sharded sweep == one device" in out.stdout
