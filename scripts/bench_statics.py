@@ -3,7 +3,8 @@
 Reports, in one run: compile time; median warm single-solve time (`solve_statics`, and a call of
 `compile_statics(robot)`); batched throughput with vmap for
 1,000 and 10,000 tension vectors (also without the load-continuation fallback, to show what it
-costs when no member needs it); the same for the tip Jacobian with respect to the tensions
+costs when no member needs it); a path of 1,000 tensions by `continuation` (warm starts) beside
+`sweep_statics`; the same for the tip Jacobian with respect to the tensions
 (implicit differentiation); and, as the baseline, a plain Newton method that forms the dense
 autodiff Jacobian at every step (8 fixed steps, the same residual).
 
@@ -191,6 +192,19 @@ def main(argv=None) -> int:
             "median_s"]
         results[f"batch_{n}"] = row
 
+    # -- warm starts along a path (continuation) beside the same equilibria solved independently
+    path = cr.tension_path(robot, 1, 0.0, 10.0, 1000)
+    t_first = first_call(lambda p: cr.continuation(robot, p).q, path)
+    t_path = median_time(lambda: cr.continuation(robot, path).q, repeats=3)
+    t_first_sweep = first_call(lambda p: cr.sweep_statics(robot, p).q, path)
+    t_sweep = median_time(lambda: cr.sweep_statics(robot, path).q, repeats=3)
+    steps_path = float(np.mean(cr.continuation(robot, path).num_steps))
+    steps_sweep = float(np.mean(cr.sweep_statics(robot, path).num_steps))
+    results["path_1000"] = {
+        "continuation_per_s": 1000 / t_path, "continuation_compile_s": t_first - t_path,
+        "continuation_mean_steps": steps_path, "sweep_per_s": 1000 / t_sweep,
+        "sweep_compile_s": t_first_sweep - t_sweep, "sweep_mean_steps": steps_sweep}
+
     print(f"cr_jax statics benchmark (paper robot, loading friction, exact friction limit); "
           f"{os.cpu_count()} CPUs, jax {jax.__version__}")
     single = results["single_solve"]
@@ -216,6 +230,11 @@ def main(argv=None) -> int:
               f"   [target >= 20000 eq/s]")
         print(f"  the same without the continuation fallback (StaticsSolver(continuation="
               f"False)): {row['solve_without_fallback']['per_second']:.0f} eq/s")
+    pr = results["path_1000"]
+    print(f"path of 1,000 tensions (cable 1, 0-10 N): continuation (warm starts) "
+          f"{pr['continuation_per_s']:.0f} eq/s, {pr['continuation_mean_steps']:.1f} steps each; "
+          f"sweep_statics (independent, from straight) {pr['sweep_per_s']:.0f} eq/s, "
+          f"{pr['sweep_mean_steps']:.1f} steps each")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)
