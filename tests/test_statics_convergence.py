@@ -69,7 +69,10 @@ def study_case(request):
     """The random problems and their solutions; one more member, a copy of the first with a
     NaN tension, rides along in the batch (it must get status 3 and spoil nothing)."""
     robots, tensions, s, modes, lam = study.random_problems(request.param, COUNT, seed=0)
-    extra = lambda x: jnp.concatenate([x, x[:1]])  # noqa: E731
+
+    def extra(x):
+        return jnp.concatenate([x, x[:1]])
+
     sol = study.solve_batch(jax.tree_util.tree_map(extra, robots),
                             extra(tensions).at[-1, 1].set(jnp.nan), extra(s))
     assert int(sol.status[-1]) == 3 and float(sol.residual[-1]) == np.inf
