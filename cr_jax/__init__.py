@@ -92,6 +92,7 @@ from ._dynamics import (
     IntegrationError as IntegrationError,
     Integrator as Integrator,
     KaneChord as KaneChord,
+    KaneRosenbrock as KaneRosenbrock,
     RampTension as RampTension,
     SampledTension as SampledTension,
     SimulationResult as SimulationResult,

@@ -3,12 +3,12 @@ integration of Kane's equations with diffrax (single runs and batches), and diff
 trajectories.
 
 Modules, bottom to top: `_profiles` (tension profiles) and `_profile_batch` (batches of them);
-`_options` (`Integrator`, the legacy-keyword shim; `ModelOptions` lives in `_model`);
 `_state` (scaled state, vector field, approximate Jacobian); `_diffrax_adapter` (all reliance
-on diffrax internals);
-`_chord` (`KaneChord`); `_solve` (solvers, the one `diffeqsolve` call); `_results`; `_setup`
-(checks and initial state shared by the entry points); the entry points `_simulate`, `_batch`,
-`_trajectory`.
+on diffrax internals); `_chord` (`KaneChord`, the Newton of the ESDIRK solvers);
+`_rosenbrock` (`KaneRosenbrock`, the linearly implicit solver); `_options` (`Integrator`, the
+legacy-keyword shim; `ModelOptions` lives in `_model`); `_solve` (solvers, the one
+`diffeqsolve` call); `_results`; `_setup` (checks and initial state shared by the entry
+points); the entry points `_simulate`, `_batch`, `_trajectory`.
 """
 
 from ._batch import DEFAULT_CHUNK as DEFAULT_CHUNK
@@ -32,6 +32,7 @@ from ._results import BatchSimulationResult as BatchSimulationResult
 from ._results import Energies as Energies
 from ._results import IntegrationError as IntegrationError
 from ._results import SimulationResult as SimulationResult
+from ._rosenbrock import KaneRosenbrock as KaneRosenbrock
 from ._setup import initial_state as initial_state
 from ._setup import output_times as output_times
 from ._simulate import simulate as simulate

@@ -24,6 +24,7 @@ import numpy as np
 
 from .._model import ModelOptions
 from .._validation import check_positive_int
+from ._rosenbrock import KaneRosenbrock
 
 SOLVERS = {
     "dopri5": diffrax.Dopri5,
@@ -31,6 +32,7 @@ SOLVERS = {
     "kvaerno3": diffrax.Kvaerno3,
     "kvaerno4": diffrax.Kvaerno4,
     "kvaerno5": diffrax.Kvaerno5,
+    "ros34pw2": KaneRosenbrock,
     "tsit5": diffrax.Tsit5,
 }
 IMPLICIT = ("kvaerno3", "kvaerno4", "kvaerno5")
@@ -90,7 +92,9 @@ class Integrator(eqx.Module):
 
     **Arguments:**
     - `solver`: a name in `SOLVERS` (explicit: "tsit5" — the default, "dopri5", "dopri8";
-      implicit: "kvaerno3/4/5", for stiffer friction or robots) or a diffrax solver instance.
+      implicit: "kvaerno3/4/5", for stiffer friction or robots; linearly implicit: "ros34pw2",
+      the Rosenbrock-W method `KaneRosenbrock`, not limited by the stiffness of the friction
+      band and the damping, also with a fixed step) or a diffrax solver instance.
     - `jacobian`: Newton matrix of the implicit solvers named by `solver`: "approximate"
       (analytic stiff terms, see `KaneChord`) or "exact" (diffrax's forward-mode Jacobian:
       slow to run and compile).

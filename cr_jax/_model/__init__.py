@@ -50,6 +50,7 @@ from ._kane import kinetic_energy as kinetic_energy
 from ._kane import observables as observables
 from ._kane import potential_energy as potential_energy
 from ._kane_jacobian import jacobian_blocks as jacobian_blocks
+from ._kane_jacobian import newton_blocks as newton_blocks
 from ._kinematics import Kinematics as Kinematics
 from ._kinematics import forward_kinematics as forward_kinematics
 from ._kinematics import generalized_forces_from_wrenches as generalized_forces_from_wrenches

@@ -10,7 +10,7 @@ import numpy as np
 from ._cables import cable_segments, cable_wrenches, contact_angles, friction_tensions
 from ._forces import disk_wrenches
 from ._friction import saturation_function, sliding_rates
-from ._inertia import disk_inertias
+from ._inertia import disk_inertias, mass_matrix_composite
 from ._kane import damping_forces, kane_state
 from ._kinematics import (
     Kinematics,
@@ -59,6 +59,50 @@ def friction_damping_matrix(robot: Robot, dmat: jax.Array, seg: jax.Array, eta: 
     return jnp.einsum("kca,ckl,lcb->ab", dmat, wmat, dmat)
 
 
+def velocity_damping_matrix(robot: Robot, kin: Kinematics, qd: jax.Array, applied: jax.Array,
+                            options: ModelOptions) -> tuple[jax.Array, jax.Array]:
+    """C = −∂Q/∂q̇ (3N, 3N) at fixed q: Kelvin–Voigt damping (if `options.damping`) plus the
+    1/ḋ_sat slope of the dynamic friction (`friction_damping_matrix`; zero where saturated).
+
+    `kin` at q; `qd` (N, 3); `applied` (C,) N, non-negative. Returns (C, s) with s (N-1, C) the
+    friction factors at (q, q̇) (zeros without friction).
+    """
+    n3 = 3 * robot.n_disks
+    if options.damping:
+        damp = jnp.diag(-damping_forces(robot, jnp.ones_like(qd)).reshape(n3))
+    else:
+        damp = jnp.zeros((n3, n3), qd.dtype)
+    if options.friction == "none":
+        return damp, jnp.zeros((robot.n_disks - 1, robot.n_cables), qd.dtype)
+    v, w = partial_velocities(kin)
+    f, _ = cable_segments(robot, kin)
+    eta = contact_angles(f)
+    dmat = segment_length_jacobian(robot, kin, v, w, f)
+    seg_rate = jnp.einsum("ijk,k->ij", dmat, qd.reshape(n3))
+    x = sliding_rates(robot, seg_rate) / robot.saturation_speed
+    s, dsdx = jax.jvp(saturation_function(options.friction), (x,), (jnp.ones_like(x),))
+    s = s * robot.contact_mask
+    seg = friction_tensions(robot, applied, eta, s, None)
+    slope = dsdx * robot.contact_mask / robot.saturation_speed
+    return damp + friction_damping_matrix(robot, dmat, seg, eta, s, slope), s
+
+
+def newton_blocks(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
+                  options: ModelOptions) -> tuple[jax.Array, jax.Array]:
+    """(M(q), C(q, q̇)), each (3N, 3N): the mass matrix and the velocity damping matrix
+    C = −∂Q/∂q̇ (`velocity_damping_matrix`), for the linearly implicit integrators.
+
+    With the elastic stiffness K = diag(`Robot.stiffness`) they give the approximation
+    ∂q̈/∂q ≈ −M⁻¹K, ∂q̈/∂q̇ ≈ −M⁻¹C of the stiff part of the equations of motion (the
+    elastic modes, the Kelvin–Voigt damping and the friction band near rest) at the cost of
+    about one vector-field evaluation, without forming M⁻¹. `tensions` (C,) N at the base.
+    """
+    kin = forward_kinematics(q, robot.segment_length)
+    applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
+    damp, _ = velocity_damping_matrix(robot, kin, qd, applied, options)
+    return mass_matrix_composite(robot, kin), damp
+
+
 def jacobian_blocks(
     robot: Robot,
     q: jax.Array,
@@ -79,33 +123,15 @@ def jacobian_blocks(
     of motion. `options` (or its fields as keywords) as in `kane_state`.
     """
     options = model_options(options, **keywords)
-    friction, damping, load = options.friction, options.damping, options.load
+    load = options.load
     friction_iterations = options.friction_iterations
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
     state = kane_state(robot, q, qd, tensions, options)
     qdd = jax.lax.stop_gradient(state.accelerations())
-    kin = state.kinematics
-    v, w = partial_velocities(kin)
     mass = state.mass_matrix
     n3 = mass.shape[0]
-    if damping:
-        damp = jnp.diag(-damping_forces(robot, jnp.ones_like(q)).reshape(n3))
-    else:
-        damp = jnp.zeros((n3, n3), q.dtype)
-    f, _ = cable_segments(robot, kin)
-    if friction != "none":
-        eta = contact_angles(f)
-        dmat = segment_length_jacobian(robot, kin, v, w, f)
-        seg_rate = jnp.einsum("ijk,k->ij", dmat, qd.reshape(n3))
-        x = sliding_rates(robot, seg_rate) / robot.saturation_speed
-        s, dsdx = jax.jvp(saturation_function(friction), (x,), (jnp.ones_like(x),))
-        s = s * robot.contact_mask
-        seg = friction_tensions(robot, applied, eta, s, None)
-        slope = dsdx * robot.contact_mask / robot.saturation_speed
-        damp = damp + friction_damping_matrix(robot, dmat, seg, eta, s, slope)
-    else:
-        s = jnp.zeros((robot.n_disks - 1, robot.n_cables), q.dtype)
+    damp, s = velocity_damping_matrix(robot, state.kinematics, qd, applied, options)
 
     def static_force(x):
         # Q_static(x) − M(x) q̈: the inertial wrench of accelerations J(x) q̈ comes from one

@@ -1,0 +1,165 @@
+"""`KaneRosenbrock`: a linearly implicit Rosenbrock-W solver for Kane's equations, as a diffrax
+solver.
+
+Why. The stiffness of the equations of motion is in a few places that a cheap matrix captures:
+the elastic modes (−M⁻¹K, up to ~600 Hz for the paper's robot), the Kelvin–Voigt damping and,
+near rest, the friction band, a viscous damper of slope 1/ḋ_sat (−M⁻¹C with C = C_damp + C_fric,
+real eigenvalues down to ~−10⁴ 1/s). Explicit Runge–Kutta steps are bounded by the last one
+(~0.2 ms); ESDIRK steps are not, but each one iterates Newton on 4-7 stages. A Rosenbrock
+method solves one linear system per stage instead, and a *W*-method keeps its order for any
+approximation of the Jacobian, so the matrix may be the cheap one:
+
+    J ≈ [[0, I], [−M⁻¹K, −M⁻¹C]]      (scaled state; the energy accumulators get J = 0)
+
+with M, C from `newton_blocks` (≈ one vector-field evaluation) and K = diag(`Robot.stiffness`).
+The stage systems (I/(hγ) − J) u = r never form M⁻¹: with r = (r_q, r_v),
+
+    (M/(hγ) + C + hγ K) u_v = M r_v − hγ K r_q,        u_q = hγ (r_q + u_v),
+
+one LU factorisation of a (3N, 3N) matrix per step and one pair of triangular solves per stage.
+
+Method. ROS34PW2 of Rang & Angermann (BIT 45, 2005): four stages, order 3 as a W-method,
+stiffly accurate and L-stable, with an embedded order-2 solution for step-size control. The
+embedded weights used here are the ones that satisfy the order-2 W-conditions exactly with
+b̂₃ = 1/2 (`tests/test_rosenbrock.py` checks all conditions). The stages are written in the
+transformed variables u_i = Σ_j γ_ij k_j (Hairer & Wanner, Solving ODEs II, §IV.7), which need
+no Jacobian-vector products. The time derivative of the vector field is taken as zero (the
+tension profiles are piecewise smooth; the controller stops at their jumps), which a W-method
+allows: it is the exact method for the autonomised system with a zero column in J.
+
+Derivatives (`jax.grad`, `jvp` through `diffeqsolve`) treat the matrix as a constant: the
+tangents are then the same W-method applied to the sensitivity equations, of the same order.
+
+Per step: four vector-field evaluations (the last, at the new state, is reused as the first of
+the next step and for the cubic Hermite dense output), one `newton_blocks`, one LU.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._model import newton_blocks
+from ._state import state_scale, unpack_state
+
+# ROS34PW2 (Rang & Angermann 2005) in the (alpha, gamma) form: k_i from
+# (I − hγJ) k_i = h f(y + Σ α_ij k_j) + hJ Σ γ_ij k_j, y1 = y + Σ b_i k_i.
+GAMMA = 4.3586652150845900e-01
+_ALPHA = np.array([
+    [0.0, 0.0, 0.0, 0.0],
+    [8.7173304301691801e-01, 0.0, 0.0, 0.0],
+    [8.4457060015369423e-01, -1.1299064236484185e-01, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.0],
+])
+_GAMMA_OFF = np.array([
+    [0.0, 0.0, 0.0, 0.0],
+    [-8.7173304301691801e-01, 0.0, 0.0, 0.0],
+    [-9.0338057013044082e-01, 5.4180672388095326e-02, 0.0, 0.0],
+    [2.4212380706095346e-01, -1.2232505839045147e00, 5.4526025533510214e-01, 0.0],
+])
+_B = np.array([2.4212380706095346e-01, -1.2232505839045147e00, 1.5452602553351020e00,
+               4.3586652150845900e-01])
+
+
+def _embedded_weights() -> np.ndarray:
+    """b̂ of order 2 (W-conditions Σb̂ = 1, Σb̂α = 1/2, Σb̂β = 1/2 − γ) with b̂₃ = 1/2."""
+    alpha = _ALPHA.sum(1)
+    beta = (_ALPHA + _GAMMA_OFF).sum(1)
+    rows = np.stack([np.ones(4), alpha, beta])
+    rhs = np.array([1.0, 0.5, 0.5 - GAMMA]) - 0.5 * rows[:, 2]
+    free = rows[:, [0, 1, 3]]
+    b1, b2, b4 = np.linalg.solve(free, rhs)
+    return np.array([b1, b2, 0.5, b4])
+
+
+_B_EMBEDDED = _embedded_weights()
+
+
+def transformed_coefficients():
+    """(a, c, m, m̂, α_i) of the transformed stages u_i = Σ_j Γ_ij k_j (Γ = γ_off + γI):
+    (I/(hγ) − J) u_i = f(t0 + α_i h, y0 + Σ a_ij u_j) + Σ c_ij u_j / h, y1 = y0 + Σ m_i u_i,
+    error Σ (m_i − m̂_i) u_i."""
+    full = _GAMMA_OFF + GAMMA * np.eye(4)
+    inverse = np.linalg.inv(full)
+    a = _ALPHA @ inverse
+    c = np.eye(4) / GAMMA - inverse
+    return a, c, _B @ inverse, _B_EMBEDDED @ inverse, _ALPHA.sum(1)
+
+
+_A, _C, _M, _M_EMBEDDED, _NODES = transformed_coefficients()
+
+
+class StageSystem:
+    """The factorised stage matrix I/(hγ) − J at one step, solving for scaled right-hand
+    sides r (len(y),) (see the module docstring)."""
+
+    def __init__(self, robot, q, qd, tensions, model, step_gamma):
+        # The matrix is held constant under differentiation: a W-method's order holds for
+        # any matrix, so the tangents are the same W-method applied to the sensitivity
+        # equations (with the same approximate Jacobian), and nothing of `newton_blocks`
+        # enters the derivative program.
+        mass, damp = jax.lax.stop_gradient(newton_blocks(robot, q, qd, tensions, model))
+        n3 = mass.shape[0]
+        self.n3 = n3
+        self.step_gamma = step_gamma
+        self.mass = mass
+        self.stiffness = jax.lax.stop_gradient(robot.stiffness.reshape(n3))
+        self.scale = state_scale(robot).reshape(n3)
+        matrix = mass / step_gamma + damp + step_gamma * self.stiffness[None, :] * jnp.eye(n3)
+        self.factor = jax.scipy.linalg.lu_factor(matrix)
+
+    def solve(self, r):
+        n3, sc, hg = self.n3, self.scale, self.step_gamma
+        r_q, r_v, r_e = r[:n3] / sc, r[n3 : 2 * n3] / sc, r[2 * n3 :]
+        u_v = jax.scipy.linalg.lu_solve(self.factor, self.mass @ r_v - hg * self.stiffness * r_q)
+        u_q = hg * (r_q + u_v)
+        return jnp.concatenate([u_q * sc, u_v * sc, hg * r_e])
+
+
+class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
+    """ROS34PW2, a Rosenbrock-W method of order 3 (embedded order 2), for `vector_field` with
+    args = (robot, profile, model): see the module docstring. For an `ODETerm` of cr_jax's
+    vector field only (it builds its matrix from the args); use it with a PID controller
+    (adaptive, `Integrator(solver="ros34pw2", rtol=...)`) or a constant step.
+    """
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation
+
+    def order(self, terms):
+        return 3
+
+    def error_order(self, terms):
+        # The embedded solution is of order 2: the local error estimate is O(h³).
+        return 3
+
+    def init(self, terms, t0, t1, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        robot, profile, model = args
+        f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
+        h = t1 - t0
+        q, qd, _ = unpack_state(robot, y0)
+        system = StageSystem(robot, q, qd, profile(t0), model, GAMMA * h)
+        stages = []
+        for i in range(4):
+            if i == 0:
+                f = f0
+            else:
+                yi = y0 + sum(_A[i, j] * stages[j] for j in range(i) if _A[i, j] != 0.0)
+                f = terms.vf(t0 + _NODES[i] * h, yi, args)
+            rhs = f + sum((_C[i, j] / h) * stages[j] for j in range(i))
+            stages.append(system.solve(rhs))
+        y1 = y0 + sum(_M[i] * stages[i] for i in range(4))
+        error = sum((_M[i] - _M_EMBEDDED[i]) * stages[i] for i in range(4))
+        f1 = terms.vf(t1, y1, args)
+        dense_info = dict(y0=y0, y1=y1, k0=h * f0, k1=h * f1)
+        return y1, error, dense_info, f1, diffrax.RESULTS.successful
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
