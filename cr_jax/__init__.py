@@ -116,6 +116,7 @@ from ._io import (
     read_measurements as read_measurements,
     save_robot as save_robot,
     sweep_columns as sweep_columns,
+    to_mjcf as to_mjcf,
     write_measurements as write_measurements,
     write_sweep_csv as write_sweep_csv,
 )

@@ -1,4 +1,5 @@
-"""Files: robot descriptions (JSON/TOML), measurement CSVs, result tables and JSON records."""
+"""Files: robot descriptions (JSON/TOML), measurement CSVs, result tables, JSON records and the
+MuJoCo export (MJCF)."""
 
 from ._json import UNITS as UNITS
 from ._json import fit_json as fit_json
@@ -9,6 +10,7 @@ from ._measurements import check_measurements as check_measurements
 from ._measurements import measurement_columns as measurement_columns
 from ._measurements import read_measurements as read_measurements
 from ._measurements import write_measurements as write_measurements
+from ._mjcf import to_mjcf as to_mjcf
 from ._robot_files import load_robot as load_robot
 from ._robot_files import save_robot as save_robot
 from ._tables import dynamics_columns as dynamics_columns
