@@ -94,6 +94,13 @@ def paper_rest(paper):
     return paper.equilibrium(np.zeros(3)), cr.solve_statics(robot, np.zeros(3), friction="none")
 
 
+@pytest.fixture(scope="module")
+def paper_linear(paper, paper_rest):
+    """MuJoCo's mass matrix and static stiffness (nv, nv) at its zero-tension rest."""
+    (qpos, _), _ = paper_rest
+    return paper.mass_matrix(qpos), paper.stiffness(qpos, np.zeros(3))
+
+
 def test_model_has_the_robots_bodies_hinges_cables_and_inertia(two_segment_robot):
     robot = two_segment_robot  # non-uniform disks, cables tied to disks 2 and 4
     m = MujocoRobot(robot).model
@@ -163,13 +170,11 @@ def test_a_tension_pulls_its_cable_in(paper):
     np.testing.assert_allclose(move, move_cr, rtol=0, atol=0.02 * np.linalg.norm(move_cr))
 
 
-def test_natural_frequencies_and_damping_match_modal_analysis(paper, paper_rest):
+def test_natural_frequencies_and_damping_match_modal_analysis(paper, paper_rest, paper_linear):
     """The first two modes (bending in and out of the plane of gravity) about the sagged
     equilibrium: undamped frequencies to 1 %, Kelvin–Voigt damping ratios to 1 %."""
-    (qpos, _), solution = paper_rest
-    modes = cr.modal_analysis(paper.robot, q=solution)
-    mass = paper.mass_matrix(qpos)
-    stiffness = paper.stiffness(qpos, np.zeros(3))
+    modes = cr.modal_analysis(paper.robot, q=paper_rest[1])
+    mass, stiffness = paper_linear
     chol_inv = np.linalg.inv(np.linalg.cholesky(mass))
     reduced = chol_inv @ stiffness @ chol_inv.T
     lam, vec = np.linalg.eigh(0.5 * (reduced + reduced.T))
@@ -179,6 +184,19 @@ def test_natural_frequencies_and_damping_match_modal_analysis(paper, paper_rest)
     zeta = np.einsum("in,i,in->n", shapes[:, :2], paper.model.dof_damping, shapes[:, :2]) / (
         2 * omega)
     np.testing.assert_allclose(zeta, modes.damping_ratios[:2], rtol=0.01)
+
+
+def test_default_timestep_keeps_rk4_stable(paper, paper_linear):
+    """RK4's amplification |1 + z + z²/2 + z³/6 + z⁴/24| (z = λ h) stays <= 1 for every
+    eigenvalue λ of the damped linearisation at rest (the stiffest mode, ~604 Hz, bounds h)."""
+    mass, stiffness = paper_linear
+    n = mass.shape[0]
+    damping = np.diag(paper.model.dof_damping)
+    state = np.block([[np.zeros((n, n)), np.eye(n)],
+                      [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)]])
+    z = np.linalg.eigvals(state) * paper.model.opt.timestep
+    assert paper.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert np.max(np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)) <= 1.0
 
 
 def test_bad_arguments_are_one_line_errors(paper):

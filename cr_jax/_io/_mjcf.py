@@ -122,7 +122,7 @@ def _add_cables(root: ET.Element, robot: Robot) -> None:
                       gear="-1", ctrllimited="true", ctrlrange="0 1e6")
 
 
-def to_mjcf(robot: Robot, *, timestep: float = 8e-4, integrator: str = "RK4",
+def to_mjcf(robot: Robot, *, timestep: float = 5e-4, integrator: str = "RK4",
             name: str = "cr_jax_robot") -> str:
     """The robot as a MuJoCo model: MJCF XML for `mujoco.MjModel.from_xml_string`.
 
@@ -132,7 +132,10 @@ def to_mjcf(robot: Robot, *, timestep: float = 8e-4, integrator: str = "RK4",
 
     **Arguments:**
     - `robot`: a `Robot` with concrete (not traced) fields.
-    - `timestep`: the integration step, s (default 8e-4).
+    - `timestep`: the integration step, s (default 5e-4). RK4 is explicit: it is stable only
+      while ω_max·timestep < 2.8 or so (ω_max = 2π `modal_analysis(robot).frequencies[-1]`,
+      the stiffest mode). For the paper robot f_max ≈ 604 Hz (ζ ≈ 0.16): 7e-4 s is stable,
+      8e-4 s is not (at rest a small disturbance grows 23 % per step).
     - `integrator`: one of `MJCF_INTEGRATORS` ("Euler", "RK4", "implicit", "implicitfast");
       default "RK4".
     - `name`: the model's name.
@@ -168,8 +171,13 @@ def to_mjcf(robot: Robot, *, timestep: float = 8e-4, integrator: str = "RK4",
       the hinge angles are not the arc's rotation exp(hat(L0 (-γ, β, 0))) but the product of
       two rotations (the same to first order).
     - *Cable moment arm.* The cable runs along straight chords between the holes in both
-      models, but the holes sit on disks placed by the hinge, so under tension the cable's
-      path, and its moment arm about each joint, differ from cr_jax's at second order in θ.
+      models, but the holes sit on disks placed by the hinge, so the chord's length changes
+      differently with the bend: its moment arm about the hinge, r cos(θ/2) + (L0/2) sin(θ/2)
+      ≈ r + L0 θ/4 for a hole at radius r on the inside of the bend, against the arc's
+      r + L0 θ/12. A tension bends the hinge model more, by a relative moment of about
+      L0 θ/(6 r): for the paper robot under 5 N in cable 1 (θ ≈ 7-9° per subsegment) the
+      cable's moments are 5-6 % larger and the tip lies 9.6 mm from cr_jax's frictionless
+      equilibrium (its tip moves 150 mm).
     - *No friction.* MuJoCo's tendons have no belt friction where the cable wraps over a disk:
       the tension is the same along the whole cable (cr_jax with `friction="none"`, a
       frictionless robot); cr_jax's static friction bounds and dynamic friction (sat(ḋ/ḋ_sat))
