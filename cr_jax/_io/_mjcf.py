@@ -182,8 +182,8 @@ def to_mjcf(robot: Robot, *, timestep: float = 5e-4, integrator: str = "RK4",
       the tension is the same along the whole cable (cr_jax with `friction="none"`, a
       frictionless robot); cr_jax's static friction bounds and dynamic friction (sat(ḋ/ḋ_sat))
       have no counterpart here.
-    - *No cable slack.* A tendon actuator pulls with the commanded tension whatever the
-      length: the same as cr_jax, where the tension is an input.
+    - *Tension as the input*, in both: no cable stretch. The actuator's range clamps a
+      negative control to 0, where cr_jax counts a negative tension as a slack cable.
     """
     robot = _check_arguments(robot, timestep, integrator, name)
     root = ET.Element("mujoco", model=name)
