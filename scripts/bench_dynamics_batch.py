@@ -2,13 +2,18 @@
 
     python scripts/bench_dynamics_batch.py [--profiles 256] [--duration 1.0]
                                            [--chunks 16,64,256] [--sequential 4]
+                                           [--integrator tsit5|ros34pw2] [--ros-step 1e-3]
+                                           [--mujoco-step 8e-4] [--threads 2]
                                            [--grad-duration 1.0] [--json FILE]
 
 1. `simulate_batch` over `--profiles` random step profiles from the zero-tension equilibrium
    (each a step of U(0, 5) N in cable 1 or cable 2, the other cables slack), `--duration` s
-   each, friction ("sat") and damping, Tsit5 at rtol 1e-6, outputs at 100 Hz: simulated
-   seconds per wall second after compilation, for each chunk size (compile time separately:
-   first call on one chunk minus a warm call)                      [target >= 100 sim-s/s]
+   each, friction ("sat") and damping, outputs at 100 Hz, with `--integrator`: Tsit5 at rtol
+   1e-6, or ROS34PW2 at the fixed step `--ros-step` (1 ms: ~0.1 mm tip error on the 5 N
+   step, `bench_work_precision.py`): simulated seconds per wall second after compilation,
+   for each chunk size (compile time separately: first call on one chunk minus a warm call)
+   [target >= 100 sim-s/s]. Beside it, the MuJoCo peer: `mujoco.rollout` of the same
+   profiles on `to_mjcf(robot)` (RK4 at `--mujoco-step`, `--threads` threads; 0 to skip).
 2. the same profiles one `simulate` at a time: `--sequential` of them, extrapolated to the
    batch (ratio batched / sequential).
 3. the gradient of the tip x0 at t = T (`--grad-duration`) with respect to the three step
@@ -27,13 +32,21 @@ import pathlib
 import sys
 import time
 
+import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
 
-OPTIONS = dict(friction="sat", damping=True, rtol=1e-6, sample_rate=100.0)
+OPTIONS = dict(friction="sat", damping=True, sample_rate=100.0)
+
+
+def integrator_for(name: str, ros_step: float) -> cr.Integrator:
+    if name == "ros34pw2":
+        return cr.Integrator(solver="ros34pw2", stepsize_controller=diffrax.ConstantStepSize(),
+                             dt0=ros_step)
+    return cr.Integrator(solver=name, rtol=1e-6)
 
 
 def timed(fn, *args):
@@ -51,7 +64,7 @@ def random_steps(robot, n, seed=0):
     return t
 
 
-def bench_batch(robot, tensions, duration, chunks):
+def bench_batch(robot, tensions, duration, chunks, integrator):
     n = tensions.shape[0]
     rows = {}
     for chunk in chunks:
@@ -59,7 +72,7 @@ def bench_batch(robot, tensions, duration, chunks):
 
         def run(t, chunk=chunk):
             return cr.simulate_batch(robot, t, duration, chunk_size=chunk, progress=False,
-                                     **OPTIONS)
+                                     integrator=integrator, **OPTIONS)
 
         first, _ = timed(run, tensions[:chunk])
         warm_one, _ = timed(run, tensions[:chunk])
@@ -78,11 +91,44 @@ def bench_batch(robot, tensions, duration, chunks):
     return rows
 
 
-def bench_sequential(robot, tensions, duration, count):
-    first, _ = timed(lambda: cr.simulate(robot, tensions[0], duration, **OPTIONS).q)
+def bench_mujoco(robot, tensions, duration, timestep, threads):
+    """`mujoco.rollout` of the step profiles on `to_mjcf(robot)` from the zero-tension
+    equilibrium, RK4 at `timestep` s, `threads` MjData (one per thread)."""
+    import mujoco
+    from mujoco import rollout
+
+    model = mujoco.MjModel.from_xml_string(cr.to_mjcf(robot, timestep=timestep))
+    data = [mujoco.MjData(model) for _ in range(threads)]
+    length = np.asarray(robot.segment_length)[:, None]
+    scale = np.hstack([length, length, np.ones_like(length)])
+    q0 = np.asarray(cr.solve_statics(robot, np.zeros(robot.n_cables), friction="none").q)
+    data[0].qpos[:] = (q0 * scale).ravel()
+    mujoco.mj_forward(model, data[0])
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data[0], state, spec)
+    n = tensions.shape[0]
+    nstep = int(round(duration / timestep))
+    states = np.tile(state, (n, 1))
+    control = np.repeat(tensions[:, None, :], nstep, axis=1)
+    with rollout.Rollout(nthread=threads) as runner:
+        runner.rollout(model, data, states[:1], control[:1], nstep=nstep)  # warm the pool
+        t0 = time.perf_counter()
+        runner.rollout(model, data, states, control, nstep=nstep)
+        wall = time.perf_counter() - t0
+    print(f"MuJoCo rollout {n} x {duration:g} s, RK4 dt {timestep:g}, {threads} threads: "
+          f"{wall:.2f} s wall = {n * duration / wall:.1f} simulated s per s", flush=True)
+    return {"wall_s": wall, "sim_seconds_per_second": n * duration / wall,
+            "timestep": timestep, "threads": threads}
+
+
+def bench_sequential(robot, tensions, duration, count, integrator):
+    first, _ = timed(lambda: cr.simulate(robot, tensions[0], duration, integrator=integrator,
+                                         **OPTIONS).q)
     times, steps = [], []
     for t in tensions[:count]:
-        wall, res = timed(lambda t=t: cr.simulate(robot, t, duration, **OPTIONS))
+        wall, res = timed(lambda t=t: cr.simulate(robot, t, duration, integrator=integrator,
+                                                  **OPTIONS))
         times.append(wall)
         steps.append(int(res.num_steps))
     per = float(np.mean(times))
@@ -100,7 +146,7 @@ def bench_gradient(robot, amplitudes, duration):
     for label, dtmax in (("dtmax 1e-4 (default)", cr.DERIVATIVE_DTMAX), ("dtmax None", None)):
         fn, p = cr.tip_trajectory_fn(robot, cr.ConstantTension(amplitudes), ts=[0.0, duration],
                                      wrt="values", friction=OPTIONS["friction"],
-                                     damping=True, rtol=OPTIONS["rtol"], dtmax=dtmax)
+                                     damping=True, rtol=1e-6, dtmax=dtmax)
         f = jax.jit(lambda p: fn(p)[-1, 0])
         g = jax.jit(jax.grad(lambda p: fn(p)[-1, 0]))
         c_f, _ = timed(f, p)
@@ -113,7 +159,7 @@ def bench_gradient(robot, amplitudes, duration):
         print(f"gradient of tip x0 at T = {duration:g} s w.r.t. 3 step amplitudes ({label}): "
               f"{t_g:.2f} s vs forward {t_f:.2f} s = {t_g / t_f:.2f} x; compile {c_g - t_g:.0f} s "
               f"vs {c_f - t_f:.0f} s; dx/dT = {np.asarray(grad['values'])} m/N", flush=True)
-    t_s, _ = timed(lambda: cr.simulate(robot, amplitudes, duration, **OPTIONS).q)
+    t_s, _ = timed(lambda: cr.simulate(robot, amplitudes, duration, rtol=1e-6, **OPTIONS).q)
     out["simulate_s"] = t_s
     print(f"  (one simulate of the same profile, all observables: {t_s:.2f} s)")
     return out
@@ -128,6 +174,10 @@ def main(argv=None) -> int:
                         help="single simulations timed for the sequential extrapolation")
     parser.add_argument("--grad-duration", type=float, default=1.0,
                         help="T of the gradient benchmark, s (0 to skip)")
+    parser.add_argument("--integrator", default="tsit5", choices=("tsit5", "ros34pw2"))
+    parser.add_argument("--ros-step", type=float, default=1e-3, help="s, for ros34pw2")
+    parser.add_argument("--mujoco-step", type=float, default=8e-4, help="s (RK4)")
+    parser.add_argument("--threads", type=int, default=2, help="MuJoCo threads (0: skip)")
     parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
     robot = cr.paper_robot()
@@ -138,10 +188,17 @@ def main(argv=None) -> int:
           f"{jax.devices()[0]}, jax {jax.__version__}; load average at start {load}", flush=True)
     tensions = random_steps(robot, args.profiles)
     chunks = [int(c) for c in args.chunks.split(",") if c]
-    results["batch"] = bench_batch(robot, tensions, args.duration, chunks)
+    integrator = integrator_for(args.integrator, args.ros_step)
+    results["batch"] = bench_batch(robot, tensions, args.duration, chunks, integrator)
+    if args.threads > 0:
+        results["mujoco"] = bench_mujoco(robot, tensions, args.duration, args.mujoco_step,
+                                         args.threads)
+        best = max(r["sim_seconds_per_second"] for r in results["batch"].values())
+        peer = results["mujoco"]["sim_seconds_per_second"]
+        print(f"best batch vs MuJoCo rollout: {best / peer:.3f} x", flush=True)
     if args.sequential > 0:
         results["sequential"] = bench_sequential(robot, tensions, args.duration,
-                                                 args.sequential)
+                                                 args.sequential, integrator)
         best = max(r["sim_seconds_per_second"] for r in results["batch"].values())
         ratio = best / results["sequential"]["sim_seconds_per_second"]
         results["speedup_best_batch_vs_sequential"] = ratio

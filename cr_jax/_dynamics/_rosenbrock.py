@@ -146,17 +146,21 @@ class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
         h = t1 - t0
         q, qd, _ = unpack_state(robot, y0)
         system = StageSystem(robot, q, qd, profile(t0), model, GAMMA * h)
-        stages = []
-        for i in range(4):
-            if i == 0:
-                f = f0
-            else:
-                yi = y0 + sum(_A[i, j] * stages[j] for j in range(i) if _A[i, j] != 0.0)
-                f = terms.vf(t0 + _NODES[i] * h, yi, args)
-            rhs = f + sum((_C[i, j] / h) * stages[j] for j in range(i))
-            stages.append(system.solve(rhs))
-        y1 = y0 + sum(_M[i] * stages[i] for i in range(4))
-        error = sum((_M[i] - _M_EMBEDDED[i]) * stages[i] for i in range(4))
+        first = system.solve(f0)
+        stages = jnp.zeros((4,) + y0.shape, y0.dtype).at[0].set(first)
+
+        def stage(stages, coefficients):
+            # Stages 2-4 as one loop body: one copy of the vector field in the program
+            # instead of three (compile time), at no measurable cost per step.
+            i, a_row, c_row, node = coefficients
+            f = terms.vf(t0 + node * h, y0 + a_row @ stages, args)
+            return stages.at[i].set(system.solve(f + (c_row / h) @ stages)), None
+
+        rows = (jnp.arange(1, 4), jnp.asarray(_A[1:]), jnp.asarray(_C[1:]),
+                jnp.asarray(_NODES[1:]))
+        stages, _ = jax.lax.scan(stage, stages, rows)
+        y1 = y0 + jnp.asarray(_M) @ stages
+        error = jnp.asarray(_M - _M_EMBEDDED) @ stages
         f1 = terms.vf(t1, y1, args)
         dense_info = dict(y0=y0, y1=y1, k0=h * f0, k1=h * f1)
         return y1, error, dense_info, f1, diffrax.RESULTS.successful
