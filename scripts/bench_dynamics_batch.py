@@ -17,8 +17,9 @@
 2. the same profiles one `simulate` at a time: `--sequential` of them, extrapolated to the
    batch (ratio batched / sequential).
 3. the gradient of the tip x0 at t = T (`--grad-duration`) with respect to the three step
-   amplitudes (reverse mode, `tip_trajectory_fn` + `jax.grad`) relative to one forward
-   evaluation of the same function, and to one `simulate`.
+   amplitudes (`tip_trajectory_fn` + `jax.grad`, or `jax.jacfwd` with diffrax.ForwardMode)
+   relative to one forward evaluation of the same function, and to one `simulate`: Tsit5 in
+   reverse mode, ROS34PW2 at half of `--ros-step` in reverse and forward mode.
 
 Timings depend on the machine and its load: run it alone, and note the load average it prints.
 """
@@ -141,14 +142,31 @@ def bench_sequential(robot, tensions, duration, count, integrator):
             "compile_s": first - times[0]}
 
 
-def bench_gradient(robot, amplitudes, duration):
+def gradient_configurations(ros_step):
+    """(label, Integrator, mode): Tsit5 in reverse mode (with and without the derivative
+    step limit), ROS34PW2 at a fixed step in reverse and in forward mode."""
+    fixed = dict(solver="ros34pw2", stepsize_controller=diffrax.ConstantStepSize(),
+                 dt0=ros_step)
+    return [
+        ("tsit5, reverse, dtmax 1e-4 (default)",
+         cr.Integrator(rtol=1e-6, dt0=cr.DERIVATIVE_DT0, dtmax=cr.DERIVATIVE_DTMAX), "reverse"),
+        ("tsit5, reverse, dtmax None", cr.Integrator(rtol=1e-6, dt0=cr.DERIVATIVE_DT0),
+         "reverse"),
+        (f"ros34pw2 h {ros_step:g}, reverse", cr.Integrator(**fixed), "reverse"),
+        (f"ros34pw2 h {ros_step:g}, forward",
+         cr.Integrator(**fixed, adjoint=diffrax.ForwardMode()), "forward"),
+    ]
+
+
+def bench_gradient(robot, amplitudes, duration, ros_step):
     out = {}
-    for label, dtmax in (("dtmax 1e-4 (default)", cr.DERIVATIVE_DTMAX), ("dtmax None", None)):
+    for label, integrator, mode in gradient_configurations(ros_step):
         fn, p = cr.tip_trajectory_fn(robot, cr.ConstantTension(amplitudes), ts=[0.0, duration],
                                      wrt="values", friction=OPTIONS["friction"],
-                                     damping=True, rtol=1e-6, dtmax=dtmax)
-        f = jax.jit(lambda p: fn(p)[-1, 0])
-        g = jax.jit(jax.grad(lambda p: fn(p)[-1, 0]))
+                                     damping=True, integrator=integrator)
+        f = jax.jit(lambda p, fn=fn: fn(p)[-1, 0])
+        derivative = jax.grad if mode == "reverse" else jax.jacfwd
+        g = jax.jit(derivative(lambda p, fn=fn: fn(p)[-1, 0]))
         c_f, _ = timed(f, p)
         t_f, _ = timed(f, p)
         c_g, _ = timed(g, p)
@@ -205,7 +223,7 @@ def main(argv=None) -> int:
         print(f"best batch vs sequential: {ratio:.2f} x", flush=True)
     if args.grad_duration > 0:
         results["gradient"] = bench_gradient(robot, jnp.array([5.0, 0.0, 0.0]),
-                                             args.grad_duration)
+                                             args.grad_duration, args.ros_step / 2)
     results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") \
         else None
     if args.json:
