@@ -1,6 +1,7 @@
-"""Sweeps split their batch across all local devices (`jax.sharding`, a 1-D mesh over the batch
-axis). Tested on CPU with two forced host devices, in a subprocess (the device count is fixed
-when jax starts): the sharded sweep must equal one `vmap` on one device."""
+"""Sweeps and `simulate_batch` split their batch across all local devices (`jax.sharding`, a
+1-D mesh over the batch axis). Tested on CPU with two forced host devices, in a subprocess (the
+device count is fixed when jax starts): the sharded sweep must equal one `vmap` on one device,
+the sharded `simulate_batch` the single runs."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import sys
 import textwrap
 
 SCRIPT = textwrap.dedent("""
+    import diffrax
     import jax
     import numpy as np
     import cr_jax as cr
@@ -34,13 +36,30 @@ SCRIPT = textwrap.dedent("""
     np.testing.assert_allclose(sweep.q, np.asarray(ref.q), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(sweep.num_steps, np.asarray(ref.num_steps))
     print("sharded sweep == one device")
+
+    # simulate_batch: 3 profiles, chunk 3 -> 4 (two per device), against single runs.
+    small = cr.paper_robot(n_disks=3)
+    integrator = cr.Integrator(solver="ros34pw2", dt0=1e-3,
+                               stepsize_controller=diffrax.ConstantStepSize())
+    profiles = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.5, 0.0, 3.0]])
+    placed.clear()
+    jax.device_put = spy
+    batch = cr.simulate_batch(small, profiles, 0.02, integrator=integrator, chunk_size=3)
+    jax.device_put = device_put
+    shardings = [p for p in placed if isinstance(p, jax.sharding.NamedSharding)]
+    assert shardings and all(p.mesh.size == 2 for p in shardings), placed
+    for i, t in enumerate(profiles):
+        single = cr.simulate(small, t, 0.02, integrator=integrator)
+        np.testing.assert_allclose(batch.q[i], np.asarray(single.q), rtol=1e-10, atol=1e-14)
+    print("sharded simulate_batch == single runs")
 """)
 
 
-def test_sweep_sharded_over_two_devices_equals_one_device():
+def test_batches_sharded_over_two_devices_equal_one_device():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu")
     out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
                          text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "sharded sweep == one device" in out.stdout
+    assert "sharded simulate_batch == single runs" in out.stdout

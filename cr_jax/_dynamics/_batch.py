@@ -24,7 +24,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from .._batching import Progress
+from .._batching import Progress, batch_sharding
 from .._model import ModelOptions, Robot
 from .._validation import any_tracer, check_positive_int
 from ._options import DERIVATIVE_DT0, Integrator
@@ -71,7 +71,11 @@ def simulate_batch(
     - `duration`, `ts`, `sample_rate`, `initial`, `model`, `integrator`, `**legacy`: as in
       `simulate`, shared by the batch (`max_steps` is per profile).
     - `chunk_size`: profiles per `vmap` call (memory ~ chunk_size x outputs; one compilation
-      for any B). `progress`: progress bar on stderr (default: for >= 20 simulated seconds).
+      for any B). With several local devices (GPUs, or `XLA_FLAGS=
+      --xla_force_host_platform_device_count=K` on CPU) each chunk is split evenly across
+      them (`jax.sharding`, a 1-D mesh over the batch; `chunk_size` is rounded up to a
+      multiple of the device count). `progress`: progress bar on stderr (default: for >= 20
+      simulated seconds).
 
     Under `jax.jit`/`vmap`/`grad` (traced profiles, robot or load) the whole batch is one
     `vmap` without chunks or value checks (`dt0` then defaults to `DERIVATIVE_DT0`); read
@@ -83,9 +87,12 @@ def simulate_batch(
     prep = prepare("simulate_batch", robot, duration, ts, sample_rate, model, integrator, legacy)
     batched, b = as_profile_batch(robot, profiles)
     traced = any_tracer(batched, robot, prep.model, initial)
+    sharding = batch_sharding()
     if not traced:  # all checks before the (compiled) initial equilibrium
         check_batch_values(batched, prep.times)
         chunk = min(check_positive_int("chunk_size", chunk_size), b)
+        if sharding is not None:  # each chunk split evenly across the local devices
+            chunk = -(-chunk // sharding.mesh.size) * sharding.mesh.size
     q0, qd0 = initial_traceable(robot, initial)
     y0 = initial_vector(robot, q0, qd0, prep.model)
     if traced:
@@ -102,8 +109,11 @@ def simulate_batch(
     bar = Progress(b, "simulate_batch", enabled)
     parts = []
     for k in range(math.ceil(b / chunk)):
-        out = _run_batch_jit(robot, chunk_of(batched, k * chunk, chunk), prep.model, y0,
-                             prep.times, jump_ts, prep.settings)
+        piece = chunk_of(batched, k * chunk, chunk)
+        if sharding is not None:
+            piece = jax.tree_util.tree_map(
+                lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, piece)
+        out = _run_batch_jit(robot, piece, prep.model, y0, prep.times, jump_ts, prep.settings)
         parts.append(jax.tree_util.tree_map(np.asarray, out))
         bar.update(min((k + 1) * chunk, b))
     return as_batch_result(jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:b], *parts))
