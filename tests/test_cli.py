@@ -348,3 +348,10 @@ def test_console_script_entry_point():
     assert proc.stdout == ""
     assert proc.stderr.strip() == ("cr-jax: error: expected 3 tensions (one per cable of the "
                                    "robot), got 2")
+
+
+@pytest.mark.parametrize("step", ["0", "-1e-3", "nan", "5"])
+def test_simulate_bad_fixed_step_exits_2(capsys, step):
+    code, out, err = run_cli(capsys, "simulate", "--tensions", 5, 0, 0, "--duration", 1,
+                             "--solver", "ros34pw2", "--fixed-step", step)
+    assert code == 2 and out == "" and "--fixed-step" in err and err.count("\n") == 1

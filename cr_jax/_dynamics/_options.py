@@ -100,7 +100,7 @@ class Integrator(eqx.Module):
       slow to run and compile).
     - `rtol` (default 1e-6), `atol` (rad, rad/s; default 1e-3·rtol): step-size control on the
       radian-scaled state; `pid` = (pcoeff, icoeff, dcoeff) of the PID controller (default
-      (0.3, 0.4, 0) for implicit solvers, (0, 1, 0) otherwise).
+      (0.3, 0.4, 0) for implicit solvers, (0.4, 0.3, 0) for "ros34pw2", (0, 1, 0) otherwise).
     - `stepsize_controller`: a diffrax step-size controller used instead of the PID controller
       of `rtol`/`atol`/`pid`/`dtmax` (give one or the other); the jump times of the tension
       profile are added to an adaptive one.

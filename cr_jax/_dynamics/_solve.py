@@ -34,6 +34,7 @@ import lineax as lx
 from ._chord import KaneChord
 from ._diffrax_adapter import StderrProgressMeter
 from ._options import DEFAULT_RTOL, IMPLICIT, JACOBIANS, SOLVERS, Integrator
+from ._rosenbrock import KaneRosenbrock
 from ._state import vector_field
 
 
@@ -77,6 +78,16 @@ def _array(x):
     return None if x is None else jnp.asarray(x, jnp.float64)
 
 
+def default_pid(integrator: Integrator) -> tuple[float, float, float]:
+    """(pcoeff, icoeff, dcoeff) when `Integrator.pid` is None: a PI controller for the
+    implicit solvers, (0.4, 0.3) for ROS34PW2 (fewest rejected steps for a given error on the
+    paper's 5 N step: 111 of 561 steps at rtol 1e-2, against 220 of 572 for the I controller
+    with twice the tip error), the I controller otherwise."""
+    if isinstance(integrator.solver, KaneRosenbrock) or integrator.solver == "ros34pw2":
+        return (0.4, 0.3, 0.0)
+    return (0.3, 0.4, 0.0) if integrator.implicit else (0.0, 1.0, 0.0)
+
+
 def solve_settings(integrator: Integrator) -> SolveSettings:
     """The `SolveSettings` of an (already validated) `Integrator`."""
     tolerances = integrator.stepsize_controller is None
@@ -84,7 +95,7 @@ def solve_settings(integrator: Integrator) -> SolveSettings:
     atol = 1e-3 * rtol if integrator.atol is None else integrator.atol
     pid = integrator.pid
     if pid is None:
-        pid = (0.3, 0.4, 0.0) if integrator.implicit else (0.0, 1.0, 0.0)
+        pid = default_pid(integrator)
     return SolveSettings(
         solver=make_solver(integrator.solver, integrator.jacobian), adjoint=integrator.adjoint,
         max_steps=integrator.max_steps, rtol=_array(rtol) if tolerances else None,

@@ -1,7 +1,7 @@
 """`cr-jax simulate`: the dynamic response to cable tensions applied as a step at t = 0.
 
     cr-jax simulate --tensions T1 T2 T3 --duration S [--initial equilibrium|straight]
-                    [--no-friction] [--no-damping] [--rtol R] [--solver NAME]
+                    [--no-friction] [--no-damping] [--rtol R | --fixed-step H] [--solver NAME]
                     [--sample-rate HZ] [--max-steps N] [--robot FILE] [--json] [--plot FILE]
                     [--quiet]
 
@@ -19,6 +19,7 @@ import pathlib
 import sys
 import time
 
+import diffrax
 import numpy as np
 
 from .._dynamics import DEFAULT_SOLVER, SOLVERS, Integrator, simulate
@@ -60,7 +61,12 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rtol", metavar="R", type=float, default=1e-6,
                    help="relative tolerance of the adaptive step control (default 1e-6)")
     p.add_argument("--solver", choices=sorted(SOLVERS), default=DEFAULT_SOLVER,
-                   help=f"diffrax solver (default {DEFAULT_SOLVER}; kvaerno3/4/5 are implicit)")
+                   help=f"diffrax solver (default {DEFAULT_SOLVER}; kvaerno3/4/5 are implicit, "
+                        "ros34pw2 linearly implicit)")
+    p.add_argument("--fixed-step", metavar="H", type=float, default=None,
+                   help="integrate with this constant step, s, instead of --rtol (e.g. "
+                        "--solver ros34pw2 --fixed-step 1e-3: ~0.1 mm tip error on the paper's "
+                        "5 N step)")
     p.add_argument("--sample-rate", metavar="HZ", type=float, default=1000.0,
                    help="output samples per second (default 1000)")
     p.add_argument("--max-steps", metavar="N", type=int, default=Integrator().max_steps,
@@ -77,8 +83,12 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def _options(args):
     """The (`ModelOptions`, `Integrator`) of the flags; bad values raise their `ValueError`."""
-    return (ModelOptions(friction=not args.no_friction, damping=not args.no_damping),
-            Integrator(solver=args.solver, rtol=args.rtol, max_steps=args.max_steps))
+    model = ModelOptions(friction=not args.no_friction, damping=not args.no_damping)
+    if args.fixed_step is not None:
+        return model, Integrator(solver=args.solver, dt0=args.fixed_step,
+                                 stepsize_controller=diffrax.ConstantStepSize(),
+                                 max_steps=args.max_steps)
+    return model, Integrator(solver=args.solver, rtol=args.rtol, max_steps=args.max_steps)
 
 
 def _check_args(args) -> pathlib.Path | None:
@@ -86,6 +96,10 @@ def _check_args(args) -> pathlib.Path | None:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
     check_rtol("--rtol", args.rtol)
+    if args.fixed_step is not None and not (math.isfinite(args.fixed_step)
+                                            and 0 < args.fixed_step <= args.duration):
+        raise ValueError(f"--fixed-step must be a positive number of seconds no longer than "
+                         f"--duration, got {args.fixed_step}")
     check_at_least("--max-steps", args.max_steps, 1)
     check_sample_rate("--sample-rate", args.sample_rate)
     samples = args.duration * args.sample_rate + 1
@@ -147,7 +161,8 @@ def run(args) -> int:
             "command": "simulate", "robot": info, "tensions": tensions.tolist(),
             "duration": args.duration, "initial": args.initial,
             "friction": not args.no_friction, "damping": not args.no_damping,
-            "solver": args.solver, "rtol": args.rtol,
+            "solver": args.solver, "rtol": None if args.fixed_step else args.rtol,
+            "fixed_step": args.fixed_step,
             "t": res.ts, "q": res.q, "qd": res.qd,
             "tip_position": res.tip_position,
             "disk_positions": res.disk_positions,
@@ -164,7 +179,9 @@ def run(args) -> int:
         t_end = float(np.asarray(res.ts)[reached][-1])
         tip = 1e3 * np.asarray(res.tip_position)[reached][-1]
         print(f"robot: {info['source']} ({robot.n_disks} disks, {robot.n_cables} cables)")
-        print(f"{title}; start: {args.initial}; solver {args.solver}, rtol {args.rtol:g}")
+        control = f"fixed step {args.fixed_step:g} s" if args.fixed_step else \
+            f"rtol {args.rtol:g}"
+        print(f"{title}; start: {args.initial}; solver {args.solver}, {control}")
         print(f"tip at t = {t_end:g} s: x = {tip[0]:.3f} mm, y = {tip[1]:.3f} mm, "
               f"z = {tip[2]:.3f} mm (base frame: z0 along the robot, gravity along -x0)")
         print(f"steps: {stats['num_steps']} ({stats['num_rejected_steps']} rejected); "
