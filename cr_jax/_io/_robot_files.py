@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import pathlib
 import tomllib
 
@@ -59,7 +60,9 @@ def _toml_value(v) -> str:
 
 
 def save_robot(robot: Robot, path: str | pathlib.Path) -> None:
-    """Write a robot to `.json` or `.toml` (chosen by the file extension)."""
+    """Write a robot to `.json` or `.toml` (chosen by the file extension). An inextensible
+    cable among extensible ones has `tendon_stiffness` `inf` (TOML) or `"inf"` (JSON, which has
+    no infinity); a robot whose cables are all inextensible has no `tendon_stiffness` key."""
     path = pathlib.Path(path)
     data = robot.to_dict()
     if path.suffix.lower() == ".toml":
@@ -67,4 +70,7 @@ def save_robot(robot: Robot, path: str | pathlib.Path) -> None:
         lines += [f"{k} = {_toml_value(v)}" for k, v in data.items()]
         path.write_text("\n".join(lines) + "\n")
     else:
-        path.write_text(json.dumps(data, indent=2) + "\n")
+        if "tendon_stiffness" in data:
+            data["tendon_stiffness"] = [k if math.isfinite(k) else "inf"
+                                        for k in data["tendon_stiffness"]]
+        path.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")

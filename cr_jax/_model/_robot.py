@@ -49,6 +49,20 @@ _POSITIVE = (
 _NON_NEGATIVE = ("friction_coefficient", "bending_damping", "torsion_damping")
 
 
+def _tendon_compliance(stiffness, c: int) -> jax.Array:
+    """The tendon compliance 1/(E_t A_t) (C,) 1/N from the axial stiffness E_t A_t (a scalar or
+    (C,) N, `inf` = inextensible, also given as None or "inf" in a file): 0 for an inextensible
+    tendon, so that every leaf of a `Robot` stays finite (no inf or NaN under `jax.grad`)."""
+    if isinstance(stiffness, (list, tuple)):
+        stiffness = [math.inf if k is None else k for k in stiffness]
+    k = _as_array("tendon_stiffness", math.inf if stiffness is None else stiffness, (c,))
+    if _is_concrete(k) and not np.all(np.asarray(k) > 0):  # NaN fails this too
+        raise ValueError(f"Robot.tendon_stiffness must be > 0 N (inf = inextensible), got "
+                         f"{np.asarray(k)}")
+    inextensible = jnp.isinf(k)
+    return jnp.where(inextensible, 0.0, 1.0 / jnp.where(inextensible, 1.0, k))
+
+
 def _is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
@@ -98,6 +112,12 @@ class Robot(eqx.Module):
     - `friction_coefficient` μ (); `saturation_speed` ḋ_sat () m/s.
     - `bending_damping` C_b () N m² s; `torsion_damping` C_t () N m s.
     - `gravity` (3,) m/s², base frame (default: 9.81 along −x0; the robot axis is +z0).
+    - `tendon_compliance` (C,) 1/N: 1/(E_t A_t) of each cable, 0 for an inextensible one (the
+      default). The constructor and robot files take the axial stiffness `tendon_stiffness`
+      E_t A_t (C,) N instead (`inf` = inextensible; the property `tendon_stiffness` gives it
+      back); the leaf is the compliance so that an inextensible cable is a finite 0, not an
+      `inf` that would turn derivatives into NaN. Only displacement-controlled statics
+      (`solve_statics_displacement`) uses it.
     """
 
     segment_length: jax.Array
@@ -115,6 +135,7 @@ class Robot(eqx.Module):
     bending_damping: jax.Array
     torsion_damping: jax.Array
     gravity: jax.Array
+    tendon_compliance: jax.Array
     tie_disk: tuple[int, ...] = eqx.field(static=True)
 
     def __init__(
@@ -137,6 +158,7 @@ class Robot(eqx.Module):
         bending_damping=0.0,
         torsion_damping=0.0,
         gravity=(-9.81, 0.0, 0.0),
+        tendon_stiffness=math.inf,
     ):
         if not isinstance(n_disks, (int, np.integer)) or isinstance(n_disks, bool) or n_disks < 1:
             raise ValueError(f"Robot: n_disks must be a positive integer, got {n_disks!r}")
@@ -164,6 +186,7 @@ class Robot(eqx.Module):
         for name in _SCALARS:
             setattr(self, name, _as_array(name, local[name], ()))
         self.gravity = _as_array("gravity", gravity, (3,))
+        self.tendon_compliance = _tendon_compliance(tendon_stiffness, c)
         self.tie_disk = tie
         self.check()
 
@@ -173,12 +196,13 @@ class Robot(eqx.Module):
         `eqx.tree_at` is checked where it enters the statics API (`check_robot`)."""
         expected = {name: (self.n_disks,) for name in _PER_DISK}
         expected.update({name: (len(self.tie_disk),) for name in _PER_CABLE})
-        expected.update({name: () for name in _SCALARS}, gravity=(3,))
+        expected.update({name: () for name in _SCALARS}, gravity=(3,),
+                        tendon_compliance=(len(self.tie_disk),))
         for name, shape in expected.items():
             if np.shape(getattr(self, name)) != shape:
                 raise ValueError(f"Robot.{name}: expected shape {shape}, got "
                                  f"{np.shape(getattr(self, name))}")
-        for name in _POSITIVE + _NON_NEGATIVE + ("hole_angle", "gravity"):
+        for name in _POSITIVE + _NON_NEGATIVE + ("hole_angle", "gravity", "tendon_compliance"):
             value = getattr(self, name)
             if not _is_concrete(value):
                 continue
@@ -187,7 +211,7 @@ class Robot(eqx.Module):
                 raise ValueError(f"Robot.{name} must be finite, got {v}")
             if name in _POSITIVE and np.any(v <= 0):
                 raise ValueError(f"Robot.{name} must be > 0, got {v}")
-            if name in _NON_NEGATIVE and np.any(v < 0):
+            if name in _NON_NEGATIVE + ("tendon_compliance",) and np.any(v < 0):
                 raise ValueError(f"Robot.{name} must be >= 0, got {v}")
         return self
 
@@ -226,6 +250,13 @@ class Robot(eqx.Module):
         return jnp.stack([eb, eb, gt], axis=-1)
 
     @property
+    def tendon_stiffness(self) -> jax.Array:
+        """Axial stiffness E_t A_t of each cable (C,) N, `inf` for an inextensible one (from
+        `tendon_compliance`; for derivatives use the compliance leaf, which stays finite)."""
+        c = self.tendon_compliance
+        return jnp.where(c > 0, 1.0 / jnp.where(c > 0, c, 1.0), jnp.inf)
+
+    @property
     def hole_vectors(self) -> jax.Array:
         """Hole positions in each disk's own frame, (C, 3) m (eq. 28 generalized)."""
         r = self.hole_radius
@@ -246,7 +277,9 @@ class Robot(eqx.Module):
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """Plain-Python description (lists and floats), the inverse of `Robot.from_dict`."""
+        """Plain-Python description (lists and floats), the inverse of `Robot.from_dict`.
+        `tendon_stiffness` (N, `inf` for an inextensible cable) is there only when some cable is
+        extensible (it round-trips as 1/(1/c): to the last bit or one unit of it)."""
         out: dict[str, Any] = {"n_disks": self.n_disks}
         for name in (*_PER_DISK, *_PER_CABLE):
             out[name] = np.asarray(getattr(self, name)).tolist()
@@ -254,13 +287,16 @@ class Robot(eqx.Module):
         for name in _SCALARS:
             out[name] = float(getattr(self, name))
         out["gravity"] = np.asarray(self.gravity).tolist()
+        if np.any(np.asarray(self.tendon_compliance) > 0):  # absent: inextensible cables
+            out["tendon_stiffness"] = np.asarray(self.tendon_stiffness).tolist()
         return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Robot:
         """Build a robot from a dict; keys as in the constructor, scalars broadcast per disk."""
         data = dict(data)
-        known = {"n_disks", "tie_disk", "gravity", *_PER_DISK, *_PER_CABLE, *_SCALARS}
+        known = {"n_disks", "tie_disk", "gravity", "tendon_stiffness", *_PER_DISK, *_PER_CABLE,
+                 *_SCALARS}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"Robot description: unknown keys {unknown}; known keys: "
