@@ -70,13 +70,17 @@ from ._model import (
 
 # -- statics ------------------------------------------------------------------------------------
 from ._statics import (
+    GAP_STIFFNESS as GAP_STIFFNESS,
+    SLACK_SMOOTHING as SLACK_SMOOTHING,
     STATUS_MESSAGES as STATUS_MESSAGES,
     CompiledStatics as CompiledStatics,
+    DisplacementSolution as DisplacementSolution,
     NonConvergenceError as NonConvergenceError,
     StaticsSolution as StaticsSolution,
     StaticsSolver as StaticsSolver,
     compile_statics as compile_statics,
     solve_statics as solve_statics,
+    solve_statics_displacement as solve_statics_displacement,
 )
 
 # -- dynamics -----------------------------------------------------------------------------------

@@ -53,7 +53,22 @@ def as_float64(value, name: str):
 def check_tensions(robot, tensions, name: str = "tensions", *, check_traced: bool = True):
     """Applied tensions (C,) N: finite and >= 0. Returns numpy float64; when traced, a jax
     array checked by `eqx.error_if` (`check_traced`) or unchecked (the caller handles them)."""
-    t = as_float64(tensions, name)
+    return check_per_cable(robot, tensions, name, check_traced=check_traced, non_negative=True)
+
+
+def check_displacements(robot, displacements, name: str = "displacements", *,
+                        check_traced: bool = True):
+    """Base displacements (C,) m of the cables (positive = pulled in): finite, any sign.
+    Returns and checks as `check_tensions` does."""
+    return check_per_cable(robot, displacements, name, check_traced=check_traced,
+                           non_negative=False)
+
+
+def check_per_cable(robot, values, name: str, *, check_traced: bool, non_negative: bool):
+    """One value per cable (C,): finite and (`non_negative`) >= 0 (a cable cannot push).
+    Returns numpy float64; when traced, a jax array checked by `eqx.error_if`
+    (`check_traced`) or unchecked (the caller handles them)."""
+    t = as_float64(values, name)
     if t.shape != (robot.n_cables,):
         raise ValueError(
             f"{name}: expected shape ({robot.n_cables},) (one per cable), got {t.shape}"
@@ -61,11 +76,13 @@ def check_tensions(robot, tensions, name: str = "tensions", *, check_traced: boo
     if is_tracer(t):
         if not check_traced:
             return t
+        if not non_negative:
+            return eqx.error_if(t, jnp.any(~jnp.isfinite(t)), f"{name} must be finite")
         return eqx.error_if(t, jnp.any(~jnp.isfinite(t) | (t < 0)),
                             f"{name} must be finite and >= 0 (cables cannot push)")
     if not np.all(np.isfinite(t)):
         raise ValueError(f"{name} must be finite, got {t}")
-    if np.any(t < 0):
+    if non_negative and np.any(t < 0):
         raise ValueError(f"{name} must be >= 0 (cables cannot push), got {t}")
     return t
 

@@ -5,11 +5,14 @@ derivatives.
 its scale) -> `_broyden` (quasi-Newton), `_continuation` (its fallback: load continuation with a
 trust-region Newton corrector), `_plausibility` (disk collisions) and `_implicit` (implicit
 JVP) -> `_solve` (solve_statics) -> `_compiled` (compile_statics: a fixed robot's solve as a
-compiled callable).
+compiled callable). Displacement control: `_stretch` (cable stretch and slack
+complementarity) -> `_displacement_solution` -> `_displacement` (solve_statics_displacement).
 """
 
 from ._compiled import CompiledStatics as CompiledStatics
 from ._compiled import compile_statics as compile_statics
+from ._displacement import solve_statics_displacement as solve_statics_displacement
+from ._displacement_solution import DisplacementSolution as DisplacementSolution
 from ._options import StaticsSolver as StaticsSolver
 from ._options import resolve_solver as resolve_solver
 from ._solution import CONTINUATION_FAILED as CONTINUATION_FAILED
@@ -25,3 +28,5 @@ from ._solution import StaticsSolution as StaticsSolution
 from ._solution import check_converged as check_converged
 from ._solve import solve_statics as solve_statics
 from ._solve import statics_arguments as statics_arguments
+from ._stretch import GAP_STIFFNESS as GAP_STIFFNESS
+from ._stretch import SLACK_SMOOTHING as SLACK_SMOOTHING

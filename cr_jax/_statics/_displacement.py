@@ -1,0 +1,321 @@
+"""`solve_statics_displacement`: the static equilibrium for given base displacements of the
+cables (position-controlled motors), with extensible tendons and slack cables; the equations
+are in `_stretch.py`.
+
+The unknowns x = (q (3N,), T (C,)) are solved together by a damped Newton method: the exact
+Jacobian of the joint residual (`jax.jacfwd`, 3N + C tangents in one vectorised pass), the
+Newton step, capped at `max_step` rad of bend or twist per subsegment, with the Armijo line
+search of the tension solve on ½‖F‖² (F scaled to N m). A failed line search switches to
+Levenberg–Marquardt steps (damping ×10 per failure, /10 per success, down to plain Newton
+again); more than `MAX_RESTARTS` failures end the solve with status `RESTART_LIMIT`. The
+(3N + C)-square Jacobian (27 for the paper's robot) is what makes a step dearer than a Broyden
+step of the tension solve: the complementarity rows are not smooth enough for a secant
+update to track across a slack/taut switch. When the Newton solve fails (and
+`StaticsSolver.continuation`), `displacement_continuation` follows the displacements from 0
+to their full value instead (many cables pulled in at once load the robot like a column).
+
+Derivatives come from the implicit function theorem on F(x*, θ) = 0 (`implicit_root`), with θ
+the robot (tendon compliance included), the displacements, the pre-tension, the friction
+factors and the load: jacfwd/jacrev/grad/vmap all work through the solve.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._model import ExternalLoad, Robot, check_robot, forward_kinematics, friction_sign
+from .._validation import (
+    any_tracer,
+    as_float64,
+    check_configuration,
+    check_displacements,
+    check_friction_iterations,
+    check_tensions,
+)
+from ._broyden import MAX_RESTARTS, line_search
+from ._displacement_solution import DisplacementSolution
+from ._options import StaticsSolver, resolve_solver
+from ._plausibility import implausible_shape
+from ._solution import (
+    CONTINUATION_FAILED,
+    CONVERGED,
+    IMPLAUSIBLE_SHAPE,
+    INVALID_INPUT,
+    NON_FINITE,
+    RESTART_LIMIT,
+    STEP_LIMIT,
+    StaticsSolution,
+    check_converged,
+)
+from ._solve import CONTINUATION, QUASI_NEWTON, solve_with_fallback
+from ._stretch import GAP_STIFFNESS, displacement_equations, joint_residual, joint_scale
+
+#: Damped Newton steps one stage of the continuation fallback may take.
+STAGE_STEPS = 30
+#: The first step of the displacement fraction in the continuation, and the smallest.
+FIRST_LOAD_STEP, MIN_LOAD_STEP = 0.25, 2.0**-10
+#: Levenberg–Marquardt damping after a failed line search (relative to diag(JᵀJ)), and below
+#: which it is dropped again (plain Newton steps).
+FIRST_DAMPING, LEAST_DAMPING = 1e-6, 1e-9
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(2,))
+def implicit_root(x_star, params, iterations):
+    """Identity on the joint solution x* (3N + C,), with dx* = −J⁻¹ ∂F/∂θ dθ attached."""
+    return x_star
+
+
+@implicit_root.defjvp
+def _implicit_root_jvp(iterations, primals, tangents):
+    # The exact Jacobian (3N + C tangents): the complementarity rows change quickly near a
+    # slack/taut switch, where a forward-difference Jacobian would lose digits.
+    x_star, params = primals
+    _, dparams = tangents
+    jac = jax.jacfwd(lambda x: joint_residual(x, params, iterations))(x_star)
+    _, rhs = jax.jvp(lambda p: joint_residual(x_star, p, iterations), (params,), (dparams,))
+    factor = jax.scipy.linalg.lu_factor(jax.lax.stop_gradient(jac))
+    return x_star, -jax.scipy.linalg.lu_solve(factor, rhs)
+
+
+def damped_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps):
+    """The damped Newton solve of the module docstring from x0 (3N + C,), of at most
+    `max_steps` steps; `skip` (a traced bool) takes no step (a member of a batch with invalid
+    input).
+
+    **Returns:** `(x, residual () N m, steps (), status ())` with the codes of `_solution.py`.
+    """
+    robot = params[0]
+    n = robot.n_coordinates
+    scale = joint_scale(robot)
+    stiff = robot.stiffness.reshape(n)
+
+    def residual(x):
+        return joint_residual(x, params, iterations)
+
+    def measure(x, r):
+        rs = r * scale
+        res = jnp.max(jnp.abs(rs))
+        ref = jnp.max(jnp.abs(stiff * x[:n] * scale[:n]))
+        return res, res <= solver.atol + solver.rtol * ref, 0.5 * jnp.sum(rs * rs)
+
+    def direction(x, r, damping):
+        jac = jax.jacfwd(residual)(x)
+        newton = jnp.linalg.solve(jac, -r)
+        scaled = jac * scale[:, None]
+        normal = scaled.T @ scaled
+        diag = jnp.diag(normal)
+        lhs = normal + jnp.maximum(damping, LEAST_DAMPING) * jnp.diag(diag + 1e-12 * jnp.max(diag))
+        damped = jnp.linalg.solve(lhs, -scaled.T @ (r * scale))
+        use_newton = (damping == 0) & jnp.all(jnp.isfinite(newton))
+        dx = jnp.where(use_newton, newton, jnp.where(jnp.isfinite(damped), damped, 0.0))
+        biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
+        return dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
+
+    def active(state):
+        _, r, k, ok, restarts, _ = state
+        return ((~ok) & (k < max_steps) & (restarts <= MAX_RESTARTS)
+                & jnp.all(jnp.isfinite(r)) & ~skip)
+
+    def step(state):
+        x, r, k, _, restarts, damping = state
+        dx = direction(x, r, damping)
+        alpha, r_new, good = line_search(residual, measure, x, r, dx)
+        x = jnp.where(good, x + alpha * dx, x)
+        r = jnp.where(good, r_new, r)
+        _, ok, _ = measure(x, r)
+        calmer = jnp.where(damping / 10 < LEAST_DAMPING, 0.0, damping / 10)
+        damping = jnp.where(good, calmer, jnp.maximum(10 * damping, FIRST_DAMPING))
+        return x, r, k + 1, ok, restarts + (~good), damping
+
+    r0 = residual(x0)
+    _, ok0, _ = measure(x0, r0)
+    x, r, k, ok, restarts, _ = jax.lax.while_loop(
+        active, step, (x0, r0, 0, ok0, 0, jnp.zeros(())))
+    res, _, _ = measure(x, r)
+    finite = jnp.all(jnp.isfinite(r))
+    failed = jnp.where(restarts > MAX_RESTARTS, RESTART_LIMIT, STEP_LIMIT)
+    status = jnp.where(ok, CONVERGED, jnp.where(finite, failed, NON_FINITE))
+    status = jnp.where(skip, INVALID_INPUT, status)
+    return x, jnp.where(skip, jnp.inf, res), k, status
+
+
+def displacement_program(robot, displacements, pretension, s, load, q0, t0, iterations,
+                         solver, phases):
+    """The traceable solve (what `solve_displacement_compiled` compiles); the arguments as
+    `displacement_arguments` returns them, `phases` as in `solve_program` (QUASI_NEWTON here
+    means the damped Newton solve, CONTINUATION its fallback `displacement_continuation`)."""
+    # Invalid input gets here only traced with `throw=False` (a member of a vmapped batch): it
+    # is not solved (status INVALID_INPUT) and computes with zero input, so no NaN spreads.
+    invalid = ~(jnp.all(jnp.isfinite(displacements)) & jnp.all(jnp.isfinite(pretension))
+                & jnp.all(pretension >= 0))
+    displacements = jnp.where(invalid, 0.0, displacements)
+    pretension = jnp.where(invalid, 0.0, pretension)
+    params = (robot, displacements, pretension, s, load)
+    n = robot.n_coordinates
+    x0, frozen = jax.lax.stop_gradient((jnp.concatenate([q0.reshape(n), t0]), params))
+    if phases == CONTINUATION:
+        first = (x0, jnp.inf, 0, jnp.where(invalid, INVALID_INPUT, STEP_LIMIT))
+    else:
+        first = damped_newton(x0, frozen, iterations, solver, invalid, solver.max_steps)
+    x_raw, res, k, status = first
+    fraction = jnp.ones(())
+    if phases != QUASI_NEWTON:
+        x_raw, res, k, status, fraction = _fallback(x0, frozen, iterations, solver, first,
+                                                    phases == CONTINUATION)
+    x = implicit_root(x_raw, params, iterations)
+    q, tensions = x[:n].reshape(robot.n_disks, 3), x[n:]
+    _, _, seg, gap, elongation = displacement_equations(q, tensions, params, iterations)
+    kin = forward_kinematics(q, robot.segment_length)
+    status = _flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
+    statics = StaticsSolution(q=q, disk_positions=kin.positions[1:],
+                              disk_rotations=kin.rotations[1:], segment_tensions=seg,
+                              residual=res, num_steps=k, status=status, load_fraction=fraction)
+    # The smoothed complementarity leaves a slack cable ~μ²/(k g) >= 0; a rounding below 0
+    # is cut off so the reported tensions are valid inputs of the tension solve.
+    return DisplacementSolution(statics=statics, tensions=jnp.maximum(tensions, 0.0),
+                                slack=GAP_STIFFNESS * gap > tensions, gap=gap,
+                                elongation=elongation)
+
+
+def _flag_implausible(robot, kin, solver, status):
+    implausible = implausible_shape(robot, kin, solver.min_hole_gap)
+    return jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status)
+
+
+def _fallback(x_start, params, iterations, solver, first, always):
+    # The continuation for a Newton solve that failed (or, `always`, from the start); never for
+    # invalid input. Under `vmap` its loop runs only while some member needs it.
+    x, res, k, status = first
+    retry = (status != INVALID_INPUT) & (k < solver.max_steps)
+    if not always:
+        robot = params[0]
+        q = x[:robot.n_coordinates].reshape(robot.n_disks, 3)
+        status = _flag_implausible(robot, forward_kinematics(q, robot.segment_length), solver,
+                                   status)
+        retry = retry & (status != CONVERGED)
+    x_c, res_c, k_c, status_c, fraction = displacement_continuation(
+        x_start, params, iterations, solver, retry, solver.max_steps - k)
+    pick = lambda new, old: jnp.where(retry, new, old)  # noqa: E731
+    return (pick(x_c, x), pick(res_c, res), k + k_c, pick(status_c, status),
+            pick(fraction, 1.0))
+
+
+def displacement_continuation(x_start, params, iterations, solver, active, max_steps):
+    """The fallback: the displacements scaled by a fraction α followed from 0 to 1 (gravity,
+    load and pre-tension in full), each stage a damped Newton solve of at most `STAGE_STEPS`
+    steps from the last equilibrium; a stage that converges doubles the step of α, one that
+    fails halves it; below `MIN_LOAD_STEP` the path has a fold (status CONTINUATION_FAILED).
+    The first stage starts at `x_start` (straight, with the pre-tension).
+
+    **Returns:** `(x, residual (), steps (), status (), fraction ())` as the tension solve's
+    load continuation: the last equilibrium found, at displacement fraction `fraction`.
+    """
+    robot, displacements, pretension, s, load = params
+
+    def stage(p):
+        alpha, x_acc, step, steps, done, gave_up, res = p
+        target = jnp.minimum(alpha + step, 1.0)
+        scaled = (robot, target * displacements, pretension, s, load)
+        x, res_t, k, status = damped_newton(x_acc, scaled, iterations, solver, ~active,
+                                            jnp.minimum(STAGE_STEPS, max_steps - steps))
+        ok = status == CONVERGED
+        return (jnp.where(ok, target, alpha), jnp.where(ok, x, x_acc),
+                jnp.where(ok, jnp.minimum(2.0 * step, 1.0 - target), 0.5 * step), steps + k,
+                ok & (target >= 1.0), ~ok & (0.5 * step < MIN_LOAD_STEP),
+                jnp.where(ok, res_t, res))
+
+    def going(p):
+        _, _, _, steps, done, gave_up, _ = p
+        return active & ~done & ~gave_up & (steps < max_steps)
+
+    start = (jnp.zeros(()), x_start, jnp.asarray(FIRST_LOAD_STEP), jnp.zeros((), jnp.int32),
+             jnp.asarray(False), jnp.asarray(False), jnp.asarray(jnp.inf))
+    alpha, x, _, steps, done, gave_up, res = jax.lax.while_loop(going, stage, start)
+    status = jnp.select([done, gave_up], [CONVERGED, CONTINUATION_FAILED], STEP_LIMIT)
+    return x, res, steps, status, alpha
+
+
+# `iterations` and `phases` are static (see `solve_compiled`).
+solve_displacement_compiled = jax.jit(displacement_program, static_argnums=(7, 9))
+
+
+def displacement_arguments(robot: Robot, displacements, friction, friction_iterations,
+                           pretension, q0, throw=True):
+    """The checked arguments of a displacement solve.
+
+    **Returns:** `(displacements (C,) m, pretension (C,) N, s (N-1, C), friction_iterations,
+    q0 (N, 3), t0 (C,) N)`: the start is straight with the pre-tension unless `q0` is given
+    ((N, 3), or a previous solution, whose tensions then start the tensions too). A bad
+    argument raises a one-line `ValueError`.
+    """
+    check_robot(robot)
+    displacements = check_displacements(robot, displacements, check_traced=throw)
+    if pretension is None:
+        pretension = np.zeros(robot.n_cables)
+    else:
+        pretension = as_float64(pretension, "pretension")
+        if pretension.ndim == 0:
+            pretension = jnp.broadcast_to(pretension, (robot.n_cables,))
+        pretension = check_tensions(robot, pretension, "pretension", check_traced=throw)
+    start = check_configuration(robot, q0)
+    if start is None:
+        start = jnp.zeros((robot.n_disks, 3))
+    t0 = getattr(q0, "tensions", None)
+    t0 = pretension if t0 is None else check_tensions(robot, t0, "q0.tensions",
+                                                      check_traced=False)
+    return (displacements, pretension, friction_sign(robot, friction),
+            check_friction_iterations(friction_iterations), start, jnp.asarray(t0))
+
+
+def solve_statics_displacement(
+    robot: Robot,
+    displacements,
+    *,
+    friction="loading",
+    friction_iterations: int | None = None,
+    pretension=None,
+    load: ExternalLoad | None = None,
+    q0=None,
+    solver: StaticsSolver | None = None,
+    throw: bool = True,
+) -> DisplacementSolution:
+    """Static equilibrium of `robot` for base displacements (C,) m of its cables (positive =
+    pulled in by the motor), with the tendon stiffness `robot.tendon_stiffness` (inextensible
+    by default) and slack cables (see `DisplacementSolution`; the equations are in the
+    docstring of `cr_jax._statics._stretch`, the README and docs/model.md).
+
+    **Arguments:**
+    - `displacements` (C,) m: how far each cable has been pulled in at the base since the
+      straight robot at zero input (negative = paid out; past the slack point the cable goes
+      slack instead of pushing).
+    - `pretension`: None (0), a scalar or (C,) N >= 0: the tension of each cable at the
+      straight robot at zero displacement (it shortens the rest length of an extensible cable;
+      an inextensible one is just taut there).
+    - `friction`, `friction_iterations`, `load`, `solver`, `throw`: as in `solve_statics`
+      (`StaticsSolver`; its `continuation` fallback here follows the displacements from 0 to
+      their full value, `load_fraction` the fraction reached).
+    - `q0`: a start (N, 3), or a previous `DisplacementSolution` (its q and tensions).
+
+    **Returns:** a `DisplacementSolution`. With `throw=True` a failed solve raises
+    `NonConvergenceError` (with its status, residual and steps); with `throw=False` read
+    `status` (under `vmap`, a member with non-finite input gets status 3).
+    """
+    args = displacement_arguments(robot, displacements, friction, friction_iterations,
+                                  pretension, q0, throw)
+    displacements, pretension, s, iterations, start, t0 = args
+    solver = resolve_solver(solver)
+
+    def compiled(phases, settings, warm):
+        q, t = (start, t0) if warm else (jnp.zeros_like(start), pretension)
+        return solve_displacement_compiled(robot, displacements, pretension, s, load, q, t,
+                                           iterations, settings, phases)
+
+    traced = any_tracer(robot, displacements, pretension, s, load, start, t0, solver)
+    sol = solve_with_fallback(compiled, solver, traced)
+    if throw:
+        return check_converged(sol, sol.statics, "solve_statics_displacement")
+    return sol
