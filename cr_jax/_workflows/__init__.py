@@ -13,6 +13,8 @@ from ._derivatives import parameter_jacobian as parameter_jacobian
 from ._derivatives import parameter_jacobians as parameter_jacobians
 from ._derivatives import tip_jacobian as tip_jacobian
 from ._derivatives import tip_jacobians as tip_jacobians
+from ._displacement_jacobian import DisplacementJacobian as DisplacementJacobian
+from ._displacement_jacobian import displacement_tip_jacobian as displacement_tip_jacobian
 from ._fit_result import FitResult as FitResult
 from ._fit_specs import FIT_PARAMETERS as FIT_PARAMETERS
 from ._identify import IMPLAUSIBLE_RMS as IMPLAUSIBLE_RMS

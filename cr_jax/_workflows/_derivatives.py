@@ -103,21 +103,29 @@ def manipulability(jacobian, rows=None) -> jax.Array:
 
 
 # -- the tip Jacobian (forward mode over the tensions) ------------------------------------------
-def _tip_jacobian(robot, tensions, s, load, q0, iterations, solver):
-    def f(t):
-        sol = solve_statics(robot, t, friction=s, friction_iterations=iterations, load=load,
-                            q0=q0, solver=solver, throw=False)
+def tip_derivatives(solve, inputs) -> TipJacobian:
+    """`TipJacobian` of the equilibrium `solve(inputs)` (anything with `tip_position` and
+    `tip_rotation`) with respect to `inputs` (K,), by forward mode through its implicit
+    derivatives: position (3, K), orientation (3, K), rotation (3, 3, K)."""
+    def f(x):
+        sol = solve(x)
         return (sol.tip_position, sol.tip_rotation), sol
 
-    (d_pos, d_rot), sol = jax.jacfwd(f, has_aux=True)(tensions)
+    (d_pos, d_rot), sol = jax.jacfwd(f, has_aux=True)(inputs)
     return TipJacobian(position=d_pos, orientation=_vee_rate(d_rot, sol.tip_rotation),
                        rotation=d_rot, solution=sol)
+
+
+def _tip_jacobian(robot, tensions, s, load, q0, iterations, solver):
+    return tip_derivatives(
+        lambda t: solve_statics(robot, t, friction=s, friction_iterations=iterations, load=load,
+                                q0=q0, solver=solver, throw=False), tensions)
 
 
 _tip_jacobian_compiled = eqx.filter_jit(_tip_jacobian)
 
 #: Appended to the error of a derivative at an equilibrium that was not found.
-_AT_NON_EQUILIBRIUM = "; derivatives at a non-equilibrium are meaningless"
+AT_NON_EQUILIBRIUM = "; derivatives at a non-equilibrium are meaningless"
 
 
 def tip_jacobian(
@@ -136,7 +144,7 @@ def tip_jacobian(
     tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
                                                     friction_iterations, q0, throw)
     out = _tip_jacobian_compiled(robot, tensions, s, load, q0, iterations, resolve_solver(solver))
-    return check_converged(out, out.solution, "tip_jacobian", _AT_NON_EQUILIBRIUM) if throw else out
+    return check_converged(out, out.solution, "tip_jacobian", AT_NON_EQUILIBRIUM) if throw else out
 
 
 # -- the parameter-derivative kernel ------------------------------------------------------------
@@ -235,7 +243,7 @@ def parameter_jacobians(
     s = np.asarray(per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
     out = derivative_kernel(robot, t, s, friction_iterations, progress, solver)
     if throw:
-        check_converged(out, out.solution, "parameter_jacobians", _AT_NON_EQUILIBRIUM)
+        check_converged(out, out.solution, "parameter_jacobians", AT_NON_EQUILIBRIUM)
     return out
 
 

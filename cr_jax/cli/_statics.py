@@ -1,7 +1,13 @@
-"""`cr-jax statics`: the static equilibrium for given cable tensions.
+"""`cr-jax statics`: the static equilibrium for given cable tensions or base displacements.
 
     cr-jax statics --tensions T1 T2 T3 [--friction none|loading|unloading]
                    [--friction-iterations K] [--robot FILE] [--max-steps N] [--json] [--plot FILE]
+    cr-jax statics --displacements D1 D2 D3 [--units m|mm] [--pretension T] [...the same]
+
+With `--displacements` (how far each cable is pulled in at the base; the robot file's
+`tendon_stiffness` says how much the cables stretch, default inextensible) the tensions are
+solved for too and printed with the slack cables (JSON: `displacements` in m, `tensions`,
+`slack`, `elongation` in m, `gap` in m).
 
 Prints a summary (or with `--json` one JSON object with the full solution, SI units, base
 frame); exit code 3 when the solver does not converge (the solution is still printed, with
@@ -11,13 +17,14 @@ frame); exit code 3 when the solver does not converge (the solution is still pri
 from __future__ import annotations
 
 import argparse
+import math
 import pathlib
 
 import numpy as np
 
 from .._io import UNITS, solution_record
 from .._plots import save_figure, shape_figure
-from .._statics import StaticsSolution, solve_statics
+from .._statics import StaticsSolution, StaticsSolver, solve_statics, solve_statics_displacement
 from ._common import (
     PLOT_SUFFIXES,
     add_friction_iterations_argument,
@@ -32,13 +39,24 @@ from ._common import (
     write_or_fail,
 )
 
-HELP = "static equilibrium for given cable tensions"
+HELP = "static equilibrium for given cable tensions or displacements"
+#: `--units` of `--displacements`: metres per unit.
+DISPLACEMENT_UNITS = {"m": 1.0, "mm": 1e-3}
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `statics` arguments to a parser."""
-    p.add_argument("--tensions", metavar="T", type=float, nargs="+", required=True,
-                   help="applied tension of each cable at the base, N (one per cable)")
+    inputs = p.add_mutually_exclusive_group(required=True)
+    inputs.add_argument("--tensions", metavar="T", type=float, nargs="+",
+                        help="applied tension of each cable at the base, N (one per cable)")
+    inputs.add_argument("--displacements", metavar="D", type=float, nargs="+",
+                        help="how far each cable is pulled in at the base (one per cable; "
+                             "negative = paid out), in --units; the tensions are solved for")
+    p.add_argument("--units", choices=tuple(DISPLACEMENT_UNITS), default="m",
+                   help="unit of --displacements (default m)")
+    p.add_argument("--pretension", metavar="T", type=float, default=None,
+                   help="with --displacements: the tension of every cable at the straight "
+                        "robot at zero displacement, N (default 0)")
     p.add_argument(
         "--friction", choices=("none", "loading", "unloading"), default="loading",
         help="cable-disk friction bound: loading (s = -1, tension falls toward the tip; default), "
@@ -90,10 +108,28 @@ def _print_summary(info, robot, sol, record, tensions, friction_text, plot) -> N
         print(f"plot: {plot}")
 
 
+def _displacement_solve(args, robot, friction, k, options):
+    """The displacement solve of `run`: (solution, tensions (C,), extra JSON fields)."""
+    if args.pretension is not None and not (math.isfinite(args.pretension)
+                                            and args.pretension >= 0):
+        raise ValueError(f"--pretension must be a finite number >= 0 N, got {args.pretension}")
+    d = np.asarray(args.displacements, dtype=float) * DISPLACEMENT_UNITS[args.units]
+    solver = StaticsSolver(**options)
+    sol = solve_statics_displacement(robot, d, friction=friction, friction_iterations=k,
+                                     pretension=args.pretension, solver=solver, throw=False)
+    tensions = np.asarray(sol.tensions)
+    extra = {"displacements": d, "pretension": args.pretension or 0.0, "tensions": tensions,
+             "slack": np.asarray(sol.slack).tolist(), "elongation": sol.elongation,
+             "gap": sol.gap, "units": {**UNITS, "displacements": "m", "pretension": "N",
+                                       "elongation": "m", "gap": "m (spare unstretched length)"}}
+    return sol.statics, tensions, extra
+
+
 def run(args) -> int:
     """Run `cr-jax statics`; returns the exit code (0 ok, 3 not converged)."""
     robot, info = robot_from_args(args)
-    tensions = parse_tensions(robot, args.tensions)
+    if args.displacements is None and args.pretension is not None:
+        raise ValueError("--pretension needs --displacements")
     friction, k = args.friction, friction_iterations_from_args(args)
     options = {}
     if args.max_steps is not None:
@@ -101,18 +137,28 @@ def run(args) -> int:
         options["max_steps"] = args.max_steps
     plot = optional_output_path("--plot", args.plot, PLOT_SUFFIXES)
 
-    sol = solve_statics(robot, tensions, friction=friction, friction_iterations=k,
-                        throw=False, **options)
+    if args.displacements is None:
+        tensions = parse_tensions(robot, args.tensions)
+        sol = solve_statics(robot, tensions, friction=friction, friction_iterations=k,
+                            throw=False, **options)
+        extra = {"tensions": tensions}
+    else:
+        sol, tensions, extra = _displacement_solve(args, robot, friction, k, options)
     record = solution_record(sol)
     friction_text = friction_label(friction, k)
     if plot is not None:
         title = f"tensions {', '.join(f'{t:g}' for t in tensions)} N; friction {friction_text}"
         write_or_fail("--plot", plot, lambda: _save_plot(plot, robot, sol, tensions, title))
     if args.json:
-        print_json({"command": "statics", "robot": info, "tensions": tensions,
-                    "friction": friction, "friction_iterations": k, **record, "units": UNITS,
+        units = extra.pop("units", UNITS)
+        print_json({"command": "statics", "robot": info, **extra,
+                    "friction": friction, "friction_iterations": k, **record, "units": units,
                     "plot": None if plot is None else str(plot)})
     else:
+        if args.displacements is not None:
+            slack = [j + 1 for j, s in enumerate(extra["slack"]) if s]
+            print(f"displacements: {', '.join(f'{d:g}' for d in args.displacements)} "
+                  f"{args.units}; slack cables: {', '.join(map(str, slack)) or 'none'}")
         _print_summary(info, robot, sol, record, tensions, friction_text, plot)
     return exit_code(None if record["converged"]
                      else f"statics did not converge: {record['message']}")
