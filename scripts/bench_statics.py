@@ -5,11 +5,14 @@ Reports, in one run: compile time; median warm single-solve time (`solve_statics
 1,000 and 10,000 tension vectors (also without the load-continuation fallback, to show what it
 costs when no member needs it); a path of 1,000 tensions by `continuation` (warm starts) beside
 `sweep_statics`; the same for the tip Jacobian with respect to the tensions
-(implicit differentiation); and, as the baseline, a plain Newton method that forms the dense
+(implicit differentiation); displacement-controlled statics (`solve_statics_displacement`,
+tendons of E_t A_t = 2e4 N, displacements of -1..1 mm) single and batched beside the tension
+solve; and, as the baseline, a plain Newton method that forms the dense
 autodiff Jacobian at every step (8 fixed steps, the same residual).
 
     python scripts/bench_statics.py [--quick] [--json FILE]
     python scripts/bench_statics.py --scaling [--json FILE]   # N = 4..64 disks, C = 3..12 cables
+    python scripts/bench_statics.py --tiny                    # a smoke run: 3 repeats, batch 20
 
 Median times are after compilation. Compile time is the first call minus one warm call.
 """
@@ -68,6 +71,51 @@ def dense_newton_baseline(robot, s):
     return solve
 
 
+#: Tendon stiffness E_t A_t (N) and the range of displacements (m) of the displacement rows.
+DISPLACEMENT_STIFFNESS, DISPLACEMENT_RANGE = 2e4, 1e-3
+
+
+def displacement_rows(sizes, repeats, rng, tension_single_s) -> dict:
+    """Displacement statics on the paper robot with tendons of `DISPLACEMENT_STIFFNESS`:
+    a jitted single solve and a `vmap` batch of each size (random displacements within
+    ±`DISPLACEMENT_RANGE`), each with its compile time, beside the jitted tension solve."""
+    robot = cr.paper_robot(tendon_stiffness=DISPLACEMENT_STIFFNESS)
+
+    def solve(d):
+        sol = cr.solve_statics_displacement(robot, d, throw=False)
+        return sol.tip_position, sol.status
+
+    single, batched = jax.jit(solve), jax.jit(jax.vmap(solve))
+    inputs = [jnp.asarray(rng.uniform(-DISPLACEMENT_RANGE, DISPLACEMENT_RANGE, 3))
+              for _ in range(repeats)]
+    t_first = first_call(single, inputs[0])
+    it = iter(inputs * 2)
+    t_single = median_time(lambda: single(next(it)), repeats=repeats)
+    rows = {"single": {"compile_s": t_first - t_single, "median_ms": 1e3 * t_single,
+                       "ratio_to_tension_solve": t_single / tension_single_s}}
+    for n in sizes:
+        batch = jnp.asarray(rng.uniform(-DISPLACEMENT_RANGE, DISPLACEMENT_RANGE, (n, 3)))
+        t_first = first_call(batched, batch)
+        t_med = median_time(batched, batch, repeats=3 if n >= 10000 else 5)
+        status = np.asarray(batched(batch)[1])
+        rows[f"batch_{n}"] = {"compile_s": t_first - t_med, "median_s": t_med,
+                              "per_second": n / t_med,
+                              "converged": float(np.mean(status == 0))}
+    return rows
+
+
+def print_displacement_rows(rows, sizes) -> None:
+    single = rows["single"]
+    print(f"displacement statics (E_t A_t = {DISPLACEMENT_STIFFNESS:g} N, |Δ| <= "
+          f"{1e3 * DISPLACEMENT_RANGE:g} mm), single (jit): median {single['median_ms']:.3f} ms "
+          f"= {single['ratio_to_tension_solve']:.1f} x the tension solve, compile "
+          f"{single['compile_s']:.1f} s")
+    for n in sizes:
+        row = rows[f"batch_{n}"]
+        print(f"  batch {n}: {row['per_second']:.0f} eq/s (compile {row['compile_s']:.1f} s); "
+              f"converged {row['converged']:.1%}")
+
+
 #: The scaling study: disks at three cables, then cables at the paper's eight disks.
 SCALING_CASES = [(n, 3) for n in (4, 8, 16, 32, 64)] + [(8, 6), (8, 12)]
 
@@ -109,6 +157,8 @@ def scaling_table(batch: int = 1000, repeats: int = 20) -> list[dict]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, batch 1000 only")
+    parser.add_argument("--tiny", action="store_true",
+                        help="a smoke run of every row: 3 repeats, a batch of 20, a path of 20")
     parser.add_argument("--json", help="also write the results to this JSON file")
     parser.add_argument("--scaling", action="store_true",
                         help="only the scaling of solve and compile time with disks and cables")
@@ -119,8 +169,9 @@ def main(argv=None) -> int:
             with open(args.json, "w") as fh:
                 json.dump(rows, fh, indent=2)
         return 0
-    repeats = 20 if args.quick else 100
-    sizes = (1000,) if args.quick else (1000, 10000)
+    repeats = 3 if args.tiny else 20 if args.quick else 100
+    sizes = (20,) if args.tiny else (1000,) if args.quick else (1000, 10000)
+    path_length = 20 if args.tiny else 1000
 
     robot = cr.paper_robot()
     rng = np.random.default_rng(0)
@@ -192,8 +243,11 @@ def main(argv=None) -> int:
             "median_s"]
         results[f"batch_{n}"] = row
 
+    # -- displacement-controlled statics beside the tension solve ------------------------------
+    results["displacement"] = displacement_rows(sizes, repeats, rng, t_solve_jit)
+
     # -- warm starts along a path (continuation) beside the same equilibria solved independently
-    path = cr.tension_path(robot, 1, 0.0, 10.0, 1000)
+    path = cr.tension_path(robot, 1, 0.0, 10.0, path_length)
     t_first = first_call(lambda p: cr.continuation(robot, p).q, path)
     t_path = median_time(lambda: cr.continuation(robot, path).q, repeats=3)
     t_first_sweep = first_call(lambda p: cr.sweep_statics(robot, p).q, path)
@@ -201,8 +255,8 @@ def main(argv=None) -> int:
     steps_path = float(np.mean(cr.continuation(robot, path).num_steps))
     steps_sweep = float(np.mean(cr.sweep_statics(robot, path).num_steps))
     results["path_1000"] = {
-        "continuation_per_s": 1000 / t_path, "continuation_compile_s": t_first - t_path,
-        "continuation_mean_steps": steps_path, "sweep_per_s": 1000 / t_sweep,
+        "continuation_per_s": path_length / t_path, "continuation_compile_s": t_first - t_path,
+        "continuation_mean_steps": steps_path, "sweep_per_s": path_length / t_sweep,
         "sweep_compile_s": t_first_sweep - t_sweep, "sweep_mean_steps": steps_sweep}
 
     print(f"cr_jax statics benchmark (paper robot, loading friction, exact friction limit); "
@@ -230,8 +284,9 @@ def main(argv=None) -> int:
               f"   [target >= 20000 eq/s]")
         print(f"  the same without the continuation fallback (StaticsSolver(continuation="
               f"False)): {row['solve_without_fallback']['per_second']:.0f} eq/s")
+    print_displacement_rows(results["displacement"], sizes)
     pr = results["path_1000"]
-    print(f"path of 1,000 tensions (cable 1, 0-10 N): continuation (warm starts) "
+    print(f"path of {path_length:,} tensions (cable 1, 0-10 N): continuation (warm starts) "
           f"{pr['continuation_per_s']:.0f} eq/s, {pr['continuation_mean_steps']:.1f} steps each; "
           f"sweep_statics (independent, from straight) {pr['sweep_per_s']:.0f} eq/s, "
           f"{pr['sweep_mean_steps']:.1f} steps each")
