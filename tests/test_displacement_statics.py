@@ -99,13 +99,14 @@ def test_frictionless_closed_form_for_one_cable():
         rest = length / (1 + pretension / k)  # the unstretched cable at zero input
         ell = float(lengths(robot, sol)[0])
         tension = float(sol.tensions[0])
-        # Hooke: T = E_t A_t (ℓ(q) − (Λ − Δ)) / (Λ − Δ).
-        np.testing.assert_allclose(tension, k * (ell - (rest - d)) / (rest - d), rtol=1e-9)
+        # Hooke: T = E_t A_t (ℓ(q) − (Λ − Δ)) / (Λ − Δ) (to the solver's tolerance).
+        np.testing.assert_allclose(tension, k * (ell - (rest - d)) / (rest - d), rtol=1e-7)
         # The chord of a bend of curvature κ toward the cable: 2 (1/κ − r) sin(κ L / 2).
         kappa = float(np.hypot(*np.asarray(sol.q)[0, :2]))
         np.testing.assert_allclose(ell, 2 * (1 / kappa - r) * math.sin(kappa * length / 2),
                                    rtol=1e-12)
-        np.testing.assert_allclose(float(sol.elongation[0]), ell - (rest - d), rtol=1e-9)
+        np.testing.assert_allclose(float(sol.elongation[0]), ell - (rest - d), rtol=0,
+                                   atol=1e-12)
 
 
 def test_tip_jacobian_against_finite_differences():

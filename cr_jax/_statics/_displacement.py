@@ -2,15 +2,15 @@
 cables (position-controlled motors), with extensible tendons and slack cables; the equations
 are in `_stretch.py`.
 
-The unknowns x = (q (3N,), T (C,)) are solved together by a damped Newton method: the exact
-Jacobian of the joint residual (`jax.jacfwd`, 3N + C tangents in one vectorised pass), the
-Newton step, capped at `max_step` rad of bend or twist per subsegment, with the Armijo line
-search of the tension solve on ½‖F‖² (F scaled to N m). A failed line search switches to
-Levenberg–Marquardt steps (damping ×10 per failure, /10 per success, down to plain Newton
-again); more than `MAX_RESTARTS` failures end the solve with status `RESTART_LIMIT`. The
-(3N + C)-square Jacobian (27 for the paper's robot) is what makes a step dearer than a Broyden
-step of the tension solve: the complementarity rows are not smooth enough for a secant
-update to track across a slack/taut switch. When the Newton solve fails (and
+The unknowns x = (q (3N,), T (C,)) are solved together by the scheme of the tension solve's
+`quasi_newton`: Broyden's method from the exact Jacobian of the joint residual at the start
+(3N + C forward-mode columns, 27 for the paper's robot), steps capped at `max_step` rad of
+bend or twist per subsegment, the same Armijo line search on ½‖F‖² (F scaled to N m). A
+failed line search rebuilds the exact Jacobian and switches to Levenberg–Marquardt steps
+(damping ×10 per failure, /10 per success, down to plain quasi-Newton steps again): the
+complementarity rows bend sharply where a cable goes slack, and there a secant update alone
+can stall. More than `MAX_RESTARTS` failures end the solve with status `RESTART_LIMIT`.
+When the quasi-Newton solve fails (and
 `StaticsSolver.continuation`), `displacement_continuation` follows the displacements from 0
 to their full value instead (many cables pulled in at once load the robot like a column).
 
@@ -36,7 +36,7 @@ from .._validation import (
     check_friction_iterations,
     check_tensions,
 )
-from ._broyden import MAX_RESTARTS, line_search
+from ._broyden import MAX_RESTARTS, broyden_update, line_search, matvec
 from ._displacement_solution import DisplacementSolution
 from ._options import StaticsSolver, resolve_solver
 from ._plausibility import implausible_shape
@@ -54,6 +54,11 @@ from ._solution import (
 from ._solve import CONTINUATION, QUASI_NEWTON, solve_with_fallback
 from ._stretch import GAP_STIFFNESS, displacement_equations, joint_residual, joint_scale
 
+#: A quasi-Newton step that lowers the merit ½‖F‖² by less than this fraction is followed by
+#: a fresh exact Jacobian.
+SLOW_STEP = 0.5
+#: Steps of the quasi-Newton solve before the continuation fallback takes over.
+FIRST_PHASE_STEPS = 50
 #: Damped Newton steps one stage of the continuation fallback may take.
 STAGE_STEPS = 30
 #: The first step of the displacement fraction in the continuation, and the smallest.
@@ -82,7 +87,7 @@ def _implicit_root_jvp(iterations, primals, tangents):
 
 
 def damped_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps):
-    """The damped Newton solve of the module docstring from x0 (3N + C,), of at most
+    """The quasi-Newton solve of the module docstring from x0 (3N + C,), of at most
     `max_steps` steps; `skip` (a traced bool) takes no step (a member of a batch with invalid
     input).
 
@@ -90,6 +95,7 @@ def damped_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps
     """
     robot = params[0]
     n = robot.n_coordinates
+    m = n + robot.n_cables
     scale = joint_scale(robot)
     stiff = robot.stiffness.reshape(n)
 
@@ -102,39 +108,63 @@ def damped_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps
         ref = jnp.max(jnp.abs(stiff * x[:n] * scale[:n]))
         return res, res <= solver.atol + solver.rtol * ref, 0.5 * jnp.sum(rs * rs)
 
-    def direction(x, r, damping):
-        jac = jax.jacfwd(residual)(x)
-        newton = jnp.linalg.solve(jac, -r)
+    def inverse(jac, damping):
+        # Newton's J⁻¹, or with damping the Levenberg–Marquardt map r -> step, (JsᵀJs +
+        # λ diag(JsᵀJs))⁻¹ Jsᵀ diag(scale), of the scaled Js = diag(scale) J.
+        newton = jnp.linalg.inv(jac)
         scaled = jac * scale[:, None]
         normal = scaled.T @ scaled
         diag = jnp.diag(normal)
-        lhs = normal + jnp.maximum(damping, LEAST_DAMPING) * jnp.diag(diag + 1e-12 * jnp.max(diag))
-        damped = jnp.linalg.solve(lhs, -scaled.T @ (r * scale))
+        lam = jnp.maximum(damping, LEAST_DAMPING)
+        damped = jnp.linalg.solve(normal + lam * jnp.diag(diag + 1e-12 * jnp.max(diag)),
+                                  scaled.T * scale[None, :])
         use_newton = (damping == 0) & jnp.all(jnp.isfinite(newton))
-        dx = jnp.where(use_newton, newton, jnp.where(jnp.isfinite(damped), damped, 0.0))
-        biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
-        return dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
+        return jnp.where(use_newton, newton, jnp.where(jnp.isfinite(damped), damped, 0.0))
+
+    def refresh(state):
+        # The exact Jacobian one column (a forward-mode tangent) per trip: all at once would
+        # be loop-invariant in this loop, and XLA would hoist it out, into every step (as in
+        # the tension solve's `quasi_newton`).
+        x, r, inv, k, ok, _, restarts, damping = state
+
+        def column(c):
+            jac, j = c
+            _, col = jax.jvp(residual, (x,), (jnp.zeros(m).at[j].set(1.0),))
+            return jac.at[:, j].set(col), j + 1
+
+        jac, _ = jax.lax.while_loop(lambda c: c[1] < m, column, (jnp.zeros((m, m)), 0))
+        return x, r, inverse(jac, damping), k, ok, False, restarts, damping
 
     def active(state):
-        _, r, k, ok, restarts, _ = state
+        _, r, _, k, ok, _, restarts, _ = state
         return ((~ok) & (k < max_steps) & (restarts <= MAX_RESTARTS)
                 & jnp.all(jnp.isfinite(r)) & ~skip)
 
     def step(state):
-        x, r, k, _, restarts, damping = state
-        dx = direction(x, r, damping)
+        state = jax.lax.while_loop(lambda s: s[5], refresh, state)
+        x, r, inv, k, _, _, restarts, damping = state
+        dx = -matvec(inv, r)
+        biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
+        dx = dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
         alpha, r_new, good = line_search(residual, measure, x, r, dx)
+        inv = broyden_update(inv, alpha * dx, r_new - r)
+        # A failed line search keeps the point and asks for the exact Jacobian, damped; a
+        # step that took less than `SLOW_STEP` of the merit asks for it undamped (a secant
+        # update that lags behind a cable going slack or taut).
+        _, _, merit = measure(x, r)
+        _, _, merit_new = measure(x + alpha * dx, r_new)
+        slow = good & (merit_new > (1.0 - SLOW_STEP) * merit)
         x = jnp.where(good, x + alpha * dx, x)
         r = jnp.where(good, r_new, r)
         _, ok, _ = measure(x, r)
         calmer = jnp.where(damping / 10 < LEAST_DAMPING, 0.0, damping / 10)
         damping = jnp.where(good, calmer, jnp.maximum(10 * damping, FIRST_DAMPING))
-        return x, r, k + 1, ok, restarts + (~good), damping
+        return x, r, inv, k + 1, ok, ~good | slow, restarts + (~good), damping
 
     r0 = residual(x0)
     _, ok0, _ = measure(x0, r0)
-    x, r, k, ok, restarts, _ = jax.lax.while_loop(
-        active, step, (x0, r0, 0, ok0, 0, jnp.zeros(())))
+    state = (x0, r0, jnp.zeros((m, m)), 0, ok0, True, 0, jnp.zeros(()))
+    x, r, _, k, ok, _, restarts, _ = jax.lax.while_loop(active, step, state)
     res, _, _ = measure(x, r)
     finite = jnp.all(jnp.isfinite(r))
     failed = jnp.where(restarts > MAX_RESTARTS, RESTART_LIMIT, STEP_LIMIT)
@@ -160,7 +190,11 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
     if phases == CONTINUATION:
         first = (x0, jnp.inf, 0, jnp.where(invalid, INVALID_INPUT, STEP_LIMIT))
     else:
-        first = damped_newton(x0, frozen, iterations, solver, invalid, solver.max_steps)
+        # With the fallback to come, a solve that has not converged in `FIRST_PHASE_STEPS`
+        # leaves the rest of `max_steps` to it (near a fold the quasi-Newton steps crawl).
+        budget = (jnp.minimum(solver.max_steps, FIRST_PHASE_STEPS) if solver.continuation
+                  else solver.max_steps)
+        first = damped_newton(x0, frozen, iterations, solver, invalid, budget)
     x_raw, res, k, status = first
     fraction = jnp.ones(())
     if phases != QUASI_NEWTON:
@@ -174,7 +208,7 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
     statics = StaticsSolution(q=q, disk_positions=kin.positions[1:],
                               disk_rotations=kin.rotations[1:], segment_tensions=seg,
                               residual=res, num_steps=k, status=status, load_fraction=fraction)
-    # The smoothed complementarity leaves a slack cable ~μ²/(k g) >= 0; a rounding below 0
+    # The smoothed complementarity leaves a slack cable μ²/(k g) >= 0; a rounding below 0
     # is cut off so the reported tensions are valid inputs of the tension solve.
     return DisplacementSolution(statics=statics, tensions=jnp.maximum(tensions, 0.0),
                                 slack=GAP_STIFFNESS * gap > tensions, gap=gap,

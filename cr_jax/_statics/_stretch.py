@@ -22,12 +22,16 @@ the tendon compliance c_j = 1/(E_t A_t)_j (1/N; 0 = inextensible, `Robot.tendon_
   For c_j = 0 the gap is the kinematic condition ℓ_j(q) <= Λ_j − Δ_j and T_j its multiplier.
 - Complementarity, smoothed Fischer–Burmeister: with a = T_j (N) and b = k g_j (N),
   k = `GAP_STIFFNESS`, ψ_μ(a, b) = a + b − sqrt(a² + b² + 2μ²) = 0 ⟺ a > 0, b > 0, a b = μ²,
-  μ = `SLACK_SMOOTHING`. ψ_μ is smooth everywhere (also at the corner a = b = 0, the straight
-  robot at zero input), so the Jacobian Newton uses and the implicit derivatives exist. Its
-  effect: a slack cable with gap g carries T = μ²/(k g) (1e-12 N at 1 mm of slack), a cable
-  exactly at the transition (g = 0, e.g. zero input without gravity) carries T = μ = 1e-6 N,
-  and a taut cable's gap is μ²/(k T) (1e-15 m at 1 N). A cable counts as slack when
-  k g_j > T_j (the gap side of the complementarity is the larger).
+  μ = `SLACK_SMOOTHING`. ψ_μ is smooth everywhere (also at the corner a = b = 0, the
+  straight robot at zero input), so the Jacobians of the solve and of the implicit
+  derivatives exist. Its effect: a slack cable with gap g carries T = μ²/(k g) (1e-12 N at
+  1 mm of slack); a cable exactly at the transition (g = 0, e.g. zero input without gravity)
+  carries T = μ = 1e-6 N; a taut cable's gap is μ²/(k T) (1e-15 m at 1 N). A cable counts as
+  slack when k g_j > T_j (the gap side of the complementarity is the larger). A fixed k,
+  softer than the cables' own E_t A_t / Λ, keeps the iterations short (most of all for
+  inextensible cables, where k = E_t A_t / Λ would be infinite); the price is that the
+  tensions are resolved to ~1e-8 relative at the default tolerance, their row being ~k c ℓ
+  times less sensitive to T than to the gap.
 
 The equilibrium rows are the tension solve's Q(q, T) = 0 with the same T, so a displacement
 equilibrium is exactly the tension equilibrium at the tensions it reports.
