@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -205,3 +207,18 @@ def test_cli_bad_displacements_exit_2(capsys, argv, match):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and err.startswith("cr-jax: error:")
     assert __import__("re").search(match, err), err
+
+
+def test_reverse_mode_through_an_inextensible_robot_is_finite():
+    # The compliance leaf is 0 for an inextensible cable (no inf in the pytree), so jax.grad
+    # with respect to the whole robot stays finite.
+    def tip_x(robot, d):
+        return cr.solve_statics_displacement(robot, d, solver=QUASI_NEWTON_ONLY,
+                                             throw=False).tip_position[0]
+
+    robot_bar, d_bar = jax.grad(tip_x, argnums=(0, 1))(cr.paper_robot(),
+                                                       jnp.array([1e-3, -1e-3, -1e-3]))
+    for leaf in jax.tree_util.tree_leaves(robot_bar):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    assert float(d_bar[0]) > 0  # pulling the taut cable 1 in moves the tip toward +x
+    assert float(robot_bar.tendon_compliance[0]) < 0  # a softer cable 1 pulls less far
