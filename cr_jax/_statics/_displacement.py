@@ -59,12 +59,12 @@ from ._stretch import GAP_STIFFNESS, displacement_equations, joint_residual, joi
 SLOW_STEP = 0.5
 #: Steps of the quasi-Newton solve before the continuation fallback takes over.
 FIRST_PHASE_STEPS = 50
-#: Damped Newton steps one stage of the continuation fallback may take.
+#: Quasi-Newton steps one stage of the continuation fallback may take.
 STAGE_STEPS = 30
 #: The first step of the displacement fraction in the continuation, and the smallest.
 FIRST_LOAD_STEP, MIN_LOAD_STEP = 0.25, 2.0**-10
 #: Levenberg–Marquardt damping after a failed line search (relative to diag(JᵀJ)), and below
-#: which it is dropped again (plain Newton steps).
+#: which it is dropped again (plain quasi-Newton steps).
 FIRST_DAMPING, LEAST_DAMPING = 1e-6, 1e-9
 
 
@@ -86,7 +86,7 @@ def _implicit_root_jvp(iterations, primals, tangents):
     return x_star, -jax.scipy.linalg.lu_solve(factor, rhs)
 
 
-def damped_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps):
+def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps):
     """The quasi-Newton solve of the module docstring from x0 (3N + C,), of at most
     `max_steps` steps; `skip` (a traced bool) takes no step (a member of a batch with invalid
     input).
@@ -148,9 +148,9 @@ def damped_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps
         dx = dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
         alpha, r_new, good = line_search(residual, measure, x, r, dx)
         inv = broyden_update(inv, alpha * dx, r_new - r)
-        # A failed line search keeps the point and asks for the exact Jacobian, damped; a
-        # step that took less than `SLOW_STEP` of the merit asks for it undamped (a secant
-        # update that lags behind a cable going slack or taut).
+        # A failed line search keeps the point and asks for the exact Jacobian, damped more; a
+        # step that took less than `SLOW_STEP` of the merit asks for it too (a secant update
+        # lags behind a cable going slack or taut).
         _, _, merit = measure(x, r)
         _, _, merit_new = measure(x + alpha * dx, r_new)
         slow = good & (merit_new > (1.0 - SLOW_STEP) * merit)
@@ -177,7 +177,7 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
                          solver, phases):
     """The traceable solve (what `solve_displacement_compiled` compiles); the arguments as
     `displacement_arguments` returns them, `phases` as in `solve_program` (QUASI_NEWTON here
-    means the damped Newton solve, CONTINUATION its fallback `displacement_continuation`)."""
+    means `joint_quasi_newton`, CONTINUATION its fallback `displacement_continuation`)."""
     # Invalid input gets here only traced with `throw=False` (a member of a vmapped batch): it
     # is not solved (status INVALID_INPUT) and computes with zero input, so no NaN spreads.
     invalid = ~(jnp.all(jnp.isfinite(displacements)) & jnp.all(jnp.isfinite(pretension))
@@ -194,7 +194,7 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
         # leaves the rest of `max_steps` to it (near a fold the quasi-Newton steps crawl).
         budget = (jnp.minimum(solver.max_steps, FIRST_PHASE_STEPS) if solver.continuation
                   else solver.max_steps)
-        first = damped_newton(x0, frozen, iterations, solver, invalid, budget)
+        first = joint_quasi_newton(x0, frozen, iterations, solver, invalid, budget)
     x_raw, res, k, status = first
     fraction = jnp.ones(())
     if phases != QUASI_NEWTON:
@@ -221,8 +221,8 @@ def _flag_implausible(robot, kin, solver, status):
 
 
 def _fallback(x_start, params, iterations, solver, first, always):
-    # The continuation for a Newton solve that failed (or, `always`, from the start); never for
-    # invalid input. Under `vmap` its loop runs only while some member needs it.
+    # The continuation for a quasi-Newton solve that failed (or, `always`, from the start);
+    # never for invalid input. Under `vmap` its loop runs only while some member needs it.
     x, res, k, status = first
     retry = (status != INVALID_INPUT) & (k < solver.max_steps)
     if not always:
@@ -240,7 +240,7 @@ def _fallback(x_start, params, iterations, solver, first, always):
 
 def displacement_continuation(x_start, params, iterations, solver, active, max_steps):
     """The fallback: the displacements scaled by a fraction α followed from 0 to 1 (gravity,
-    load and pre-tension in full), each stage a damped Newton solve of at most `STAGE_STEPS`
+    load and pre-tension in full), each stage a quasi-Newton solve of at most `STAGE_STEPS`
     steps from the last equilibrium; a stage that converges doubles the step of α, one that
     fails halves it; below `MIN_LOAD_STEP` the path has a fold (status CONTINUATION_FAILED).
     The first stage starts at `x_start` (straight, with the pre-tension).
@@ -254,7 +254,7 @@ def displacement_continuation(x_start, params, iterations, solver, active, max_s
         alpha, x_acc, step, steps, done, gave_up, res = p
         target = jnp.minimum(alpha + step, 1.0)
         scaled = (robot, target * displacements, pretension, s, load)
-        x, res_t, k, status = damped_newton(x_acc, scaled, iterations, solver, ~active,
+        x, res_t, k, status = joint_quasi_newton(x_acc, scaled, iterations, solver, ~active,
                                             jnp.minimum(STAGE_STEPS, max_steps - steps))
         ok = status == CONVERGED
         return (jnp.where(ok, target, alpha), jnp.where(ok, x, x_acc),
