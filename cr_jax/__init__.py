@@ -70,13 +70,17 @@ from ._model import (
 
 # -- statics ------------------------------------------------------------------------------------
 from ._statics import (
+    GAP_STIFFNESS as GAP_STIFFNESS,
+    SLACK_SMOOTHING as SLACK_SMOOTHING,
     STATUS_MESSAGES as STATUS_MESSAGES,
     CompiledStatics as CompiledStatics,
+    DisplacementSolution as DisplacementSolution,
     NonConvergenceError as NonConvergenceError,
     StaticsSolution as StaticsSolution,
     StaticsSolver as StaticsSolver,
     compile_statics as compile_statics,
     solve_statics as solve_statics,
+    solve_statics_displacement as solve_statics_displacement,
 )
 
 # -- dynamics -----------------------------------------------------------------------------------
@@ -127,6 +131,7 @@ from ._workflows import (
     FIT_PARAMETERS as FIT_PARAMETERS,
     MODE_KINDS as MODE_KINDS,
     PARAMETER_LEAVES as PARAMETER_LEAVES,
+    DisplacementJacobian as DisplacementJacobian,
     FitResult as FitResult,
     InverseResult as InverseResult,
     ModalResult as ModalResult,
@@ -135,6 +140,7 @@ from ._workflows import (
     TipJacobian as TipJacobian,
     continuation as continuation,
     cycle_path as cycle_path,
+    displacement_tip_jacobian as displacement_tip_jacobian,
     fit_parameters as fit_parameters,
     hysteresis_loop as hysteresis_loop,
     inverse_statics as inverse_statics,
