@@ -77,20 +77,23 @@ def run_cr(robot, case, integrator):
 
 
 def tip_error_mm(tip, reference):
+    """Largest tip distance, mm; inf for a failed or unstable run."""
     if not np.all(np.isfinite(tip)):
         return float("inf")
     return float(1e3 * np.max(np.linalg.norm(tip - reference, axis=-1)))
 
 
-def measure_cr(robot, case, label, family, integrator, reference, repeats):
+def measure_cr(robot, case, label, family, integrator, repeats):
+    """The row of one configuration and its tip trajectory (1,001, 3) m (NaN if it failed)."""
     first, res = run_cr(robot, case, integrator)
     walls = [run_cr(robot, case, integrator)[0] for _ in range(repeats)]
     median = statistics.median(walls)
-    ok = int(res.status) == 0
-    return dict(case=case, peer="cr_jax", family=family, label=label, wall_s=median,
-                compile_s=max(first - median, 0.0), steps=int(res.num_steps),
-                error_mm=tip_error_mm(np.asarray(res.tip_position), reference) if ok
-                else float("inf"), status=int(res.status))
+    tip = np.asarray(res.tip_position) if int(res.status) == 0 else \
+        np.full(np.shape(res.tip_position), np.nan)
+    row = dict(case=case, peer="cr_jax", family=family, label=label, wall_s=median,
+               compile_s=max(first - median, 0.0), steps=int(res.num_steps),
+               status=int(res.status))
+    return row, tip
 
 
 # -- the MuJoCo peer -------------------------------------------------------------------------
@@ -141,13 +144,19 @@ def _lcm_fraction(a: Fraction, b: Fraction) -> Fraction:
 
 def run_mujoco(setup):
     """The wall time of the rollout and the tip positions (m) at every MuJoCo step, t = 0 to
-    `DURATION` (rollout's sensors at row i are those of the state at time i·timestep)."""
+    `DURATION` (rollout's sensors at row i are those of the state at time i·timestep); NaN
+    if the run went unstable."""
+    import mujoco
     from mujoco import rollout
 
     model, data, state, control, nstep = setup
+    data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
     t = time.perf_counter()
     _, sensors = rollout.rollout(model, data, state, control, nstep=nstep)
     wall = time.perf_counter() - t
+    if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+        # MuJoCo found a NaN or huge acceleration and reset the state: the step is unstable.
+        return wall, np.full_like(sensors[0, :, :3], np.nan)
     return wall, sensors[0, :, :3]
 
 
@@ -194,8 +203,10 @@ def print_table(rows):
             print(f"{r['case']:5s} {r['label']:26s} (MuJoCo's converged run: "
                   f"{r['gap_to_cr_jax_mm']:.2f} mm from the cr_jax reference)")
             continue
+        error = f"{r['error_mm']:13.2e}" if np.isfinite(r["error_mm"]) else \
+            f"{'unstable' if r['peer'] == 'mujoco' else 'failed':>13s}"
         print(f"{r['case']:5s} {r['label']:26s} {r['wall_s']:10.4f}s {r['compile_s']:7.1f}s "
-              f"{r['steps']:7d} {r['error_mm']:13.2e}")
+              f"{r['steps']:7d} {error}")
 
 
 def fastest_at(rows, case, peer, tolerance_mm):
@@ -265,11 +276,14 @@ def main(argv=None) -> int:
           f"{DURATION:g} s, {args.repeats} repeats")
     rows = []
     for case in cases:
+        # The configurations first, so that each compile time is its own (the reference
+        # shares Tsit5's program).
+        measured = [measure_cr(robot, case, label, family, integrator, args.repeats)
+                    for label, family, integrator in cr_configurations(args.quick)]
         _, ref = run_cr(robot, case, cr.Integrator(solver="tsit5", rtol=REFERENCE_RTOL))
         reference = np.asarray(ref.tip_position)
-        for label, family, integrator in cr_configurations(args.quick):
-            rows.append(measure_cr(robot, case, label, family, integrator, reference,
-                                   args.repeats))
+        for row, tip in measured:
+            rows.append({**row, "error_mm": tip_error_mm(tip, reference)})
             print_table(rows[-1:])
         if not args.no_mujoco:
             rows += measure_mujoco(robot, case, reference, args.repeats, args.quick)
