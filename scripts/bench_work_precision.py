@@ -146,18 +146,21 @@ def run_mujoco(setup):
     """The wall time of the rollout and the tip positions (m) at every MuJoCo step, t = 0 to
     `DURATION` (rollout's sensors at row i are those of the state at time i·timestep); NaN
     if the run went unstable."""
-    import mujoco
     from mujoco import rollout
 
     model, data, state, control, nstep = setup
-    data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
+    for warning in data.warning:
+        warning.number = 0
     t = time.perf_counter()
     _, sensors = rollout.rollout(model, data, state, control, nstep=nstep)
     wall = time.perf_counter() - t
-    if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-        # MuJoCo found a NaN or huge acceleration and reset the state: the step is unstable.
-        return wall, np.full_like(sensors[0, :, :3], np.nan)
-    return wall, sensors[0, :, :3]
+    tip = sensors[0, :, :3]
+    jump = np.max(np.linalg.norm(np.diff(tip, axis=0), axis=-1))
+    if any(w.number for w in data.warning) or jump > 0.01:
+        # MuJoCo found a NaN or huge value and reset the state (a jump of the tip by > 10 mm
+        # in one step): the step is unstable.
+        return wall, np.full_like(tip, np.nan)
+    return wall, tip
 
 
 def on_samples(tip, timestep, every_sample):
