@@ -1,7 +1,8 @@
 """The linearly implicit solver `KaneRosenbrock` (`Integrator(solver="ros34pw2")`): against a
 tight-tolerance reference, its order with the approximate Newton matrix (a W-method keeps its
 order for any matrix), energy conservation without friction and damping, dissipation with
-them, and a batch equal to single runs.
+them. (A batch equal to single runs, ROS34PW2 at a fixed step and split across two devices,
+is tested in tests/test_sharding.py.)
 
 A 3-disk robot and 0.1 s runs keep the compilations few: one adaptive program and one
 fixed-step program (the step is traced, so all step sizes share it).
@@ -10,7 +11,6 @@ fixed-step program (the step is traced, so all step sizes share it).
 from __future__ import annotations
 
 import diffrax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -109,14 +109,3 @@ def test_friction_and_damping_never_create_energy(robot):
     assert np.all(np.diff(np.asarray(e.friction_loss)) >= -1e-12)
     assert np.all(np.diff(np.asarray(e.damping_loss)) >= -1e-12)
     assert float(e.friction_loss[-1]) > 0 and float(e.damping_loss[-1]) > 0
-
-
-def test_batch_equals_single_runs(robot):
-    profiles = jnp.array([[2.0, 0.0, 0.0], [0.0, 4.0, 1.0]])
-    integrator = _fixed(2e-4)
-    batch = cr_jax.simulate_batch(robot, profiles, ts=TS_SHORT, model=FRICTIONLESS,
-                                  integrator=integrator)
-    for i in range(profiles.shape[0]):
-        single = _fixed_run(robot, profiles[i], 2e-4)
-        np.testing.assert_allclose(np.asarray(batch.q[i]), np.asarray(single.q), rtol=1e-9,
-                                   atol=1e-12)
