@@ -64,10 +64,12 @@ def take(tree, i):
     return jax.tree_util.tree_map(lambda x: x[i], tree)
 
 
-@pytest.fixture(scope="module", params=[3, 8])
+@pytest.fixture(scope="module", params=[3])
 def study_case(request):
-    """The random problems and their solutions; one more member, a copy of the first with a
-    NaN tension, rides along in the batch (it must get status 3 and spoil nothing)."""
+    """The random problems and their solutions (3-disk robots here, for the suite's time; the
+    study script runs N = 3, 8 and 14, whose numbers are in the README); one more member, a
+    copy of the first with a NaN tension, rides along in the batch (it must get status 3 and
+    spoil nothing)."""
     robots, tensions, s, modes, lam = study.random_problems(request.param, COUNT, seed=0)
 
     def extra(x):
