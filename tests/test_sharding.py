@@ -44,12 +44,16 @@ SCRIPT = textwrap.dedent("""
     profiles = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.5, 0.0, 3.0]])
     placed.clear()
     jax.device_put = spy
-    batch = cr.simulate_batch(small, profiles, 0.02, integrator=integrator, chunk_size=3)
+    # Frictionless from straight and without energy bookkeeping: the smallest programs that
+    # still integrate the cable tensions (no initial equilibrium to compile).
+    options = dict(integrator=integrator, initial="straight",
+                   model=cr.ModelOptions(friction="none", energy=False))
+    batch = cr.simulate_batch(small, profiles, 0.02, chunk_size=3, **options)
     jax.device_put = device_put
     shardings = [p for p in placed if isinstance(p, jax.sharding.NamedSharding)]
     assert shardings and all(p.mesh.size == 2 for p in shardings), placed
     for i, t in enumerate(profiles):
-        single = cr.simulate(small, t, 0.02, integrator=integrator)
+        single = cr.simulate(small, t, 0.02, **options)
         np.testing.assert_allclose(batch.q[i], np.asarray(single.q), rtol=1e-10, atol=1e-14)
     print("sharded simulate_batch == single runs")
 """)
