@@ -13,7 +13,11 @@ front and reported separately. Also prints a few physics numbers of the c1 run (
 tip at 1 s, statics bounds) for the report.
 
     python scripts/bench_dynamics.py [--solvers tsit5,dopri8,kvaerno5] [--rtols 1e-6,1e-8]
-                                     [--cases zero,c1,c2] [--repeats 3] [--json FILE]
+                                     [--cases zero,c1,c2] [--frictions sat,stiction]
+                                     [--repeats 3] [--json FILE]
+
+`--frictions` runs each row with each friction law (default: the paper's "sat"); "stiction"
+adds a presliding state per contact to the integrated state.
 
 Target: c1 at rtol 1e-6 in <= 0.08 s per simulated second, compile <= 10 s.
 """
@@ -41,11 +45,11 @@ CASES = {
 TARGET_S, TARGET_COMPILE_S = 0.08, 10.0
 
 
-def run_once(robot, case, solver, rtol):
+def run_once(robot, case, solver, rtol, friction="sat"):
     c = CASES[case]
     t = time.perf_counter()
     res = cr.simulate(robot, c["tensions"], 1.0, initial=c["initial"], damping=c["damping"],
-                      solver=solver, rtol=rtol)
+                      friction=friction, solver=solver, rtol=rtol)
     jax.block_until_ready(res.q)
     return time.perf_counter() - t, res
 
@@ -74,17 +78,36 @@ def physics_summary(robot, res):
     }
 
 
+def _row(robot, case, solver, rtol, friction, repeats, compiled, key):
+    """One benchmark row: median of `repeats` runs after a first (compiling) one."""
+    first, res = run_once(robot, case, solver, rtol, friction)
+    times = [run_once(robot, case, solver, rtol, friction)[0] for _ in range(repeats)]
+    med = statistics.median(times)
+    compile_s = first - med if key not in compiled else 0.0
+    compiled.setdefault(key, compile_s)
+    per_step = 1e6 * med / max(res.stats["num_steps"], 1)
+    row = dict(case=case, friction=friction, solver=solver, rtol=rtol, wall_s=med,
+               runs_s=times, compile_s=compiled[key], **res.stats, status=res.message,
+               us_per_step=per_step)
+    print(f"{case:5s} {friction:8s} {solver:9s} {rtol:7.0e} {med:11.3f} "
+          f"{res.stats['num_steps']:7d} {res.stats['num_rejected_steps']:8d} {per_step:8.1f} "
+          f"{compiled[key]:8.1f}  {res.message}", flush=True)
+    return row, res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--solvers", default="tsit5,dopri8,kvaerno5")
     ap.add_argument("--rtols", default="1e-6,1e-8")
     ap.add_argument("--cases", default="zero,c1,c2")
+    ap.add_argument("--frictions", default="sat")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", metavar="FILE", default=None)
     args = ap.parse_args(argv)
     solvers = args.solvers.split(",")
     rtols = [float(r) for r in args.rtols.split(",")]
     cases = args.cases.split(",")
+    frictions = args.frictions.split(",")
     robot = cr.paper_robot()
 
     t = time.perf_counter()
@@ -93,30 +116,22 @@ def main(argv=None) -> int:
     print(f"# jax {jax.__version__}, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.1f}; statics (initial equilibrium) first call "
           f"{statics_compile:.1f} s", flush=True)
-    print(f"{'case':5s} {'solver':9s} {'rtol':>7s} {'wall/sim-s':>11s} {'steps':>7s} "
-          f"{'rejected':>8s} {'us/step':>8s} {'compile':>8s}  status", flush=True)
+    print(f"{'case':5s} {'friction':8s} {'solver':9s} {'rtol':>7s} {'wall/sim-s':>11s} "
+          f"{'steps':>7s} {'rejected':>8s} {'us/step':>8s} {'compile':>8s}  status", flush=True)
     rows, physics = [], None
     for solver in solvers:
-        compiled = {}  # rtol is traced: one compile per (solver, case options)
+        compiled = {}  # rtol is traced: one compile per (solver, case options, friction law)
         for case in cases:
-            for rtol in rtols:
-                key = (CASES[case]["damping"],)
-                first, res = run_once(robot, case, solver, rtol)
-                times = [run_once(robot, case, solver, rtol)[0] for _ in range(args.repeats)]
-                med = statistics.median(times)
-                compile_s = first - med if key not in compiled else 0.0
-                compiled.setdefault(key, compile_s)
-                row = dict(case=case, solver=solver, rtol=rtol, wall_s=med, runs_s=times,
-                           compile_s=compiled[key], **res.stats, status=res.message)
-                rows.append(row)
-                per_step = 1e6 * med / max(res.stats["num_steps"], 1)
-                row["us_per_step"] = per_step
-                print(f"{case:5s} {solver:9s} {rtol:7.0e} {med:11.3f} {res.stats['num_steps']:7d} "
-                      f"{res.stats['num_rejected_steps']:8d} {per_step:8.1f} {compiled[key]:8.1f}  "
-                      f"{res.message}", flush=True)
-                if case == "c1" and physics is None and res.success:
-                    physics = physics_summary(robot, res)
-    target = [r for r in rows if r["case"] == "c1" and r["rtol"] == 1e-6]
+            for friction in frictions:
+                for rtol in rtols:
+                    key = (CASES[case]["damping"], friction)
+                    row, res = _row(robot, case, solver, rtol, friction, args.repeats, compiled,
+                                    key)
+                    rows.append(row)
+                    if case == "c1" and friction == "sat" and physics is None and res.success:
+                        physics = physics_summary(robot, res)
+    target = [r for r in rows if r["case"] == "c1" and r["rtol"] == 1e-6
+              and r["friction"] == "sat"]
     if target:
         best = min(target, key=lambda r: r["wall_s"])
         verdict = "met" if best["wall_s"] <= TARGET_S and best["compile_s"] <= TARGET_COMPILE_S \

@@ -348,7 +348,7 @@ def test_option_values_are_normalised():
     assert cr_jax.ModelOptions(friction=True).friction == "sat"
     assert cr_jax.ModelOptions(friction=False).friction == "none"
     assert cr_jax.ModelOptions(friction="smooth") == cr_jax.ModelOptions(friction="smooth")
-    assert cr_jax.FRICTION_LAWS == ("sat", "smooth", "none")
+    assert cr_jax.FRICTION_LAWS == ("sat", "smooth", "stiction", "none")
     assert cr_jax.ModelOptions(damping=np.bool_(False)).damping is False
     assert cr_jax.Integrator(adjoint=None) == cr_jax.Integrator()
     assert cr_jax.Integrator(pid=[0.1, 0.5, 0]).pid == (0.1, 0.5, 0.0)

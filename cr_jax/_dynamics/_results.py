@@ -24,9 +24,10 @@ class Energies(eqx.Module):
 
     `kinetic`, `elastic`, `gravity` (potential, −Σ m g·p), `cable_work` (work done on the robot by
     the actuators, ∫ −Σ T_app ℓ̇ dt), `external_work`, `friction_loss` and `damping_loss` (energy
-    dissipated so far, >= 0). `mechanical` = kinetic + elastic + gravity; `balance` =
-    mechanical − cable_work − external_work + friction_loss + damping_loss is constant for an
-    exact solution; `balance_error` is its drift from t0.
+    dissipated so far, >= 0), `presliding` (the energy stored in the presliding states of the
+    "stiction" friction law, 0 for the other laws). `mechanical` = kinetic + elastic + gravity;
+    `balance` = mechanical + presliding − cable_work − external_work + friction_loss +
+    damping_loss is constant for an exact solution; `balance_error` is its drift from t0.
     """
 
     kinetic: jax.Array
@@ -36,6 +37,7 @@ class Energies(eqx.Module):
     external_work: jax.Array
     friction_loss: jax.Array
     damping_loss: jax.Array
+    presliding: jax.Array
 
     @property
     def mechanical(self):
@@ -43,8 +45,8 @@ class Energies(eqx.Module):
 
     @property
     def balance(self):
-        return (self.mechanical - self.cable_work - self.external_work + self.friction_loss
-                + self.damping_loss)
+        return (self.mechanical + self.presliding - self.cable_work - self.external_work
+                + self.friction_loss + self.damping_loss)
 
     @property
     def balance_error(self):
@@ -58,8 +60,11 @@ class SimulationResult(eqx.Module):
     - `ts` (T,) s; `q`, `qd` (T, N, 3) (β, γ [1/m], ε [rad] and their rates per s).
     - `disk_positions` (T, N, 3) m, `disk_rotations` (T, N, 3, 3) (base frame, disks 1..N).
     - `applied_tensions` (T, C) N; `segment_tensions` (T, N, C) N.
-    - `friction_factor` (T, N-1, C): the sat(ḋ_dsk/ḋ_sat) in use; `power_friction`,
-      `power_damping`, `power_cable` (T,) W.
+    - `friction_factor` (T, N-1, C): the friction factor s in use (sat(ḋ_dsk/ḋ_sat) for the
+      paper's law; -1 loading .. +1 unloading); `power_friction`, `power_damping`,
+      `power_cable` (T,) W.
+    - `friction_state` (T, N-1, C): the presliding states ζ of the "stiction" law (None for
+      the other laws; the last row starts a continuation, `simulate(initial_friction=...)`).
     - `energies`: `Energies` (None if `energy=False`).
     - `num_steps`, `num_accepted_steps`, `num_rejected_steps`: solver statistics.
     - `status`: diffrax result code (0 = success); `reached` (T,) bool: outputs actually computed
@@ -78,6 +83,7 @@ class SimulationResult(eqx.Module):
     power_friction: jax.Array
     power_damping: jax.Array
     power_cable: jax.Array
+    friction_state: jax.Array | None
     energies: Energies | None
     num_steps: jax.Array
     num_accepted_steps: jax.Array

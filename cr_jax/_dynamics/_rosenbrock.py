@@ -11,6 +11,9 @@ approximation of the Jacobian, so the matrix may be the cheap one:
 
     J ≈ [[0, I], [−M⁻¹K, −M⁻¹C]]      (scaled state; the energy accumulators get J = 0)
 
+(with the "stiction" friction law, also the coupling of its presliding states, see
+`PreslidingCoupling`)
+
 with M, C from `newton_blocks` (≈ one vector-field evaluation) and K = diag(`Robot.stiffness`).
 The stage systems (I/(hγ) − J) u = r never form M⁻¹: with r = (r_q, r_v),
 
@@ -44,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model import newton_blocks
-from ._state import state_scale, unpack_state
+from ._state import split_extras, state_scale, unpack_state
 
 # ROS34PW2 (Rang & Angermann 2005) in the (alpha, gamma) form: k_i from
 # (I − hγJ) k_i = h f(y + Σ α_ij k_j) + hJ Σ γ_ij k_j, y1 = y + Σ b_i k_i.
@@ -97,27 +100,40 @@ class StageSystem:
     """The factorised stage matrix I/(hγ) − J at one step, solving for scaled right-hand
     sides r (len(y),) (see the module docstring)."""
 
-    def __init__(self, robot, q, qd, tensions, model, step_gamma):
+    def __init__(self, robot, q, qd, zeta, tensions, model, step_gamma):
         # The matrix is held constant under differentiation: a W-method's order holds for
         # any matrix, so the tangents are the same W-method applied to the sensitivity
         # equations (with the same approximate Jacobian), and nothing of `newton_blocks`
         # enters the derivative program.
-        mass, damp = jax.lax.stop_gradient(newton_blocks(robot, q, qd, tensions, model))
+        mass, damp, coupling = jax.lax.stop_gradient(
+            newton_blocks(robot, q, qd, tensions, model, zeta))
         n3 = mass.shape[0]
         self.n3 = n3
         self.step_gamma = step_gamma
         self.mass = mass
+        self.coupling = coupling  # the presliding states of the "stiction" law, or None
         self.stiffness = jax.lax.stop_gradient(robot.stiffness.reshape(n3))
         self.scale = state_scale(robot).reshape(n3)
         matrix = mass / step_gamma + damp + step_gamma * self.stiffness[None, :] * jnp.eye(n3)
+        if coupling is not None:
+            matrix = matrix + step_gamma * coupling.stiffness()
         self.factor = jax.scipy.linalg.lu_factor(matrix)
 
     def solve(self, r):
         n3, sc, hg = self.n3, self.scale, self.step_gamma
         r_q, r_v, r_e = r[:n3] / sc, r[n3 : 2 * n3] / sc, r[2 * n3 :]
-        u_v = jax.scipy.linalg.lu_solve(self.factor, self.mass @ r_v - hg * self.stiffness * r_q)
+        rhs = self.mass @ r_v - hg * self.stiffness * r_q
+        if self.coupling is None:
+            u_v = jax.scipy.linalg.lu_solve(self.factor, rhs)
+            u_e = hg * r_e
+        else:  # ζ first among the extras: (M/hγ + C + hγ(K + K_p)) u_v = ... + hγ B r_ζ
+            shape = self.coupling.gain.shape
+            r_z = r_e[: shape[0] * shape[1]].reshape(shape)
+            u_v = jax.scipy.linalg.lu_solve(self.factor, rhs + hg * self.coupling.force(r_z))
+            u_z = hg * (r_z + self.coupling.rate(u_v))
+            u_e = jnp.concatenate([u_z.reshape(-1), hg * r_e[r_z.size :]])
         u_q = hg * (r_q + u_v)
-        return jnp.concatenate([u_q * sc, u_v * sc, hg * r_e])
+        return jnp.concatenate([u_q * sc, u_v * sc, u_e])
 
 
 class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
@@ -144,8 +160,9 @@ class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
         robot, profile, model = args
         f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
         h = t1 - t0
-        q, qd, _ = unpack_state(robot, y0)
-        system = StageSystem(robot, q, qd, profile(t0), model, GAMMA * h)
+        q, qd, extra = unpack_state(robot, y0)
+        zeta, _ = split_extras(robot, model, extra)
+        system = StageSystem(robot, q, qd, zeta, profile(t0), model, GAMMA * h)
         first = system.solve(f0)
         stages = jnp.zeros((4,) + y0.shape, y0.dtype).at[0].set(first)
 

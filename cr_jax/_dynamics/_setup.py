@@ -12,7 +12,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import ModelOptions, Robot, check_robot
+from .._model import (
+    ModelOptions,
+    Robot,
+    cable_segments,
+    check_robot,
+    contact_angles,
+    forward_kinematics,
+    friction_sign,
+    friction_state_from_factor,
+)
 from .._statics import StaticsSolution, solve_statics
 from .._validation import any_tracer, check_configuration
 from ._options import Integrator, options_from
@@ -63,9 +72,32 @@ def initial_traceable(robot: Robot, initial) -> tuple[jax.Array, jax.Array]:
     return initial_state(robot, initial)
 
 
-def initial_vector(robot: Robot, q0, qd0, model: ModelOptions) -> jax.Array:
-    """The scaled initial state y0, with zero energy accumulators."""
-    return pack_state(robot, q0, qd0, jnp.zeros(energy_size(model)))
+def initial_vector(robot: Robot, q0, qd0, model: ModelOptions, tensions0=None,
+                   initial_friction=None) -> jax.Array:
+    """The scaled initial state y0, with zero energy accumulators.
+
+    With the "stiction" law, y0 holds the presliding states ζ0 that give the friction factors
+    `initial_friction` at (q0, applied tensions `tensions0` (C,) N): None or "none" —
+    unstressed contacts (s = 0); "loading" (-1) / "unloading" (+1), the statics' bounds; a
+    number or an (N-1, C) array in [-1, 1] (e.g. `SimulationResult.friction_factor[-1]` to
+    continue a run). Other laws take no `initial_friction` (a `ValueError`)."""
+    parts = [jnp.zeros(energy_size(model))]
+    if model.friction == "stiction":
+        parts.insert(0, initial_friction_state(robot, q0, tensions0, initial_friction).ravel())
+    elif initial_friction is not None:
+        raise ValueError(f"initial_friction is the start of the 'stiction' friction law; the "
+                         f"friction law here is {model.friction!r}")
+    return pack_state(robot, q0, qd0, jnp.concatenate(parts))
+
+
+def initial_friction_state(robot: Robot, q0, tensions0, initial_friction) -> jax.Array:
+    """ζ0 (N-1, C) of `initial_vector`."""
+    s = friction_sign(robot, "none" if initial_friction is None else initial_friction)
+    if tensions0 is None:
+        tensions0 = jnp.zeros(robot.n_cables)
+    applied = jnp.maximum(jnp.asarray(tensions0, jnp.float64), 0.0)
+    f, _ = cable_segments(robot, forward_kinematics(q0, robot.segment_length))
+    return friction_state_from_factor(robot, s, contact_angles(f), applied)
 
 
 def checked_profile(robot: Robot, tensions, times: jax.Array, name: str) -> TensionProfile:

@@ -32,7 +32,7 @@ from ._setup import (
     prepare,
 )
 from ._solve import SolveSettings, integrate
-from ._state import energy_size, unpack_state
+from ._state import energy_size, split_extras, unpack_state
 
 
 def _observe(robot, ys, ts, profile, model: ModelOptions):
@@ -42,27 +42,27 @@ def _observe(robot, ys, ts, profile, model: ModelOptions):
     ys = jnp.where(reached[:, None], ys, ys[:1])  # evaluate on finite values only
 
     def one(t, y):
-        q, qd, _ = unpack_state(robot, y)
+        q, qd, extra = unpack_state(robot, y)
+        zeta, acc = split_extras(robot, model, extra)
         tensions = jnp.maximum(profile(t), 0.0)
-        obs = observables(robot, q, qd, tensions, model)
-        return q, qd, tensions, obs
+        obs = observables(robot, q, qd, tensions, model, friction_state=zeta)
+        return q, qd, zeta, acc, tensions, obs
 
     out = jax.vmap(one)(ts, ys)
 
     def mask(a):
         return jnp.where(reached.reshape((-1,) + (1,) * (a.ndim - 1)), a, jnp.nan)
 
-    q, qd, applied, obs = jax.tree_util.tree_map(mask, out)
+    q, qd, zeta, acc, applied, obs = jax.tree_util.tree_map(mask, out)
     energies = None
     if model.energy:
-        acc = mask(ys[:, 6 * robot.n_disks :])
         ext = acc[:, 3] if energy_size(model) > 3 else jnp.zeros_like(acc[:, 0])
         energies = Energies(
             kinetic=obs.kinetic, elastic=obs.elastic, gravity=obs.gravity,
             cable_work=acc[:, 0], external_work=ext, friction_loss=acc[:, 1],
-            damping_loss=acc[:, 2],
+            damping_loss=acc[:, 2], presliding=obs.presliding_energy,
         )
-    return q, qd, applied, obs, energies, reached
+    return q, qd, zeta, applied, obs, energies, reached
 
 
 @eqx.filter_jit
@@ -70,12 +70,13 @@ def run_simulation(robot, profile, model: ModelOptions, y0, ts, jump_ts,
                    settings: SolveSettings, progress: bool = False) -> SimulationResult:
     """One integration and its `SimulationResult` (compiled; also traceable under `vmap`)."""
     sol = integrate(robot, profile, model, y0, ts, jump_ts, settings, progress)
-    q, qd, applied, obs, energies, reached = _observe(robot, sol.ys, ts, profile, model)
+    q, qd, zeta, applied, obs, energies, reached = _observe(robot, sol.ys, ts, profile, model)
     return SimulationResult(
         ts=ts, q=q, qd=qd, disk_positions=obs.positions, disk_rotations=obs.rotations,
         applied_tensions=applied, segment_tensions=obs.segment_tensions,
         friction_factor=obs.friction_factor, power_friction=obs.power_friction,
-        power_damping=obs.power_damping, power_cable=obs.power_cable, energies=energies,
+        power_damping=obs.power_damping, power_cable=obs.power_cable, friction_state=zeta,
+        energies=energies,
         num_steps=sol.stats["num_steps"], num_accepted_steps=sol.stats["num_accepted_steps"],
         num_rejected_steps=sol.stats["num_rejected_steps"], status=result_code(sol.result),
         reached=reached, result=sol.result,
@@ -90,6 +91,7 @@ def simulate(
     ts=None,
     sample_rate: float = 1000.0,
     initial="equilibrium",
+    initial_friction=None,
     model: ModelOptions | None = None,
     integrator: Integrator | None = None,
     progress: bool = False,
@@ -105,6 +107,9 @@ def simulate(
     - `duration` (s) with `sample_rate` (Hz, default 1 kHz) or explicit output times `ts` (s);
       the integration runs from ts[0] to ts[-1].
     - `initial`: see `initial_state` (default: zero-tension static equilibrium, at rest).
+    - `initial_friction`: the friction factors the contacts start with, for the "stiction"
+      law only (see `initial_vector`: None = unstressed, "loading", "unloading", a number or
+      an (N-1, C) array in [-1, 1]).
     - `model`: the equations (`ModelOptions`: friction law, damping, friction iterations,
       energy bookkeeping, load); default `ModelOptions()`.
     - `integrator`: the integration (`Integrator`: solver, tolerances or step-size controller,
@@ -122,7 +127,7 @@ def simulate(
     prep = prepare("simulate", robot, duration, ts, sample_rate, model, integrator, legacy)
     profile = checked_profile(robot, tensions, prep.times, "tensions")
     q0, qd0 = initial_traceable(robot, initial)
-    y0 = initial_vector(robot, q0, qd0, prep.model)
+    y0 = initial_vector(robot, q0, qd0, prep.model, profile(prep.t0), initial_friction)
     jump_ts = jump_times_between(profile.jump_times, prep.t0, prep.t1)
     result = run_simulation(robot, profile, prep.model, y0, prep.times, jump_ts, prep.settings,
                             bool(progress))

@@ -1,9 +1,11 @@
 """The integrated state and its vector field.
 
-The state is scaled to radians, y = (L0 β, L0 γ, ε, L0 β̇, L0 γ̇, ε̇, energy accumulators), so that
-`rtol`/`atol` mean the same thing for bending and twist (atol in rad and rad/s). The energy
-accumulators (`ModelOptions.energy`) are the cable work, the friction and damping losses and,
-with a load, the external work (see `Energies`).
+The state is scaled to radians, y = (L0 β, L0 γ, ε, L0 β̇, L0 γ̇, ε̇, ζ, energy accumulators), so
+that `rtol`/`atol` mean the same thing for bending and twist (atol in rad and rad/s). ζ
+((N-1)·C, dimensionless) is the presliding state of the "stiction" friction law, absent for the
+other laws. The energy accumulators (`ModelOptions.energy`) are the cable work, the friction
+and damping losses and, with a load, the external work (see `Energies`); the friction loss
+is the heat only, so with the "stiction" law it leaves out the presliding energy stored in ζ.
 """
 
 from __future__ import annotations
@@ -21,6 +23,20 @@ N_ENERGY = 3
 def energy_size(model: ModelOptions) -> int:
     """Number of energy accumulators at the end of the state (0 if `model.energy` is off)."""
     return (N_ENERGY + (model.load is not None)) if model.energy else 0
+
+
+def friction_state_size(robot: Robot, model: ModelOptions) -> int:
+    """Number of presliding states ζ in y: (N-1)·C for the "stiction" law, else 0."""
+    return (robot.n_disks - 1) * robot.n_cables if model.friction == "stiction" else 0
+
+
+def split_extras(robot: Robot, model: ModelOptions, extra):
+    """(ζ (N-1, C) or None, energy accumulators) from the entries of y after q, q̇."""
+    size = friction_state_size(robot, model)
+    if not size:
+        return None, extra
+    zeta = extra[..., :size].reshape(extra.shape[:-1] + (robot.n_disks - 1, robot.n_cables))
+    return zeta, extra[..., size:]
 
 
 def state_scale(robot: Robot) -> jax.Array:
@@ -47,13 +63,16 @@ def unpack_state(robot: Robot, y):
 def vector_field(t, y, args):
     """dy/dt of the scaled state; `args` = (robot, profile, model) (`ModelOptions`)."""
     robot, profile, model = args
-    q, qd, _ = unpack_state(robot, y)
-    st = kane_state(robot, q, qd, profile(t), model)
+    q, qd, extra = unpack_state(robot, y)
+    zeta, _ = split_extras(robot, model, extra)
+    st = kane_state(robot, q, qd, profile(t), model, friction_state=zeta)
     sc = state_scale(robot)
     qdd = st.accelerations()
     parts = [(qd * sc).reshape(-1), (qdd * sc).reshape(-1)]
+    if zeta is not None:
+        parts.append(st.friction_state_rate.reshape(-1))
     if model.energy:
-        parts.append(jnp.stack([st.power_cable, -st.power_friction, -st.power_damping]))
+        parts.append(jnp.stack([st.power_cable, st.power_dissipation, -st.power_damping]))
         if model.load is not None:
             parts.append(st.power_external[None])
     return jnp.concatenate(parts)
@@ -61,10 +80,12 @@ def vector_field(t, y, args):
 
 def approximate_jacobian(t, y, args):
     """Approximate ∂f/∂y (len(y), len(y)) of `vector_field` in the scaled state (see
-    `jacobian_blocks`): [[0, I, 0], [S A_q S⁻¹, S A_q̇ S⁻¹, 0], [0, 0, 0]]."""
+    `jacobian_blocks`): [[0, I, 0], [S A_q S⁻¹, S A_q̇ S⁻¹, 0], [0, 0, 0]] (the presliding
+    states and the accumulators get zero rows and columns)."""
     robot, profile, model = args
-    q, qd, _ = unpack_state(robot, y)
-    a_q, a_qd = jacobian_blocks(robot, q, qd, profile(t), model)
+    q, qd, extra = unpack_state(robot, y)
+    zeta, _ = split_extras(robot, model, extra)
+    a_q, a_qd = jacobian_blocks(robot, q, qd, profile(t), model, friction_state=zeta)
     n3 = a_q.shape[0]
     sc = state_scale(robot).reshape(n3)
     a_q = sc[:, None] * a_q / sc[None, :]

@@ -31,6 +31,7 @@ from ._forces import gravity_energy as gravity_energy
 from ._forces import gravity_forces as gravity_forces
 from ._forces import static_forces as static_forces
 from ._friction import FRICTION_LAWS as FRICTION_LAWS
+from ._friction import RATE_LAWS as RATE_LAWS
 from ._friction import SMOOTH_CORNER as SMOOTH_CORNER
 from ._friction import FrictionLaw as FrictionLaw
 from ._friction import friction_law as friction_law
@@ -43,6 +44,7 @@ from ._inertia import mass_matrix_from as mass_matrix_from
 from ._kane import KaneState as KaneState
 from ._kane import Observables as Observables
 from ._kane import accelerations as accelerations
+from ._kane import check_friction_state as check_friction_state
 from ._kane import damping_forces as damping_forces
 from ._kane import forcing_vector as forcing_vector
 from ._kane import kane_state as kane_state
@@ -50,7 +52,6 @@ from ._kane import kinetic_energy as kinetic_energy
 from ._kane import observables as observables
 from ._kane import potential_energy as potential_energy
 from ._kane_jacobian import jacobian_blocks as jacobian_blocks
-from ._kane_jacobian import newton_blocks as newton_blocks
 from ._kinematics import Kinematics as Kinematics
 from ._kinematics import forward_kinematics as forward_kinematics
 from ._kinematics import generalized_forces_from_wrenches as generalized_forces_from_wrenches
@@ -60,8 +61,14 @@ from ._kinematics import partial_velocities as partial_velocities
 from ._kinematics import vee as vee
 from ._motion import chain_motion as chain_motion
 from ._motion import disk_velocities as disk_velocities
+from ._newton_blocks import PreslidingCoupling as PreslidingCoupling
+from ._newton_blocks import newton_blocks as newton_blocks
 from ._options import ModelOptions as ModelOptions
 from ._options import model_options as model_options
 from ._robot import Robot as Robot
 from ._robot import check_robot as check_robot
 from ._robot import paper_robot as paper_robot
+from ._stiction import PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD
+from ._stiction import friction_state_from_factor as friction_state_from_factor
+from ._stiction import presliding_energy as presliding_energy
+from ._stiction import presliding_scale as presliding_scale

@@ -6,6 +6,9 @@ The statics use the two bounds of friction (s = -1 loading, +1 unloading, 0 none
 
 - "sat": s = clip(ḋ_dsk/ḋ_sat, -1, 1), the paper's eq. 38;
 - "smooth": the same with rounded corners (C¹), for implicit solvers and smooth derivatives;
+- "stiction": s from a presliding state per contact that is part of the ODE state
+  (`_stiction`): the contacts stick anywhere inside the capstan band at rest and slide at its
+  bounds;
 - "none": s = 0.
 
 ḋ_dsk is negative while a cable is pulled in, which gives s < 0: the "loading" sign of the
@@ -24,9 +27,12 @@ from ._robot import Robot
 
 #: The friction laws of the dynamics (`kane_state`): "sat" — dynamic belt friction with the
 #: saturation sat(ḋ_dsk/ḋ_sat) of the paper (eq. 38); "smooth" — the same with the C¹
-#: `smooth_saturation`; "none" — frictionless cables.
-FrictionLaw = Literal["sat", "smooth", "none"]
-FRICTION_LAWS: tuple[str, ...] = ("sat", "smooth", "none")
+#: `smooth_saturation`; "stiction" — stick-slip friction with a presliding state per contact
+#: (`_stiction`); "none" — frictionless cables.
+FrictionLaw = Literal["sat", "smooth", "stiction", "none"]
+FRICTION_LAWS: tuple[str, ...] = ("sat", "smooth", "stiction", "none")
+#: The laws whose friction factor is a function of the sliding rates (no state of their own).
+RATE_LAWS: tuple[str, ...] = ("sat", "smooth")
 
 
 def friction_law(friction) -> str:
@@ -38,7 +44,8 @@ def friction_law(friction) -> str:
         return "none"
     if isinstance(friction, str) and friction in FRICTION_LAWS:
         return friction
-    raise ValueError(f"friction must be True, False, 'sat', 'smooth' or 'none', got {friction!r}")
+    raise ValueError(f"friction must be True, False, 'sat', 'smooth', 'stiction' or 'none', "
+                     f"got {friction!r}")
 
 
 # Half-width of the rounded corner of the "smooth" saturation, in units of ḋ_sat.
@@ -65,9 +72,10 @@ def smooth_saturation(x: jax.Array, corner: float = SMOOTH_CORNER) -> jax.Array:
 
 
 def saturation_function(law: str) -> Callable[[jax.Array], jax.Array]:
-    """The saturation of a friction law in `FRICTION_LAWS` ("none" has none: s = 0)."""
-    if law not in FRICTION_LAWS:
-        raise ValueError(f"friction law must be one of {FRICTION_LAWS}, got {law!r}")
+    """The saturation of a friction law in `RATE_LAWS` ("none" has none: s = 0; "stiction"
+    has a state instead)."""
+    if law not in RATE_LAWS:
+        raise ValueError(f"friction law must be one of {RATE_LAWS}, got {law!r}")
     return smooth_saturation if law == "smooth" else saturation
 
 

@@ -59,6 +59,7 @@ from ._kinematics import (
 from ._motion import chain_motion, disk_velocities, segment_rates_from
 from ._options import ModelOptions, model_options
 from ._robot import Robot
+from ._stiction import presliding_scale, stiction_factor, stiction_rates
 
 
 def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
@@ -85,6 +86,9 @@ class KaneState(eqx.Module):
     - `segment_tensions` (N, C) N; `friction_factor` s (N-1, C) in [-1, 1] (0 where no contact);
       `sliding_rate` ḋ_dsk (N-1, C) m/s; `segment_rates` ḋ (N, C) m/s.
     - `kinetic` J; `power_cable`, `power_friction`, `power_damping`, `power_external` W.
+    - `friction_state_rate` ζ̇ (N-1, C) 1/s of the "stiction" law (None for the other laws);
+      `presliding_energy` E_b J (0 for the other laws); `power_dissipation` W >= 0, the part
+      of −P_fric turned into heat (−P_fric − Ė_b; = −P_fric for the memoryless laws).
     """
 
     mass_matrix: jax.Array
@@ -101,6 +105,9 @@ class KaneState(eqx.Module):
     power_friction: jax.Array
     power_damping: jax.Array
     power_external: jax.Array
+    friction_state_rate: jax.Array | None
+    presliding_energy: jax.Array
+    power_dissipation: jax.Array
 
     def accelerations(self) -> jax.Array:
         """q̈ = M⁻¹ V, (N, 3) (Cholesky: M is symmetric positive definite)."""
@@ -136,16 +143,35 @@ def damping_forces(robot: Robot, qd: jax.Array) -> jax.Array:
 
 
 def dynamic_tensions(robot: Robot, applied: jax.Array, f: jax.Array, seg_rates: jax.Array,
-                     friction: str, friction_iterations: int | None):
-    """Segment tensions with dynamic belt friction (eqs. 33-38).
+                     options: ModelOptions, friction_state: jax.Array | None = None):
+    """Segment tensions with dynamic belt friction (eqs. 33-38, or the "stiction" law).
 
     `applied` (C,) N at the base; `f` (N, C, 3) segment directions; `seg_rates` ḋ (N, C) m/s;
-    `friction` in `FRICTION_LAWS`. Returns (ḋ_dsk (N-1, C) m/s, s (N-1, C), tensions (N, C) N).
+    `friction_state` ζ (N-1, C) of the "stiction" law (default zeros: unstressed contacts).
+    Returns (ḋ_dsk (N-1, C) m/s, s (N-1, C), tensions (N, C) N, `StictionRates` or None).
     """
     slide = sliding_rates(robot, seg_rates)
-    s = friction_factor(robot, slide, friction)
-    seg = friction_tensions(robot, applied, contact_angles(f), s, friction_iterations)
-    return slide, s, seg
+    eta = contact_angles(f)
+    if options.friction != "stiction":
+        s = friction_factor(robot, slide, options.friction)
+        seg = friction_tensions(robot, applied, eta, s, options.friction_iterations)
+        return slide, s, seg, None
+    zeta = check_friction_state(robot, friction_state, slide.dtype)
+    beta = presliding_scale(robot, eta, applied)
+    s = stiction_factor(robot, zeta, beta)
+    seg = friction_tensions(robot, applied, eta, s, None)
+    return slide, s, seg, stiction_rates(robot, zeta, beta, eta, seg, slide)
+
+
+def check_friction_state(robot: Robot, friction_state, dtype) -> jax.Array:
+    """ζ (N-1, C) of the "stiction" law: zeros for None, else the array (shape checked)."""
+    shape = (robot.n_disks - 1, robot.n_cables)
+    if friction_state is None:
+        return jnp.zeros(shape, dtype)
+    zeta = jnp.asarray(friction_state, dtype)
+    if zeta.shape != shape:
+        raise ValueError(f"friction_state must have shape (N-1, C) = {shape}, got {zeta.shape}")
+    return zeta
 
 
 def kane_state(
@@ -154,6 +180,8 @@ def kane_state(
     qd: jax.Array,
     tensions: jax.Array,
     options: ModelOptions | None = None,
+    *,
+    friction_state: jax.Array | None = None,
     **keywords,
 ) -> KaneState:
     """Mass matrix, forcing vector and power terms at (q, q̇) for applied tensions (C,) N.
@@ -165,12 +193,13 @@ def kane_state(
       "none"), Kelvin–Voigt damping on/off, `friction_iterations` (None for the exact limit of
       the friction fixed point, or the paper's number of rounds) and an optional
       `ExternalLoad` (base-frame forces at the disk centres, moments). Default `ModelOptions()`.
+    - `friction_state`: ζ (N-1, C), the presliding state of the "stiction" law (default
+      zeros); ignored by the other laws.
     - `**keywords`: the same fields one by one (`friction=`, `damping=`, ...), instead of
       `options`.
     """
     options = model_options(options, **keywords)
-    friction, damping, load = options.friction, options.damping, options.load
-    friction_iterations = options.friction_iterations
+    damping, load = options.damping, options.load
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
 
@@ -192,7 +221,7 @@ def kane_state(
     i_omega = inertia_times(omega)
 
     # Cable tensions with the dynamic friction factor.
-    slide, s, seg = dynamic_tensions(robot, applied, f, d_rate, friction, friction_iterations)
+    slide, s, seg, law = dynamic_tensions(robot, applied, f, d_rate, options, friction_state)
     fc, mc = cable_wrenches(robot, kin, f, seg)
 
     # All disk wrenches at q̈ = 0: inertial (eq. 45), gravity (eq. 27), cables, external.
@@ -214,6 +243,7 @@ def kane_state(
     p_on_disks = jnp.sum(fc * vel) + jnp.sum(mc * omega)
     length_rate = jnp.sum(d_rate * robot.segment_mask, axis=0)
     p_cable = -jnp.sum(applied * length_rate)
+    p_friction = p_on_disks - p_cable
     return KaneState(
         mass_matrix=mass,
         forcing=forcing,
@@ -226,9 +256,12 @@ def kane_state(
         segment_rates=d_rate,
         kinetic=kinetic,
         power_cable=p_cable,
-        power_friction=p_on_disks - p_cable,
+        power_friction=p_friction,
         power_damping=jnp.sum(q_damp * qd),
         power_external=p_ext,
+        friction_state_rate=None if law is None else law.rate,
+        presliding_energy=jnp.zeros((), q.dtype) if law is None else law.stored,
+        power_dissipation=-p_friction if law is None else law.dissipation,
     )
 
 
@@ -238,7 +271,8 @@ class Observables(eqx.Module):
     `positions` (N, 3) m, `rotations` (N, 3, 3); `segment_tensions` (N, C) N; `friction_factor`
     (N-1, C); `kinetic`, `elastic`, `gravity` J; `power_cable`, `power_friction`,
     `power_damping` W (as in `KaneState`, with P_fric = −Σ (T_ij − T_app,j) ḋ_ij, the same
-    quantity as Q_cable·q̇ − P_cable).
+    quantity as Q_cable·q̇ − P_cable); `presliding_energy` J (the "stiction" law's stored E_b,
+    else 0).
     """
 
     positions: jax.Array
@@ -251,15 +285,17 @@ class Observables(eqx.Module):
     power_cable: jax.Array
     power_friction: jax.Array
     power_damping: jax.Array
+    presliding_energy: jax.Array
 
 
 def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
-                options: ModelOptions | None = None, **keywords) -> Observables:
+                options: ModelOptions | None = None, *, friction_state: jax.Array | None = None,
+                **keywords) -> Observables:
     """Poses, tensions, energies and powers at (q, q̇) — one first-order forward-mode pass.
-    `options` as in `kane_state` (its load is not used: no external power is reported)."""
+    `options` and `friction_state` as in `kane_state` (its load is not used: no external power
+    is reported)."""
     options = model_options(options, **keywords)
-    friction, damping = options.friction, options.damping
-    friction_iterations = options.friction_iterations
+    damping = options.damping
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
 
@@ -272,7 +308,7 @@ def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
     rot = kin.rotations[1:]
     vel = dkin.positions[1:]
     omega = vee(jnp.einsum("nab,ncb->nac", dkin.rotations[1:], rot))
-    _, s, seg = dynamic_tensions(robot, applied, f, d_rate, friction, friction_iterations)
+    _, s, seg, law = dynamic_tensions(robot, applied, f, d_rate, options, friction_state)
     inertia = disk_inertias(robot, kin)
     kinetic = 0.5 * jnp.sum(robot.disk_mass * jnp.sum(vel * vel, -1)) + 0.5 * jnp.einsum(
         "ia,iab,ib->", omega, inertia, omega)
@@ -289,6 +325,7 @@ def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
         power_cable=-jnp.sum(applied * jnp.sum(masked_rate, axis=0)),
         power_friction=-jnp.sum((seg - applied[None, :] * robot.segment_mask) * masked_rate),
         power_damping=jnp.sum(q_damp * qd),
+        presliding_energy=jnp.zeros((), q.dtype) if law is None else law.stored,
     )
 
 

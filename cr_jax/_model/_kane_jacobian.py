@@ -9,8 +9,8 @@ import numpy as np
 
 from ._cables import cable_segments, cable_wrenches, contact_angles, friction_tensions
 from ._forces import disk_wrenches
-from ._friction import saturation_function, sliding_rates
-from ._inertia import disk_inertias, mass_matrix_composite
+from ._friction import RATE_LAWS, saturation_function, sliding_rates
+from ._inertia import disk_inertias
 from ._kane import damping_forces, kane_state
 from ._kinematics import (
     Kinematics,
@@ -38,24 +38,37 @@ def segment_length_jacobian(robot: Robot, kin: Kinematics, v: jax.Array, w: jax.
     return dmat.reshape(n, c, 3 * n)
 
 
-def friction_damping_matrix(robot: Robot, dmat: jax.Array, seg: jax.Array, eta: jax.Array,
-                            s: jax.Array, slope: jax.Array) -> jax.Array:
-    """C_fric = −∂Q_cable/∂q̇ (3N, 3N) of the dynamic friction at fixed q.
-
-    `dmat` (N, C, 3N) from `segment_length_jacobian`; `seg` (N, C) tensions; `eta`, `s` (N-1, C);
-    `slope` (N-1, C) = ∂s/∂ḋ_dsk (1/ḋ_sat inside the band, 0 where saturated). With
-    T_k = T_app Π_{i<k} (1 + s_i t_i)/(1 − s_i t_i):
-    ∂T_k/∂s_i = T_k 2 t_i/(1 − s_i² t_i²) for k > i.
-    """
+def tension_sensitivity(robot: Robot, seg: jax.Array, eta: jax.Array, s: jax.Array) -> jax.Array:
+    """∂T_k/∂s_i (N, N-1, C) of the exact friction tensions: with
+    T_k = T_app Π_{i<k} (1 + s_i t_i)/(1 − s_i t_i), ∂T_k/∂s_i = T_k 2 t_i/(1 − s_i² t_i²) for
+    k > i, 0 otherwise. `seg` (N, C) tensions; `eta`, `s` (N-1, C)."""
     n = seg.shape[0]
     t = jnp.tanh(0.5 * robot.friction_coefficient * eta) * robot.contact_mask
     st = s * t
     dlog = 2.0 * t / (1.0 - st * st)  # (N-1, C): ∂ log T_k / ∂ s_i for every k > i
     # distal[k, i] = 1 if segment row k lies distal of contact row i (k >= i + 1).
     distal = jnp.asarray(np.tri(n, n - 1, -1))
-    b = seg[:, None, :] * distal[:, :, None] * dlog[None, :, :]  # (N, N-1, C): ∂T_k/∂s_i
-    p = distal.T[:, :, None] * robot.segment_mask[None, :, :]  # (N-1, N, C): ∂ḋ_dsk,i/∂ḋ_k
-    wmat = jnp.einsum("kic,ic,ilc->ckl", b, slope, p)  # (C, N, N)
+    return seg[:, None, :] * distal[:, :, None] * dlog[None, :, :]
+
+
+def distal_sum(robot: Robot) -> jax.Array:
+    """(N-1, N, C) 0/1: ∂ḋ_dsk,i/∂ḋ_k, contact row i sums the segment rates distal of it."""
+    n = robot.n_disks
+    distal = jnp.asarray(np.tri(n, n - 1, -1))
+    return distal.T[:, :, None] * robot.segment_mask[None, :, :]
+
+
+def friction_damping_matrix(robot: Robot, dmat: jax.Array, seg: jax.Array, eta: jax.Array,
+                            s: jax.Array, slope: jax.Array) -> jax.Array:
+    """C_fric = −∂Q_cable/∂q̇ (3N, 3N) of the dynamic friction at fixed q.
+
+    `dmat` (N, C, 3N) from `segment_length_jacobian`; `seg` (N, C) tensions; `eta`, `s` (N-1, C);
+    `slope` (N-1, C) = ∂s/∂ḋ_dsk (1/ḋ_sat inside the band, 0 where saturated); see
+    `tension_sensitivity`. (For the "stiction" law the same form with `slope` = ∂s/∂ζ ∂ζ̇/∂ḋ_dsk
+    is the presliding stiffness, `PreslidingCoupling`.)
+    """
+    b = tension_sensitivity(robot, seg, eta, s)
+    wmat = jnp.einsum("kic,ic,ilc->ckl", b, slope, distal_sum(robot))  # (C, N, N)
     return jnp.einsum("kca,ckl,lcb->ab", dmat, wmat, dmat)
 
 
@@ -72,7 +85,7 @@ def velocity_damping_matrix(robot: Robot, kin: Kinematics, qd: jax.Array, applie
         damp = jnp.diag(-damping_forces(robot, jnp.ones_like(qd)).reshape(n3))
     else:
         damp = jnp.zeros((n3, n3), qd.dtype)
-    if options.friction == "none":
+    if options.friction not in RATE_LAWS:  # "none"; "stiction" has no viscous band
         return damp, jnp.zeros((robot.n_disks - 1, robot.n_cables), qd.dtype)
     v, w = partial_velocities(kin)
     f, _ = cable_segments(robot, kin)
@@ -87,28 +100,14 @@ def velocity_damping_matrix(robot: Robot, kin: Kinematics, qd: jax.Array, applie
     return damp + friction_damping_matrix(robot, dmat, seg, eta, s, slope), s
 
 
-def newton_blocks(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
-                  options: ModelOptions) -> tuple[jax.Array, jax.Array]:
-    """(M(q), C(q, q̇)), each (3N, 3N): the mass matrix and the velocity damping matrix
-    C = −∂Q/∂q̇ (`velocity_damping_matrix`), for the linearly implicit integrators.
-
-    With the elastic stiffness K = diag(`Robot.stiffness`) they give the approximation
-    ∂q̈/∂q ≈ −M⁻¹K, ∂q̈/∂q̇ ≈ −M⁻¹C of the stiff part of the equations of motion (the
-    elastic modes, the Kelvin–Voigt damping and the friction band near rest) at the cost of
-    about one vector-field evaluation, without forming M⁻¹. `tensions` (C,) N at the base.
-    """
-    kin = forward_kinematics(q, robot.segment_length)
-    applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
-    damp, _ = velocity_damping_matrix(robot, kin, qd, applied, options)
-    return mass_matrix_composite(robot, kin), damp
-
-
 def jacobian_blocks(
     robot: Robot,
     q: jax.Array,
     qd: jax.Array,
     tensions: jax.Array,
     options: ModelOptions | None = None,
+    *,
+    friction_state: jax.Array | None = None,
     **keywords,
 ) -> tuple[jax.Array, jax.Array]:
     """Approximation of ∂q̈/∂q and ∂q̈/∂q̇ (3N, 3N each) for implicit solvers' Newton steps.
@@ -120,18 +119,20 @@ def jacobian_blocks(
     (Kelvin–Voigt and the 1/ḋ_sat slope of the friction). Dropped: the velocity-product terms
     and ∂s/∂q, small beside the stiff elastic and friction terms at the speeds of this robot.
     It only steers Newton's iterations; the residual they drive to zero is the exact equation
-    of motion. `options` (or its fields as keywords) as in `kane_state`.
+    of motion. `options` (or its fields as keywords) and `friction_state` as in `kane_state`
+    (the "stiction" law's presliding state is held fixed: its coupling is not in the blocks).
     """
     options = model_options(options, **keywords)
     load = options.load
     friction_iterations = options.friction_iterations
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
-    state = kane_state(robot, q, qd, tensions, options)
+    state = kane_state(robot, q, qd, tensions, options, friction_state=friction_state)
     qdd = jax.lax.stop_gradient(state.accelerations())
     mass = state.mass_matrix
     n3 = mass.shape[0]
-    damp, s = velocity_damping_matrix(robot, state.kinematics, qd, applied, options)
+    damp, _ = velocity_damping_matrix(robot, state.kinematics, qd, applied, options)
+    s = state.friction_factor
 
     def static_force(x):
         # Q_static(x) − M(x) q̈: the inertial wrench of accelerations J(x) q̈ comes from one

@@ -25,7 +25,11 @@ class ModelOptions(eqx.Module):
     **Arguments:**
     - `friction`: the friction law (`FrictionLaw`): "sat" (default) — dynamic belt friction
       with sat(ḋ_dsk/ḋ_sat) (eq. 38); "smooth" — the same with the C¹ `smooth_saturation`;
-      "none" — frictionless. True and False are accepted for "sat" and "none".
+      "stiction" — stick-slip friction: a presliding state per contact (Dahl type, length
+      `Robot.presliding_length`) integrated with the motion, which holds any tension ratio
+      inside the capstan band at rest (needs the exact friction fixed point,
+      `friction_iterations=None`); "none" — frictionless. True and False are accepted for
+      "sat" and "none".
     - `damping`: Kelvin–Voigt damping of the robot (bool).
     - `friction_iterations`: None for the exact friction fixed point, or the paper's number of
       friction rounds (int >= 1).
@@ -45,6 +49,9 @@ class ModelOptions(eqx.Module):
         for name in ("damping", "energy"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.friction == "stiction" and self.friction_iterations is not None:
+            raise ValueError("the 'stiction' friction law uses the exact friction fixed point: "
+                             "friction_iterations must be None")
         if self.load is not None and not isinstance(self.load, ExternalLoad):
             raise ValueError("load must be a cr_jax.ExternalLoad or None")
 

@@ -30,6 +30,7 @@ _PER_CABLE = {"hole_radius": "m", "hole_angle": "rad"}
 _SCALARS = {
     "friction_coefficient": "1",
     "saturation_speed": "m/s",
+    "presliding_length": "m",
     "bending_damping": "N m^2 s",
     "torsion_damping": "N m s",
 }
@@ -45,6 +46,7 @@ _POSITIVE = (
     "polar_moment",
     "hole_radius",
     "saturation_speed",
+    "presliding_length",
 )
 _NON_NEGATIVE = ("friction_coefficient", "bending_damping", "torsion_damping")
 
@@ -109,7 +111,9 @@ class Robot(eqx.Module):
     - `disk_mass` (N,) kg; `disk_inertia_radial` (N,), `disk_inertia_axial` (N,) kg m².
     - `youngs_modulus`, `shear_modulus` (N,) Pa; `area_moment` (Jxx), `polar_moment` (Jzz) (N,) m⁴.
     - `hole_radius` (C,) m; `hole_angle` (C,) rad; `tie_disk` static tuple of C ints in 1..N.
-    - `friction_coefficient` μ (); `saturation_speed` ḋ_sat () m/s.
+    - `friction_coefficient` μ (); `saturation_speed` ḋ_sat () m/s (the paper's dynamic
+      friction law); `presliding_length` δ () m (the "stiction" law: how far a cable slides
+      over a disk before its friction nears the capstan limit; see `ModelOptions`).
     - `bending_damping` C_b () N m² s; `torsion_damping` C_t () N m s.
     - `gravity` (3,) m/s², base frame (default: 9.81 along −x0; the robot axis is +z0).
     - `tendon_compliance` (C,) 1/N: 1/(E_t A_t) of each cable, 0 for an inextensible one (the
@@ -132,6 +136,7 @@ class Robot(eqx.Module):
     hole_angle: jax.Array
     friction_coefficient: jax.Array
     saturation_speed: jax.Array
+    presliding_length: jax.Array
     bending_damping: jax.Array
     torsion_damping: jax.Array
     gravity: jax.Array
@@ -155,6 +160,7 @@ class Robot(eqx.Module):
         tie_disk=None,
         friction_coefficient=0.0,
         saturation_speed=0.05,
+        presliding_length=1e-4,
         bending_damping=0.0,
         torsion_damping=0.0,
         gravity=(-9.81, 0.0, 0.0),

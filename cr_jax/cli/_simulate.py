@@ -1,7 +1,8 @@
 """`cr-jax simulate`: the dynamic response to cable tensions applied as a step at t = 0.
 
     cr-jax simulate --tensions T1 T2 T3 --duration S [--initial equilibrium|straight]
-                    [--no-friction] [--no-damping] [--rtol R | --fixed-step H] [--solver NAME]
+                    [--friction sat|smooth|stiction|none | --no-friction] [--no-damping]
+                    [--rtol R | --fixed-step H] [--solver NAME]
                     [--sample-rate HZ] [--max-steps N] [--robot FILE] [--json] [--plot FILE]
                     [--quiet]
 
@@ -23,7 +24,7 @@ import diffrax
 import numpy as np
 
 from .._dynamics import DEFAULT_SOLVER, SOLVERS, Integrator, simulate
-from .._model import ModelOptions
+from .._model import FRICTION_LAWS, ModelOptions
 from .._plots import draw_timelapse, new_figure, save_figure, setup_axes
 from ._common import (
     EXIT_NOT_CONVERGED,
@@ -56,7 +57,12 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="start at rest on the zero-tension equilibrium (default, as in the "
                         "paper's actuated cases) or from the paper's nearly straight pose "
                         "(beta = -0.001 1/m, its zero-actuation case)")
-    p.add_argument("--no-friction", action="store_true", help="frictionless cables")
+    laws = p.add_mutually_exclusive_group()
+    laws.add_argument("--friction", choices=FRICTION_LAWS, default="sat",
+                      help="friction law of the cables (default sat, the paper's; stiction: "
+                           "stick-slip, the contacts hold inside the capstan band at rest)")
+    laws.add_argument("--no-friction", action="store_true",
+                      help="frictionless cables (= --friction none)")
     p.add_argument("--no-damping", action="store_true", help="no Kelvin-Voigt damping")
     p.add_argument("--rtol", metavar="R", type=float, default=1e-6,
                    help="relative tolerance of the adaptive step control (default 1e-6)")
@@ -83,12 +89,16 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def _options(args):
     """The (`ModelOptions`, `Integrator`) of the flags; bad values raise their `ValueError`."""
-    model = ModelOptions(friction=not args.no_friction, damping=not args.no_damping)
+    model = ModelOptions(friction=_law(args), damping=not args.no_damping)
     if args.fixed_step is not None:
         return model, Integrator(solver=args.solver, dt0=args.fixed_step,
                                  stepsize_controller=diffrax.ConstantStepSize(),
                                  max_steps=args.max_steps)
     return model, Integrator(solver=args.solver, rtol=args.rtol, max_steps=args.max_steps)
+
+
+def _law(args) -> str:
+    return "none" if args.no_friction else args.friction
 
 
 def _check_args(args) -> pathlib.Path | None:
@@ -147,11 +157,11 @@ def run(args) -> int:
     e = res.energies
     energies = {name: getattr(e, name) for name in
                 ("kinetic", "elastic", "gravity", "cable_work", "friction_loss",
-                 "damping_loss")}
+                 "damping_loss", "presliding")}
     balance = np.asarray(e.balance_error)
     balance_max = float(np.nanmax(np.abs(balance))) if np.any(np.isfinite(balance)) else None
     title = (f"tensions {', '.join(f'{t:g}' for t in tensions)} N, "
-             f"friction {'off' if args.no_friction else 'on'}, "
+             f"friction {'off' if _law(args) == 'none' else _law(args)}, "
              f"damping {'off' if args.no_damping else 'on'}")
     if plot is not None:
         write_or_fail("--plot", plot, lambda: _plot(plot, robot, res, title))
@@ -160,7 +170,8 @@ def run(args) -> int:
         out = {
             "command": "simulate", "robot": info, "tensions": tensions.tolist(),
             "duration": args.duration, "initial": args.initial,
-            "friction": not args.no_friction, "damping": not args.no_damping,
+            "friction": _law(args) != "none", "friction_law": _law(args),
+            "damping": not args.no_damping,
             "solver": args.solver, "rtol": None if args.fixed_step else args.rtol,
             "fixed_step": args.fixed_step,
             "t": res.ts, "q": res.q, "qd": res.qd,

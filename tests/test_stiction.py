@@ -1,0 +1,240 @@
+"""The "stiction" friction law: passivity on random states, the frictionless limit, the
+linearised coupling of the integrator against autodiff, and consistency with the statics
+(slow loading ends at the loading bound, slow unloading at the unloading bound, a rest state
+is the static equilibrium with the contacts' friction factors, a loading-bound start stays).
+
+All simulations share one compiled program: a 4-disk paper robot with some damping (so that a
+run settles in a second), ROS34PW2, a `SampledTension` of 121 samples over 3 s."""
+
+from __future__ import annotations
+
+import json
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cr_jax as cr
+from cr_jax.cli import main
+
+ROBOT = cr.paper_robot(n_disks=4, bending_damping=1e-4, torsion_damping=1e-4)
+STICTION = cr.ModelOptions(friction="stiction")
+INTEGRATOR = cr.Integrator(solver="ros34pw2", rtol=1e-5)
+DURATION = 3.0
+SAMPLES = 121
+
+
+def _run(times, values, robot=ROBOT, **kwargs):
+    profile = cr.SampledTension(times, values)
+    return cr.simulate(robot, profile, DURATION, sample_rate=100, model=STICTION,
+                       integrator=INTEGRATOR, throw=True, **kwargs)
+
+
+def _tip_x(tensions, friction, robot=ROBOT) -> float:
+    return float(cr.solve_statics(robot, tensions, friction=friction).tip_position[0])
+
+
+def _random_states(key, n, robot):
+    kq, kv, kz, kt = jax.random.split(key, 4)
+    shape = (robot.n_disks, 3)
+    q = jax.random.normal(kq, (n,) + shape) * jnp.array([3.0, 3.0, 0.05])
+    qd = jax.random.normal(kv, (n,) + shape) * jnp.array([30.0, 30.0, 0.5])
+    # ζ up to 3x the band (|ζ/β| > 1: the clip after a load drop) around the β of ~5 N.
+    zeta = jax.random.uniform(kz, (n, robot.n_disks - 1, robot.n_cables), minval=-1.0,
+                              maxval=1.0) * 3.0 * jnp.sqrt(1.0 + 2.0 * 0.004 * 5.0 / 1e-3)
+    tensions = jax.random.uniform(kt, (n, robot.n_cables), maxval=8.0)
+    return q, qd, zeta, tensions
+
+
+@jax.jit
+def _power_terms(robot, q, qd, zeta, tensions):
+    """(-P_fric, Ė_b, D, accelerations, ζ̇) of the stiction law at one state."""
+    st = cr.kane_state(robot, q, qd, tensions, STICTION, friction_state=zeta)
+    stored_rate = jax.jvp(lambda z: cr.presliding_energy(robot, z), (zeta,),
+                          (st.friction_state_rate,))[1]
+    return (-st.power_friction, stored_rate, st.power_dissipation, st.accelerations(),
+            st.friction_state_rate)
+
+
+def test_friction_never_generates_energy_on_random_states():
+    q, qd, zeta, tensions = _random_states(jax.random.PRNGKey(0), 64, ROBOT)
+    absorbed, stored_rate, dissipation, _, _ = jax.vmap(
+        _power_terms, in_axes=(None, 0, 0, 0, 0))(ROBOT, q, qd, zeta, tensions)
+    absorbed, stored_rate, dissipation = map(np.asarray, (absorbed, stored_rate, dissipation))
+    # -P_fric comes from the power of the cable wrenches on the disks, E_b and D from the law.
+    scale = np.max(np.abs(absorbed))
+    assert scale > 1e-3  # the states do exercise the friction
+    np.testing.assert_allclose(absorbed, stored_rate + dissipation, atol=1e-10 * scale)
+    assert np.all(dissipation >= -1e-12 * scale)
+    assert np.mean(dissipation > 1e-6 * scale) > 0.9  # and dissipate, not only store
+
+
+def test_zero_friction_is_frictionless_exactly():
+    robot = cr.paper_robot(n_disks=4, friction_coefficient=0.0)
+    q, qd, zeta, tensions = _random_states(jax.random.PRNGKey(1), 8, robot)
+    _, _, dissipation, qdd, zeta_rate = jax.vmap(
+        _power_terms, in_axes=(None, 0, 0, 0, 0))(robot, q, qd, zeta, tensions)
+    frictionless = jax.vmap(lambda *a: cr.accelerations(robot, *a, friction="none"))(
+        q, qd, tensions)
+    # The same equations; the two compiled programs only round differently (~1e-13).
+    np.testing.assert_allclose(np.asarray(qdd), np.asarray(frictionless), rtol=1e-11,
+                               atol=1e-11 * float(np.max(np.abs(frictionless))))
+    assert np.all(np.asarray(zeta_rate) == 0.0) and np.all(np.asarray(dissipation) == 0.0)
+
+
+def test_presliding_coupling_matches_autodiff():
+    """The integrator's A = ∂ζ̇/∂q̇ and B = ∂Q/∂ζ (through M q̈) against forward-mode
+    Jacobians of the vector field, inside the band (clip inactive)."""
+    robot = ROBOT
+    q, qd, _, _ = _random_states(jax.random.PRNGKey(2), 1, robot)
+    q, qd = q[0] * 0.3, qd[0]
+    tensions = jnp.array([4.0, 1.0, 2.0])
+    beta = cr.presliding_scale(robot, cr.contact_angles(cr.cable_segments(
+        robot, cr.forward_kinematics(q, robot.segment_length))[0]), tensions)
+    zeta = 0.5 * beta * jnp.asarray(np.random.default_rng(3).uniform(-1, 1, beta.shape))
+    _, _, coupling = cr.newton_blocks(robot, q, qd, tensions, STICTION, zeta)
+    n3 = 3 * robot.n_disks
+
+    def rate_of(v):
+        return cr.kane_state(robot, q, v.reshape(q.shape), tensions, STICTION,
+                             friction_state=zeta).friction_state_rate
+
+    def force_of(z):
+        st = cr.kane_state(robot, q, qd, tensions, STICTION, friction_state=z)
+        return (st.mass_matrix @ st.accelerations().reshape(n3))
+
+    a_exact = jax.jacfwd(rate_of)(qd.reshape(n3)).reshape(-1, n3)
+    b_exact = jax.jacfwd(force_of)(zeta).reshape(n3, -1)
+    eye = jnp.eye(n3)
+    a_ours = jax.vmap(coupling.rate, out_axes=-1)(eye).reshape(-1, n3)
+    b_ours = jax.vmap(coupling.force, out_axes=-1)(
+        jnp.eye(zeta.size).reshape((zeta.size,) + zeta.shape)).reshape(n3, -1)
+    assert np.max(np.abs(a_exact)) > 0 and np.max(np.abs(b_exact)) > 0
+    np.testing.assert_allclose(a_ours, a_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(a_exact)))
+    np.testing.assert_allclose(b_ours, b_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(b_exact)))
+    np.testing.assert_allclose(coupling.stiffness(), -b_ours @ a_ours, rtol=1e-9,
+                               atol=1e-12 * np.max(np.abs(b_ours @ a_ours)))
+
+
+def _band_fraction(x, tensions):
+    lo, hi = _tip_x(tensions, "loading"), _tip_x(tensions, "unloading")
+    return (x - lo) / (hi - lo)
+
+
+def test_slow_loading_and_unloading_end_at_the_static_bounds():
+    """0 -> 5 N in 1 s (smooth), hold, 5 -> 2 N in 1 s, hold: the rest states lie at the
+    loading and the unloading bound of the statics; the energy books close."""
+    times = np.linspace(0.0, DURATION, SAMPLES)
+
+    def ramp(t, start, value0, value1):
+        x = np.clip(t - start, 0.0, 1.0)
+        return value0 + (value1 - value0) * (0.5 - 0.5 * np.cos(np.pi * x))
+
+    cable1 = np.where(times < 1.5, ramp(times, 0.0, 0.0, 5.0), ramp(times, 1.5, 5.0, 2.0))
+    res = _run(times, np.stack([cable1, 0 * times, 0 * times], -1))
+    x = np.asarray(res.tip_position[:, 0])
+    up, down = _band_fraction(x[150], [5.0, 0, 0]), _band_fraction(x[-1], [2.0, 0, 0])
+    # Measured: 1.3 % and 100.0 % of the band (0 = loading, 1 = unloading bound).
+    assert up < 0.05 and down > 0.95, (up, down)
+    e = res.energies
+    # The books close to the integration error (3e-4 of the heat at rtol 1e-5, 2e-6 at 1e-7);
+    # the stored presliding energy (2 % of the heat) left out would be 70x more.
+    assert float(np.max(np.abs(e.balance_error))) < 1e-3 * float(e.friction_loss[-1])
+    assert float(np.max(e.presliding)) > 1e-2 * float(e.friction_loss[-1])
+    assert np.all(np.diff(np.asarray(e.friction_loss)) >= -1e-12)
+    assert float(np.min(e.presliding)) >= 0.0 and float(np.max(e.presliding)) > 0.0
+
+
+def test_slow_cycle_traces_the_hysteresis_loop_of_the_statics():
+    """0 -> 10 N -> 0 in cable 1 over 2.5 s (light damping: no viscous lag) against
+    `hysteresis_loop`: on both branches within 5 % of the widest band (2.5 % measured); after
+    the reversal at 10 N the contacts stick and the tip crosses the band while the tension
+    falls to ~8.5 N, where the statics jump from one bound to the other."""
+    robot = eqx.tree_at(lambda r: r.bending_damping, ROBOT, jnp.asarray(1e-5))
+    times = np.linspace(0.0, DURATION, SAMPLES)
+    cable1 = 5.0 * (1.0 - np.cos(2.0 * np.pi * np.clip(times / 2.5, 0.0, 1.0)))
+    res = _run(times, np.stack([cable1, 0 * times, 0 * times], -1), robot=robot)
+    loop = cr.hysteresis_loop(robot, 1, 10.0, 21)
+    tension = np.asarray(loop.tensions)[:21, 0]
+    x_static = np.asarray(loop.tip_position)[:, 0]
+    lo, hi = x_static[:21], x_static[21:][::-1]
+    band = float(np.max(hi - lo))
+    ts, x = np.asarray(res.ts), np.asarray(res.tip_position[:, 0])
+    applied = np.asarray(res.applied_tensions[:, 0])
+    up, down = ts <= 1.25, (ts > 1.25) & (ts <= 2.5)
+    x_up = np.interp(tension, applied[up], x[up])
+    x_down = np.interp(tension, applied[down][::-1], x[down][::-1])
+    assert np.max(np.abs(x_up - lo)) < 0.05 * band
+    sliding = tension <= 7.5
+    assert np.max(np.abs(x_down - hi)[sliding]) < 0.05 * band
+    stuck = tension >= 8.5  # between the bounds while the contacts cross the band
+    assert np.all(x_down[stuck] > lo[stuck] - 0.05 * band)
+    assert np.all(x_down[stuck] < hi[stuck] - 0.1 * band)
+
+
+@pytest.fixture(scope="module")
+def step_result():
+    times = np.linspace(0.0, DURATION, SAMPLES)
+    times[1] = 0.002  # a 2 ms rise: a step
+    values = np.zeros((SAMPLES, 3))
+    values[1:, 0] = 5.0
+    return _run(times, values)
+
+
+def test_step_rests_inside_the_band_at_the_statics_of_its_friction_state(step_result):
+    res = step_result
+    x = np.asarray(res.tip_position[:, 0])
+    assert np.ptp(x[200:]) < 1e-9  # at rest over the last second
+    assert 0.0 < _band_fraction(x[-1], [5.0, 0, 0]) < 1.0
+    s_end = np.asarray(res.friction_factor[-1])
+    assert np.max(np.abs(s_end)) > 0.3  # the contacts hold friction at rest
+    # The rest state is the static equilibrium whose contacts hold these friction factors.
+    held = cr.solve_statics(ROBOT, [5.0, 0.0, 0.0], friction=s_end)
+    np.testing.assert_allclose(np.asarray(held.tip_position), np.asarray(res.tip_position[-1]),
+                               atol=1e-9)
+
+
+def test_start_at_the_loading_bound_stays_there():
+    start = cr.solve_statics(ROBOT, [5.0, 0.0, 0.0], friction="loading")
+    times = np.linspace(0.0, DURATION, SAMPLES)
+    values = np.zeros((SAMPLES, 3))
+    values[:, 0] = 5.0
+    res = _run(times, values, initial=start, initial_friction="loading")
+    drift = np.linalg.norm(np.asarray(res.tip_position) - np.asarray(start.tip_position), axis=-1)
+    # 3 nm measured (the statics' own tolerance); the band is 1.4 mm wide and a memoryless
+    # law would slide 0.68 mm to the frictionless equilibrium.
+    assert float(np.max(drift)) < 1e-8
+    np.testing.assert_allclose(np.asarray(res.friction_factor[-1]) * ROBOT.contact_mask,
+                               -1.0 * ROBOT.contact_mask, atol=1e-4)  # 4e-6 measured
+
+
+def test_stiction_inputs_are_checked():
+    with pytest.raises(ValueError, match="friction_iterations must be None"):
+        cr.ModelOptions(friction="stiction", friction_iterations=3)
+    with pytest.raises(ValueError, match="initial_friction"):
+        cr.simulate(ROBOT, [1.0, 0, 0], 0.01, friction="sat", initial_friction="loading")
+    with pytest.raises(ValueError, match="friction_state must have shape"):
+        cr.kane_state(ROBOT, jnp.zeros((4, 3)), jnp.zeros((4, 3)), jnp.ones(3), STICTION,
+                      friction_state=jnp.zeros(3))
+    with pytest.raises(ValueError, match="presliding_length"):
+        cr.paper_robot(presliding_length=0.0)
+
+
+def _run_cli(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_cli_simulate_with_stiction(capsys):
+    code, text, _ = _run_cli(capsys, "simulate", "--tensions", "5", "0", "0", "--duration", "0.02",
+                            "--friction", "stiction", "--solver", "ros34pw2", "--json",
+                            "--quiet")
+    data = json.loads(text)
+    assert code == 0 and data["success"] and data["friction_law"] == "stiction"
+    assert max(data["energies"]["presliding"]) > 0.0
+    code, _, err = _run_cli(capsys, "simulate", "--tensions", "5", "0", "0", "--duration", "0.02",
+                           "--friction", "sticky")
+    assert code == 2 and "--friction" in err
