@@ -4,7 +4,7 @@ friction bounds (`hysteresis_loop`): a slow tension cycle 0 -> T_max -> 0 in cab
     python scripts/stiction_loop.py [--period 10] [--max-tension 10] [--plot FILE]
 
 Prints, for the loading and the unloading branch, the largest distance of the dynamic tip
-from the static bound as a fraction of the widest band, where the contacts slide (the
+bending angle from the static bound as a fraction of the widest band, where the contacts slide (the
 unloading branch below `--sliding-below` of the maximum), and the tension at which the
 unloading dynamics reach the unloading bound after the reversal. The paper's memoryless law
 ("sat") is run too: it follows the frictionless curve. Paper robot unless `--disks` is given.
@@ -32,9 +32,18 @@ def cycle(period: float, peak: float):
     return cr.FunctionTension(tensions, 3)
 
 
-def branches(res, period: float, grid: np.ndarray):
-    """Tip x (m) of the loading and the unloading half of the cycle at the tensions `grid`."""
-    ts, x = np.asarray(res.ts), np.asarray(res.tip_position[:, 0])
+def tip_angle(rotations) -> np.ndarray:
+    """Bending angle of the tip (deg) from its rotations (K, 3, 3): the angle of the tip's
+    axis from z0 toward x0, which grows monotonically as the robot curls (tip x does not:
+    past ~90° it falls again)."""
+    r = np.asarray(rotations)  # (K, 3, 3) along a continuous path: unwrapped past 180°
+    return np.degrees(np.unwrap(np.arctan2(r[..., 0, 2], r[..., 2, 2])))
+
+
+def branches(res, period: float, grid: np.ndarray, signal: np.ndarray):
+    """`signal` (T,) of the loading and the unloading half of the cycle at the tensions
+    `grid`."""
+    ts, x = np.asarray(res.ts), signal
     applied = np.asarray(res.applied_tensions[:, 0])
     up, down = ts <= 0.5 * period, (ts > 0.5 * period) & (ts <= period)
     return (np.interp(grid, applied[up], x[up]),
@@ -47,7 +56,7 @@ def main() -> None:
     p.add_argument("--max-tension", type=float, default=10.0, help="N (default 10)")
     p.add_argument("--disks", type=int, default=8, help="number of disks (default 8)")
     p.add_argument("--rtol", type=float, default=1e-5, help="ROS34PW2 rtol (default 1e-5)")
-    p.add_argument("--sliding-below", type=float, default=0.75,
+    p.add_argument("--sliding-below", type=float, default=0.6,
                    help="fraction of the peak below which the unloading branch is compared")
     p.add_argument("--plot", default=None, help="write the loop figure to this file")
     args = p.parse_args()
@@ -56,11 +65,11 @@ def main() -> None:
     steps = 41
     loop = cr.hysteresis_loop(robot, 1, args.max_tension, steps)
     grid = np.asarray(loop.tensions)[:steps, 0]
-    x_static = np.asarray(loop.tip_position)[:, 0]
-    lo, hi = x_static[:steps], x_static[steps:][::-1]
+    angle = tip_angle(loop.tip_rotation)
+    lo, hi = angle[:steps], angle[steps:][::-1]
     band = float(np.max(hi - lo))
     print(f"paper robot, {args.disks} disks; cycle 0 -> {args.max_tension:g} -> 0 N in "
-          f"{args.period:g} s; widest static band {1e3 * band:.3f} mm (tip x)")
+          f"{args.period:g} s; widest static band {band:.3f} deg (tip bending angle)")
     integrator = cr.Integrator(solver="ros34pw2", rtol=args.rtol)
     results = {}
     for law in ("stiction", "sat"):
@@ -69,8 +78,10 @@ def main() -> None:
                           sample_rate=200, model=cr.ModelOptions(friction=law),
                           integrator=integrator, throw=True)
         wall = time.perf_counter() - start
-        x_up, x_down = branches(res, args.period, grid)
-        results[law] = (x_up, x_down)
+        x_up, x_down = branches(res, args.period, grid,
+                                tip_angle(np.asarray(res.disk_rotations)[:, -1]))
+        x_tip = branches(res, args.period, grid, np.asarray(res.tip_position[:, 0]))
+        results[law] = (x_up, x_down, x_tip)
         sliding = grid <= args.sliding_below * args.max_tension
         dev_up = np.max(np.abs(x_up - lo)) / band
         dev_down = np.max(np.abs(x_down - hi)[sliding]) / band
@@ -83,24 +94,29 @@ def main() -> None:
             print(f"          after the reversal the tip reaches the unloading bound (5 % of "
                   f"the band) at {reached:.2f} N")
     if args.plot:
-        title = ("tip x over a slow tension cycle: dynamics with the stiction law and the "
-                 "static friction bounds")
-        fig, (ax,) = cr.plotting.new_figure(1, title=title)
-        ax.plot(grid, 1e3 * lo, "k--", lw=1, label="statics, loading bound")
-        ax.plot(grid, 1e3 * hi, "k:", lw=1, label="statics, unloading bound")
-        for law, style in (("stiction", "-"), ("sat", "-.")):
-            x_up, x_down = results[law]
-            name = "stiction law" if law == "stiction" else "paper's law (sat)"
-            ax.plot(grid, 1e3 * x_up, style, color="C0" if law == "stiction" else "C3",
-                    label=f"dynamics, {name}, loading")
-            ax.plot(grid, 1e3 * x_down, style, color="C1" if law == "stiction" else "C2",
-                    label=f"dynamics, {name}, unloading")
+        _plot(args.plot, grid, (lo, hi), np.asarray(loop.tip_position)[:, 0], steps, results)
+
+
+def _plot(path, grid, bounds, x_static, steps, results) -> None:
+    """Tip bending angle and tip x against the tension: statics bounds and dynamics."""
+    fig, (ax_angle, ax_x) = cr.plotting.new_figure(
+        2, title="slow tension cycle in cable 1: dynamics beside the static friction bounds")
+    x_bounds = (x_static[:steps], x_static[steps:][::-1])
+    for ax, (lo, hi), index, unit in ((ax_angle, bounds, 0, "tip bending angle (deg)"),
+                                      (ax_x, x_bounds, 2, "tip x (m)")):
+        ax.plot(grid, lo, "k--", lw=1.5, label="statics, loading bound")
+        ax.plot(grid, hi, "k:", lw=1.5, label="statics, unloading bound")
+        for law, colors in (("stiction", ("C0", "C1")), ("sat", ("C3", "C2"))):
+            up, down = results[law][:2] if index == 0 else results[law][2]
+            name = "stiction law" if law == "stiction" else "paper's law"
+            ax.plot(grid, up, "-", color=colors[0], lw=1, label=f"{name}, loading")
+            ax.plot(grid, down, "-", color=colors[1], lw=1, label=f"{name}, unloading")
         ax.set_xlabel("tension in cable 1 (N)")
-        ax.set_ylabel("tip x (mm)")
+        ax.set_ylabel(unit)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize="small")
-        cr.plotting.save_figure(fig, args.plot)
-        print(f"plot: {args.plot}")
+    ax_angle.legend(fontsize="small")
+    cr.plotting.save_figure(fig, path)
+    print(f"plot: {path}")
 
 
 if __name__ == "__main__":
