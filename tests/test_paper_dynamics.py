@@ -17,7 +17,7 @@ from cr_jax.cli import main
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FIGURES = ("fig06_zero_beta.png", "fig07_zero_timelapse.png", "fig08_cable1_beta.png",
            "fig09_cable1_timelapse.png", "fig10_cable2_beta_gamma.png", "fig11_cable2_twist.png",
-           "fig13_fft_disk1.png", "fig14_cable1_steady_state.png",
+           "fig13_fft_disk1.png", "fig14_cable1_steady_state.png", "fig14_cable1_stiction.png",
            "fig19_cable2_steady_state.png")
 
 
@@ -99,6 +99,14 @@ def test_cable_steps_symmetry_and_energy(run):
     # The first motion of cable 1: a disk dips below its start while the robot curls up.
     t = c1["timings"]
     assert t["dip_mm"] > 0 and 0 < t["down_s"] < t["first_tip_peak_s"] < 0.5
+    # Fig. 14 with the stiction law: the same first motion (the contacts slide at the bound
+    # while the robot curls up), friction factors in the band, the books closed with the
+    # presliding energy.
+    st = run["summary"]["cable1_step_stiction"]
+    assert abs(st["timings"]["first_tip_peak_s"] - t["first_tip_peak_s"]) < 0.02
+    assert np.all(np.abs(np.asarray(st["friction_factor_final"])) <= 1.0)
+    assert st["friction_loss_J"] > 0 and st["presliding_energy_final_J"] > 0
+    assert st["balance_error_J"] < 1e-4 * st["cable_work_J"]
 
 
 # -- helpers on signals with known answers -------------------------------------------------------

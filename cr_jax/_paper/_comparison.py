@@ -100,6 +100,7 @@ def _cable_step_rows(summary: dict[str, Any]) -> list[Row]:
          f"{_err(c1, 'error_mean_second_half_percent', 'loading')}), with its mean tip "
          f"{c1_side} the loading bound: a 1-s \"steady state\" is probably what the paper's "
          "Fig. 14 shows; its claim contradicts its own friction law."),
+        _stiction_row(summary),
         ("Cable 2 step: steady state (Fig. 19)",
          f"max error {p['cable2_steady_error_percent']} % at disk "
          f"{p['cable2_steady_error_disk']} vs static",
@@ -118,6 +119,26 @@ def _cable_step_rows(summary: dict[str, Any]) -> list[Row]:
          f"largest twist {c2['max_twist_rad']:.4f} rad, largest γ {c2['max_gamma_per_m']:.2f} 1/m",
          "Agrees qualitatively (gravity acting out of the bending plane twists the arm)."),
     ]
+
+
+def _stiction_row(summary: dict[str, Any]) -> Row:
+    """Fig. 14 with the "stiction" law: where the step comes to rest in the friction band."""
+    st, dur = summary["cable1_step_stiction"], summary["options"]["duration_s"]
+    settle = summary["options"]["settle_duration_s"]
+    s_final = np.asarray(st["friction_factor_final"])
+    return (
+        "Cable 1 step, stiction law (Fig. 14)", "at the loading bound (s = −1)",
+        f"tip x: mean {dur / 2:g}–{dur:g} s {st['tip_mean_second_half_mm'][0]:.1f} mm, mean "
+        f"{st['late_window_s'][0]:g}–{settle:g} s {st['tip_late_mean_mm'][0]:.1f} mm, at "
+        f"{settle:g} s {st['tip_final_mm'][0]:.1f} mm: {100 * st['band_fraction_final']:.0f} % "
+        f"of the way from the loading to the unloading bound (late mean "
+        f"{100 * st['band_fraction_late_mean']:.0f} %); contacts' friction factors at the end "
+        f"{s_final.min():.2f} to {s_final.max():.2f}",
+        "With friction that holds at rest the robot can rest anywhere in the band, but a step "
+        "still overshoots and rings (the damping is light), the contacts slide both ways, and "
+        "the ring-down, not the loading, decides where the robot sticks. A slow ramp to 5 N "
+        "does end at the loading bound (docs/model.md §6.5). So neither friction law makes a "
+        "step settle at the loading bound: the paper's claim fits a quasi-static loading.")
 
 
 def comparison_table(summary: dict[str, Any]) -> str:

@@ -14,6 +14,8 @@
   the linearised natural frequencies (`modal_analysis`);
 - `fig14_cable1_steady_state.png` — where the cable-1 response settles, against the static
   equilibria without friction and at the two friction bounds (s = ∓1);
+  `fig14_cable1_stiction.png` — the same with the "stiction" friction law (friction that holds
+  at rest), beside the paper's law: which one reproduces the paper's claim;
 - `fig19_cable2_steady_state.png` — the same for cable 2;
 - `dynamics_summary.json` (every number below, with definitions) and `comparison.md`, the
   paper's reported timings, frequencies and errors beside ours, with the reason for each
@@ -204,6 +206,21 @@ def step_numbers(res: SimulationResult, statics: dict, duration: float) -> dict[
     }
 
 
+def stiction_numbers(res: SimulationResult, statics: dict, duration: float) -> dict[str, Any]:
+    """`step_numbers` of the cable-1 step with the "stiction" law, and where its tip lies in
+    the friction band: 0 at the loading, 1 at the unloading bound (tip x), at the end and as
+    the mean of the last half-`duration`; the final friction factors of every contact."""
+    numbers = step_numbers(res, statics, duration)
+    lo = numbers["static_tips_mm"]["loading"][0]
+    hi = numbers["static_tips_mm"]["unloading"][0]
+    s_final = np.asarray(res.friction_factor)[-1]
+    return {**numbers,
+            "band_fraction_final": (numbers["tip_final_mm"][0] - lo) / (hi - lo),
+            "band_fraction_late_mean": (numbers["tip_late_mean_mm"][0] - lo) / (hi - lo),
+            "friction_factor_final": s_final,
+            "presliding_energy_final_J": float(np.asarray(res.energies.presliding)[-1])}
+
+
 def _cable1_modes(modes: ModalResult) -> dict[str, Any]:
     """The loaded (5 N in cable 1) first in-plane mode and the first six modes."""
     return {"first_in_plane_mode_hz": float(modes.of_kind("in-plane bending")[0]),
@@ -239,8 +256,8 @@ def _header(duration, settle_duration, rtol, n_samples) -> dict[str, Any]:
 
 
 def _figures(out, robot, runs, statics, modes_zero, spectrum, n1, duration, dpi):
-    """Write Figs. 6-11, 13, 14 and 19; returns their paths."""
-    zero, c1, c2 = runs
+    """Write Figs. 6-11, 13, 14 (both friction laws) and 19; returns their paths."""
+    zero, c1, c2, c1s = runs
     zt, down = spectrum["timings"], n1["timings"]
     bin_hz = FFT_RATE / FFT_POINTS
     return [
@@ -266,6 +283,9 @@ def _figures(out, robot, runs, statics, modes_zero, spectrum, n1, duration, dpi)
                    modes_zero, bin_hz, dpi),
         settle_figure(out / "fig14_cable1_steady_state.png", robot, c1, statics["cable1"],
                       duration, ("xz",), "5 N in cable 1: where it settles (cf. Fig. 14)", dpi),
+        settle_figure(out / "fig14_cable1_stiction.png", robot, c1s, statics["cable1"],
+                      duration, ("xz",), "5 N in cable 1 with the stiction law: where it "
+                      "settles (cf. Fig. 14)", dpi),
         settle_figure(out / "fig19_cable2_steady_state.png", robot, c2, statics["cable2"],
                       duration, ("xz", "yz"),
                       "5 N in cable 2: where it settles (cf. Fig. 19)", dpi),
@@ -305,6 +325,9 @@ def reproduce_dynamics(
              initial="equilibrium")
     c2 = run("cable2_step", StepTension(step_tensions(robot, 1)), settle_duration, 1000.0,
              initial="equilibrium")
+    # 4. Fig. 14 again with friction that holds at rest (the "stiction" law)
+    c1s = run("cable1_step_stiction", StepTension(step_tensions(robot, 0)), settle_duration,
+              1000.0, initial="equilibrium", friction="stiction", solver="ros34pw2")
     timings = run.timings
     t0 = time.perf_counter()
     statics, modes_zero, modes_c1 = static_references(robot)
@@ -317,12 +340,13 @@ def reproduce_dynamics(
         "zero_actuation": zero_record,
         "cable1_step": {**n1, **_cable1_modes(modes_c1)},
         "cable2_step": step_numbers(c2, statics["cable2"], duration),
+        "cable1_step_stiction": stiction_numbers(c1s, statics["cable1"], duration),
         "runs": run.runs,
         "failures": run.failures,
         "all_succeeded": not run.failures,
     }
     t0 = time.perf_counter()
-    files = _figures(out, robot, (zero, c1, c2), statics, modes_zero, spectrum, n1, duration,
+    files = _figures(out, robot, (zero, c1, c2, c1s), statics, modes_zero, spectrum, n1, duration,
                      dpi)
     timings["figures_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start

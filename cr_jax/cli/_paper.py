@@ -99,6 +99,10 @@ def _dynamics_part(out: pathlib.Path, args, settle: float) -> int:
                        for m in ("none", "loading", "unloading"))
     print(f"cable 1, 5 N: tip x mean over the last 0.5 s {c1['tip_late_mean_mm'][0]:.1f} mm; "
           f"static none/loading/unloading {statics} mm")
+    st = summary["cable1_step_stiction"]
+    print(f"cable 1, 5 N, stiction law: tip x mean over the last 0.5 s "
+          f"{st['tip_late_mean_mm'][0]:.1f} mm, {100 * st['band_fraction_late_mean']:.0f} % of "
+          f"the way from the loading to the unloading bound")
     return _files_and_failures(summary, "simulation(s) failed")
 
 
