@@ -80,12 +80,14 @@ from ._statics import (
     STATUS_MESSAGES as STATUS_MESSAGES,
     CompiledStatics as CompiledStatics,
     DisplacementSolution as DisplacementSolution,
+    HistorySolution as HistorySolution,
     NonConvergenceError as NonConvergenceError,
     StaticsSolution as StaticsSolution,
     StaticsSolver as StaticsSolver,
     compile_statics as compile_statics,
     solve_statics as solve_statics,
     solve_statics_displacement as solve_statics_displacement,
+    solve_statics_history as solve_statics_history,
 )
 
 # -- dynamics -----------------------------------------------------------------------------------

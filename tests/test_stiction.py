@@ -76,12 +76,34 @@ def test_zero_friction_is_frictionless_exactly():
     q, qd, zeta, tensions = _random_states(jax.random.PRNGKey(1), 8, robot)
     _, _, dissipation, qdd, zeta_rate = jax.vmap(
         _power_terms, in_axes=(None, 0, 0, 0, 0))(robot, q, qd, zeta, tensions)
-    frictionless = jax.vmap(lambda *a: cr.accelerations(robot, *a, friction="none"))(
+    frictionless = jax.jit(jax.vmap(lambda *a: cr.accelerations(robot, *a, friction="none")))(
         q, qd, tensions)
     # The same equations; the two compiled programs only round differently (~1e-13).
     np.testing.assert_allclose(np.asarray(qdd), np.asarray(frictionless), rtol=1e-11,
                                atol=1e-11 * float(np.max(np.abs(frictionless))))
     assert np.all(np.asarray(zeta_rate) == 0.0) and np.all(np.asarray(dissipation) == 0.0)
+
+
+@jax.jit
+def _coupling_matrices(robot, q, qd, tensions, zeta):
+    """A, B of `PreslidingCoupling` and their forward-mode counterparts, and K_p."""
+    _, _, coupling = cr.newton_blocks(robot, q, qd, tensions, STICTION, zeta)
+    n3 = 3 * robot.n_disks
+
+    def rate_of(v):
+        return cr.kane_state(robot, q, v.reshape(q.shape), tensions, STICTION,
+                             friction_state=zeta).friction_state_rate
+
+    def force_of(z):
+        st = cr.kane_state(robot, q, qd, tensions, STICTION, friction_state=z)
+        return st.mass_matrix @ st.accelerations().reshape(n3)
+
+    a_exact = jax.jacfwd(rate_of)(qd.reshape(n3)).reshape(-1, n3)
+    b_exact = jax.jacfwd(force_of)(zeta).reshape(n3, -1)
+    a_ours = jax.vmap(coupling.rate, out_axes=-1)(jnp.eye(n3)).reshape(-1, n3)
+    b_ours = jax.vmap(coupling.force, out_axes=-1)(
+        jnp.eye(zeta.size).reshape((zeta.size,) + zeta.shape)).reshape(n3, -1)
+    return a_exact, b_exact, a_ours, b_ours, coupling.stiffness()
 
 
 def test_presliding_coupling_matches_autodiff():
@@ -94,27 +116,11 @@ def test_presliding_coupling_matches_autodiff():
     beta = cr.presliding_scale(robot, cr.contact_angles(cr.cable_segments(
         robot, cr.forward_kinematics(q, robot.segment_length))[0]), tensions)
     zeta = 0.5 * beta * jnp.asarray(np.random.default_rng(3).uniform(-1, 1, beta.shape))
-    _, _, coupling = cr.newton_blocks(robot, q, qd, tensions, STICTION, zeta)
-    n3 = 3 * robot.n_disks
-
-    def rate_of(v):
-        return cr.kane_state(robot, q, v.reshape(q.shape), tensions, STICTION,
-                             friction_state=zeta).friction_state_rate
-
-    def force_of(z):
-        st = cr.kane_state(robot, q, qd, tensions, STICTION, friction_state=z)
-        return (st.mass_matrix @ st.accelerations().reshape(n3))
-
-    a_exact = jax.jacfwd(rate_of)(qd.reshape(n3)).reshape(-1, n3)
-    b_exact = jax.jacfwd(force_of)(zeta).reshape(n3, -1)
-    eye = jnp.eye(n3)
-    a_ours = jax.vmap(coupling.rate, out_axes=-1)(eye).reshape(-1, n3)
-    b_ours = jax.vmap(coupling.force, out_axes=-1)(
-        jnp.eye(zeta.size).reshape((zeta.size,) + zeta.shape)).reshape(n3, -1)
+    a_exact, b_exact, a_ours, b_ours, k_ours = _coupling_matrices(robot, q, qd, tensions, zeta)
     assert np.max(np.abs(a_exact)) > 0 and np.max(np.abs(b_exact)) > 0
     np.testing.assert_allclose(a_ours, a_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(a_exact)))
     np.testing.assert_allclose(b_ours, b_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(b_exact)))
-    np.testing.assert_allclose(coupling.stiffness(), -b_ours @ a_ours, rtol=1e-9,
+    np.testing.assert_allclose(k_ours, -b_ours @ a_ours, rtol=1e-9,
                                atol=1e-12 * np.max(np.abs(b_ours @ a_ours)))
 
 
@@ -123,9 +129,8 @@ def _band_fraction(x, tensions):
     return (x - lo) / (hi - lo)
 
 
-def test_slow_loading_and_unloading_end_at_the_static_bounds():
-    """0 -> 5 N in 1 s (smooth), hold, 5 -> 2 N in 1 s, hold: the rest states lie at the
-    loading and the unloading bound of the statics; the energy books close."""
+def _ramps():
+    """Cable-1 tensions (121,) of the ramp test: 0 -> 5 N in 1 s (smooth), hold, 5 -> 2 N."""
     times = np.linspace(0.0, DURATION, SAMPLES)
 
     def ramp(t, start, value0, value1):
@@ -133,7 +138,18 @@ def test_slow_loading_and_unloading_end_at_the_static_bounds():
         return value0 + (value1 - value0) * (0.5 - 0.5 * np.cos(np.pi * x))
 
     cable1 = np.where(times < 1.5, ramp(times, 0.0, 0.0, 5.0), ramp(times, 1.5, 5.0, 2.0))
-    res = _run(times, np.stack([cable1, 0 * times, 0 * times], -1))
+    return times, np.stack([cable1, 0 * times, 0 * times], -1)
+
+
+@pytest.fixture(scope="module")
+def ramp_result():
+    return _run(*_ramps())
+
+
+def test_slow_loading_and_unloading_end_at_the_static_bounds(ramp_result):
+    """0 -> 5 N in 1 s (smooth), hold, 5 -> 2 N in 1 s, hold: the rest states lie at the
+    loading and the unloading bound of the statics; the energy books close."""
+    res = ramp_result
     x = np.asarray(res.tip_position[:, 0])
     up, down = _band_fraction(x[150], [5.0, 0, 0]), _band_fraction(x[-1], [2.0, 0, 0])
     # Measured: 1.3 % and 100.0 % of the band (0 = loading, 1 = unloading bound).
@@ -181,6 +197,29 @@ def step_result():
     values = np.zeros((SAMPLES, 3))
     values[1:, 0] = 5.0
     return _run(times, values)
+
+
+def test_statics_with_history_follow_the_slow_dynamics(ramp_result):
+    """`solve_statics_history` along the same tension samples: the quasi-static limit of the
+    same law gives the rest states of the slow dynamics (to the dynamics' overshoot)."""
+    _, values = _ramps()
+    history = cr.solve_statics_history(ROBOT, values)
+    assert history.all_converged
+    x_static = np.asarray(history.tip_position[:, 0])
+    x_dynamic = np.asarray(ramp_result.tip_position[:, 0])
+    for k, sample, tensions in ((60, 150, [5.0, 0, 0]), (-1, -1, [2.0, 0, 0])):
+        gap = _band_fraction(x_static[k], tensions) - _band_fraction(x_dynamic[sample], tensions)
+        assert abs(gap) < 0.02, (k, gap)
+    assert np.all(np.asarray(history.friction_factor[60])[:, 0] <= -0.9)  # cable 1 slid in
+    # Without friction every row is the frictionless equilibrium.
+    smooth = eqx.tree_at(lambda r: r.friction_coefficient, ROBOT, jnp.asarray(0.0))
+    free = cr.solve_statics_history(smooth, values)
+    for k in (30, 60, 120):
+        ref = cr.solve_statics(smooth, values[k], friction="none")
+        np.testing.assert_allclose(np.asarray(free.tip_position[k]),
+                                   np.asarray(ref.tip_position), atol=1e-10)
+    with pytest.raises(ValueError, match="negative tension"):
+        cr.solve_statics_history(ROBOT, -values)
 
 
 def test_step_rests_inside_the_band_at_the_statics_of_its_friction_state(step_result):

@@ -36,6 +36,7 @@ from ._friction import SMOOTH_CORNER as SMOOTH_CORNER
 from ._friction import FrictionLaw as FrictionLaw
 from ._friction import friction_law as friction_law
 from ._friction import saturation as saturation
+from ._friction import sliding_rates as sliding_rates
 from ._friction import smooth_saturation as smooth_saturation
 from ._inertia import disk_inertias as disk_inertias
 from ._inertia import mass_matrix as mass_matrix
@@ -72,3 +73,5 @@ from ._stiction import PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD
 from ._stiction import friction_state_from_factor as friction_state_from_factor
 from ._stiction import presliding_energy as presliding_energy
 from ._stiction import presliding_scale as presliding_scale
+from ._stiction import stiction_factor as stiction_factor
+from ._stiction import stiction_rates as stiction_rates

@@ -131,8 +131,9 @@ def jacobian_blocks(
     qdd = jax.lax.stop_gradient(state.accelerations())
     mass = state.mass_matrix
     n3 = mass.shape[0]
-    damp, _ = velocity_damping_matrix(robot, state.kinematics, qd, applied, options)
-    s = state.friction_factor
+    damp, s = velocity_damping_matrix(robot, state.kinematics, qd, applied, options)
+    if options.friction == "stiction":  # s is the state's, not a function of the rates
+        s = state.friction_factor
 
     def static_force(x):
         # Q_static(x) − M(x) q̈: the inertial wrench of accelerations J(x) q̈ comes from one

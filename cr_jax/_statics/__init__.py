@@ -5,7 +5,8 @@ derivatives.
 its scale) -> `_broyden` (quasi-Newton), `_continuation` (its fallback: load continuation with a
 trust-region Newton corrector), `_plausibility` (disk collisions) and `_implicit` (implicit
 JVP) -> `_solve` (solve_statics) -> `_compiled` (compile_statics: a fixed robot's solve as a
-compiled callable). Displacement control: `_stretch` (cable stretch and slack
+compiled callable), `_history` (solve_statics_history: a tension sequence with the contacts'
+friction carried along). Displacement control: `_stretch` (cable stretch and slack
 complementarity) -> `_displacement_solution` -> `_displacement` (solve_statics_displacement).
 """
 
@@ -14,6 +15,8 @@ from ._compiled import compile_statics as compile_statics
 from ._displacement import displacement_arguments as displacement_arguments
 from ._displacement import solve_statics_displacement as solve_statics_displacement
 from ._displacement_solution import DisplacementSolution as DisplacementSolution
+from ._history import HistorySolution as HistorySolution
+from ._history import solve_statics_history as solve_statics_history
 from ._options import StaticsSolver as StaticsSolver
 from ._options import resolve_solver as resolve_solver
 from ._solution import CONTINUATION_FAILED as CONTINUATION_FAILED

@@ -1,0 +1,190 @@
+"""Statics with friction history: a sequence of applied tensions solved quasi-statically with the
+contacts' friction state carried from one equilibrium to the next (`solve_statics_history`).
+
+`solve_statics` takes the friction factor s of every contact as given (a bound or a value in
+[-1, 1]). Which s a real robot holds depends on how it got there: a contact that slid while the
+tension rose holds the loading bound, one that has not slid since keeps what it had. Here the
+friction state ζ of the "stiction" law (`_model._stiction`) is an unknown of each equilibrium,
+with the law's increment between two equilibria (the law is rate-independent, so its rate
+equation holds for increments, taken implicitly):
+
+    Q(q_k; T_k, s(ζ_k)) = 0,
+    ζ_k − ζ_{k−1} = F_c/(δ F_0 β) (Δd − |Δd| ζ_k/β),    Δd = d_dsk(q_k) − d_dsk(q_{k−1}),
+
+with d_dsk the cable length distal of each disk. This is the quasi-static limit of the dynamics
+with that law (no inertia, no damping), so a slow tension history gives the same rest states in
+both. Each equilibrium is a Newton solve in (q, ζ) from the previous one (its step limited);
+the whole sequence is one compiled `lax.scan`.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._model import (
+    Robot,
+    cable_segments,
+    check_robot,
+    contact_angles,
+    forward_kinematics,
+    friction_sign,
+    friction_state_from_factor,
+    presliding_scale,
+    sliding_rates,
+    static_forces,
+    stiction_factor,
+    stiction_rates,
+)
+from .._validation import check_positive_int, check_tension_batch
+from ._residual import angle_scale
+from ._solve import solve_statics
+
+#: Newton iterations per equilibrium of `solve_statics_history`, and its tolerance on the
+#: residuals in state units (rad for the coordinates, via the elastic stiffness; ζ itself).
+HISTORY_MAX_ITERATIONS = 40
+HISTORY_TOLERANCE = 1e-10
+#: Largest Newton step of the coordinates (rad) per iteration.
+HISTORY_MAX_STEP = 0.3
+
+
+class HistorySolution(eqx.Module):
+    """The equilibria of `solve_statics_history`, one per row of the tension sequence (K rows).
+
+    - `tensions` (K, C) N; `q` (K, N, 3); `disk_positions` (K, N, 3) m, `tip_position` (K, 3) m.
+    - `friction_factor` (K, N-1, C): the s each contact holds (-1 loading .. +1 unloading);
+      `friction_state` (K, N-1, C): the "stiction" law's ζ (to start `simulate` from,
+      `initial_friction=friction_factor[k]`).
+    - `residual` (K,): the largest residual left, in state units (rad, or ζ); `iterations`
+      (K,); `converged` (K,) bool. Row 0 is the start (`solve_statics` with
+      `initial_friction`).
+    """
+
+    tensions: jax.Array
+    q: jax.Array
+    disk_positions: jax.Array
+    tip_position: jax.Array
+    friction_factor: jax.Array
+    friction_state: jax.Array
+    residual: jax.Array
+    iterations: jax.Array
+    converged: jax.Array
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(np.all(np.asarray(self.converged)))
+
+
+def _distal_lengths(robot: Robot, q: jax.Array) -> jax.Array:
+    """Cable length distal of each disk, (N-1, C) m (the integral of `sliding_rates`)."""
+    _, d = cable_segments(robot, forward_kinematics(q, robot.segment_length))
+    return sliding_rates(robot, d)
+
+
+def _residual(robot: Robot, x, previous, tensions):
+    """The equations of one equilibrium in state units: (Q·L0-scale/K, ζ increment law)."""
+    n, c = robot.n_disks, robot.n_cables
+    scale = angle_scale(robot)
+    q = x[: 3 * n].reshape(n, 3) / scale
+    zeta = x[3 * n :].reshape(n - 1, c)
+    q_prev, zeta_prev = previous
+    f, _ = cable_segments(robot, forward_kinematics(q, robot.segment_length))
+    eta = contact_angles(f)
+    beta = presliding_scale(robot, eta, tensions)
+    force, seg = static_forces(robot, q, tensions, stiction_factor(robot, zeta, beta))
+    slid = _distal_lengths(robot, q) - _distal_lengths(robot, q_prev)
+    # The law's rate is homogeneous of degree 1 in the sliding rate: its "rate" for the
+    # increment Δd is the increment of ζ.
+    increment = stiction_rates(robot, zeta, beta, eta, seg, slid).rate
+    r_q = force * scale / robot.stiffness  # the elastic displacement the residual would cause
+    return jnp.concatenate([r_q.reshape(-1), (zeta - zeta_prev - increment).reshape(-1)])
+
+
+def _newton(robot: Robot, x0, previous, tensions, max_iterations: int):
+    """Newton on `_residual` from x0 (the previous equilibrium), its coordinate step limited
+    to `HISTORY_MAX_STEP` rad; returns (x, largest residual, iterations)."""
+    n3 = 3 * robot.n_disks
+
+    def body(carry):
+        x, r, k = carry
+        jac = jax.jacfwd(lambda z: _residual(robot, z, previous, tensions))(x)
+        step = jnp.linalg.solve(jac, -r)
+        # A merit-based line search would reject the first steps: |Δd| is not smooth where a
+        # contact starts to slide, and the ζ residual jumps there while Newton converges.
+        largest = jnp.max(jnp.abs(step[:n3]))
+        x = x + step * jnp.minimum(1.0, HISTORY_MAX_STEP / jnp.maximum(largest, 1e-300))
+        return x, _residual(robot, x, previous, tensions), k + 1
+
+    def going(carry):
+        _, r, k = carry
+        return (jnp.max(jnp.abs(r)) > HISTORY_TOLERANCE) & (k < max_iterations)
+
+    r0 = _residual(robot, x0, previous, tensions)
+    x, r, k = jax.lax.while_loop(going, body, (x0, r0, jnp.zeros((), jnp.int32)))
+    return x, jnp.max(jnp.abs(r)), k
+
+
+@eqx.filter_jit
+def _march(robot: Robot, tensions, q0, zeta0, max_iterations: int):
+    n = robot.n_disks
+    scale = angle_scale(robot)
+
+    def step(carry, t):
+        q_prev, zeta_prev = carry
+        x0 = jnp.concatenate([(q_prev * scale).reshape(-1), zeta_prev.reshape(-1)])
+        x, residual, iterations = _newton(robot, x0, (q_prev, zeta_prev), t, max_iterations)
+        q = x[: 3 * n].reshape(n, 3) / scale
+        zeta = x[3 * n :].reshape(zeta_prev.shape)
+        return (q, zeta), (q, zeta, residual, iterations)
+
+    _, (q, zeta, residual, iterations) = jax.lax.scan(step, (q0, zeta0), tensions)
+    return q, zeta, residual, iterations
+
+
+def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=None,
+                          max_iterations: int = HISTORY_MAX_ITERATIONS) -> HistorySolution:
+    """Equilibria along a sequence of applied tensions, each contact's friction carried from
+    one equilibrium to the next (the quasi-static "stiction" law; module docstring).
+
+    **Arguments:**
+    - `tensions` (K, C) N, K >= 1: the applied tensions in the order they are applied (finite,
+      >= 0). Steps much larger than the contacts' presliding (`Robot.presliding_length`) are
+      fine: the law is taken implicitly.
+    - `initial_friction`: the friction factors at the first row, as `solve_statics`' friction
+      (None or "none" = unstressed contacts, "loading", "unloading", a number or an (N-1, C)
+      array in [-1, 1]); row 0 is `solve_statics(robot, tensions[0], friction=...)`.
+    - `q0`: initial guess of row 0 (as in `solve_statics`).
+    - `max_iterations`: Newton iterations per row.
+
+    **Returns:** a `HistorySolution`; read `converged` (a row that did not converge says so
+    with its `residual`, and the rows after it start from it).
+    """
+    check_robot(robot)
+    t = check_tension_batch(robot, tensions)
+    check_positive_int("max_iterations", max_iterations)
+    s0 = friction_sign(robot, "none" if initial_friction is None else initial_friction)
+    start = solve_statics(robot, t[0], friction=s0, q0=q0)
+    kin = forward_kinematics(start.q, robot.segment_length)
+    eta = contact_angles(cable_segments(robot, kin)[0])
+    zeta0 = friction_state_from_factor(robot, s0, eta, jnp.asarray(t[0]))
+    q, zeta, residual, iterations = _march(robot, jnp.asarray(t[1:]), start.q, zeta0,
+                                           int(max_iterations))
+    q = jnp.concatenate([start.q[None], q])
+    zeta = jnp.concatenate([zeta0[None], zeta])
+    residual = jnp.concatenate([jnp.zeros((1,)), residual])
+    iterations = jnp.concatenate([jnp.zeros((1,), jnp.int32), iterations])
+
+    def observe(qk, zk, tk):
+        kin = forward_kinematics(qk, robot.segment_length)
+        eta = contact_angles(cable_segments(robot, kin)[0])
+        return kin.positions[1:], stiction_factor(robot, zk, presliding_scale(robot, eta, tk))
+
+    positions, factors = jax.vmap(observe)(q, zeta, jnp.asarray(t))
+    converged = (residual <= HISTORY_TOLERANCE) & jnp.all(jnp.isfinite(q), axis=(1, 2))
+    converged = converged.at[0].set(bool(start.converged))
+    return HistorySolution(tensions=jnp.asarray(t), q=q, disk_positions=positions,
+                           tip_position=positions[:, -1], friction_factor=factors,
+                           friction_state=zeta, residual=residual, iterations=iterations,
+                           converged=converged)
