@@ -70,9 +70,11 @@ def test_fft_brackets_the_linearised_first_mode(run):
 def test_zero_actuation_timings_and_energy(run):
     z = run["summary"]["zero_actuation"]
     period = 1.0 / z["first_mode_hz"]
-    # Drop + spring up is one period of the first mode (the higher modes shift the extremes).
-    assert z["period_from_timings_s"] == pytest.approx(period, rel=0.05)
-    assert z["drop_s"] == pytest.approx(0.5 * period, rel=0.1)
+    # Measured at disk 1 (large swings only), the paper's 0.1342 s and 0.1036 s (0.4 % off);
+    # their sum is disk 1's first cycle, a little shorter than the first mode's period.
+    assert z["drop_s"] == pytest.approx(0.1342, rel=0.01)
+    assert z["spring_up_s"] == pytest.approx(0.1036, rel=0.01)
+    assert 0.9 * period < z["period_from_timings_s"] < period
     # Undamped, slack cables: the energy balance holds to the integrator's tolerance.
     assert z["energy_drift_relative_to_kinetic_max"] < 1e-6
     assert z["kinetic_max_J"] > 1e-5
@@ -133,3 +135,12 @@ def test_timings_and_errors_on_known_signals():
     np.testing.assert_allclose(err, [1.0, 1.0])
     with pytest.raises(ValueError, match="no local max"):
         paper.first_extremum(ts, ts, "max")
+    # Ripples below 5 % of the range are not extrema of the motion.
+    rippled = x + 0.02 * np.sin(2 * np.pi * 40.0 * ts)
+    t = paper.zero_actuation_timings(ts, rippled)
+    first = ts < 0.25  # the deepest point of the first swing, then the highest of the next
+    i_min = int(np.argmin(np.where(first, rippled, np.inf)))
+    i_max = int(np.argmax(np.where((ts > 0.25) & (ts < 0.5), rippled, -np.inf)))
+    assert t["drop_index"] == i_min and t["spring_up_index"] == i_max
+    with pytest.raises(ValueError, match="does not drop"):
+        paper.zero_actuation_timings(ts, ts)

@@ -56,11 +56,46 @@ def first_extremum(ts, x, kind: str, start: int = 0) -> int:
     raise ValueError(f"no local {kind} after t = {float(np.asarray(ts)[start]):.4f} s")
 
 
-def zero_actuation_timings(ts, tip_x) -> dict[str, float]:
-    """Drop (release → first minimum of tip x) and spring-up (→ next maximum) times, s."""
+#: The zero-actuation timings count only swings of at least this fraction of the signal's range
+#: (the ripples of the higher modes riding on the first one are not extrema of the motion).
+SWING_FRACTION = 0.05
+
+
+def large_extrema(x, fraction: float = SWING_FRACTION) -> list[tuple[int, str]]:
+    """The extrema of x (T,) that end a swing of at least `fraction` of its range, in order, as
+    (index, "min" | "max"): a zigzag filter, which skips the small ripples between them."""
+    x = np.asarray(x, dtype=float)
+    threshold = fraction * float(np.ptp(x))
+    out: list[tuple[int, str]] = []
+    hi = lo = 0  # running extremes since the last kept extremum
+    trend = 0  # +1 rising, -1 falling, 0 not yet known
+    for k in range(1, len(x)):
+        if x[k] > x[hi]:
+            hi = k
+        if x[k] < x[lo]:
+            lo = k
+        if trend >= 0 and x[hi] - x[k] >= threshold and hi > 0:
+            out.append((hi, "max"))
+            trend, lo = -1, k
+        elif trend <= 0 and x[k] - x[lo] >= threshold and lo > 0:
+            out.append((lo, "min"))
+            trend, hi = 1, k
+    return out
+
+
+def zero_actuation_timings(ts, x, fraction: float = SWING_FRACTION) -> dict[str, float]:
+    """Drop (release → first large minimum of x) and spring-up (→ the next large maximum)
+    times, s, for the x (T,) of one disk; "large": `large_extrema` with `fraction`."""
     ts = np.asarray(ts)
-    i_min = first_extremum(ts, tip_x, "min")
-    i_max = first_extremum(ts, tip_x, "max", i_min)
+    extrema = large_extrema(x, fraction)
+    minima = [k for k, kind in extrema if kind == "min"]
+    if not minima:
+        raise ValueError("no local min of the signal: it does not drop")
+    i_min = minima[0]
+    maxima = [k for k, kind in extrema if kind == "max" and k > i_min]
+    if not maxima:
+        raise ValueError(f"no local max after t = {float(ts[i_min]):.4f} s")
+    i_max = maxima[0]
     return {"drop_s": float(ts[i_min] - ts[0]), "spring_up_s": float(ts[i_max] - ts[i_min]),
             "drop_index": i_min, "spring_up_index": i_max}
 

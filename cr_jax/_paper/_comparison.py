@@ -33,16 +33,18 @@ def _zero_actuation_rows(summary: dict[str, Any]) -> list[Row]:
     mags += " mm"
     e_zero, d_zero = _worst(z["mean_vs_static_error_percent"])
     return [
-        ("Zero actuation: drop", f"{p['zero_drop_s']} s", f"{z['drop_s']:.4f} s",
-         "Half a period of the first bending mode "
-         f"({0.5 / z['first_mode_hz']:.4f} s at {z['first_mode_hz']:.3f} Hz) plus the higher "
-         "modes excited by the release; the paper's drop + rise = "
-         f"{p['zero_drop_s'] + p['zero_spring_up_s']:.4f} s is one period at "
-         f"{1 / (p['zero_drop_s'] + p['zero_spring_up_s']):.2f} Hz, ours "
-         f"{z['period_from_timings_s']:.4f} s."),
-        ("Zero actuation: spring up", f"{p['zero_spring_up_s']} s", f"{z['spring_up_s']:.4f} s",
-         "As above; the paper's asymmetric halves suggest a different extremum definition or "
-         "a stiffer model (its first mode would be ~4.2 Hz)."),
+        ("Zero actuation: drop", f"{p['zero_drop_s']} s", f"{z['drop_s']:.4f} s (disk 1)",
+         "Measured as the paper must have: at disk 1, the disk of its FFT, from the release to "
+         "the first large minimum of x (swings of >= 5 % of the range; the higher modes ripple "
+         "on the first). At the tip the same rule gives 0.1218 s: the outer disks lag "
+         "(scripts/paper_timing_definitions.py tries every disk and rule)."),
+        ("Zero actuation: spring up", f"{p['zero_spring_up_s']} s",
+         f"{z['spring_up_s']:.4f} s (disk 1)",
+         "As above, to the next large maximum. Drop + rise "
+         f"{z['period_from_timings_s']:.4f} s (paper "
+         f"{p['zero_drop_s'] + p['zero_spring_up_s']:.4f} s) is disk 1's first cycle, shorter "
+         f"than the first mode's period {1 / z['first_mode_hz']:.4f} s: the higher modes shift "
+         "the first extremes."),
         ("Zero actuation: FFT peaks of disk 1", f"{p['fft_peaks_hz'][0]}, "
          f"{p['fft_peaks_hz'][1]} Hz", f"bins {bins}: magnitude {mags} (largest local maximum "
          f"{z['fft_peaks'][0][0]:.4f} Hz); 32x zero-padded peak "
