@@ -36,7 +36,8 @@ def _zero_actuation_rows(summary: dict[str, Any]) -> list[Row]:
         ("Zero actuation: drop", f"{p['zero_drop_s']} s", f"{z['drop_s']:.4f} s (disk 1)",
          "Measured as the paper must have: at disk 1, the disk of its FFT, from the release to "
          "the first large minimum of x (swings of >= 5 % of the range; the higher modes ripple "
-         "on the first). At the tip the same rule gives 0.1218 s: the outer disks lag "
+         f"on the first). At the tip the same rule gives {z['tip_timings_s']['drop_s']:.4f} s "
+         f"and {z['tip_timings_s']['spring_up_s']:.4f} s: the outer disks lag "
          "(scripts/paper_timing_definitions.py tries every disk and rule)."),
         ("Zero actuation: spring up", f"{p['zero_spring_up_s']} s",
          f"{z['spring_up_s']:.4f} s (disk 1)",

@@ -141,6 +141,7 @@ def zero_actuation_numbers(zero: SimulationResult, static_zero, modes: ModalResu
     ts0 = np.asarray(zero.ts)
     p0 = np.asarray(zero.disk_positions)
     zt = zero_actuation_timings(ts0, p0[:, 0, 0])  # disk 1, as the paper (see its FFT)
+    tip_timings = zero_actuation_timings(ts0, p0[:, -1, 0])
     freqs, mag, n_samples = fft_magnitude(ts0, p0[:, 0, 0])
     peaks = spectral_peaks(freqs, mag)
     bin_hz = FFT_RATE / FFT_POINTS
@@ -156,6 +157,7 @@ def zero_actuation_numbers(zero: SimulationResult, static_zero, modes: ModalResu
     zero_mean = window_mean(ts0, p0, 0.0, duration)
     record = {
         **{k: zt[k] for k in ("drop_s", "spring_up_s")},
+        "tip_timings_s": {k: tip_timings[k] for k in ("drop_s", "spring_up_s")},
         "period_from_timings_s": zt["drop_s"] + zt["spring_up_s"],
         "fft_peaks": peaks,
         "fft_bin_hz": bin_hz,
