@@ -12,16 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import (
-    ModelOptions,
-    Robot,
-    cable_segments,
-    check_robot,
-    contact_angles,
-    forward_kinematics,
-    friction_sign,
-    friction_state_from_factor,
-)
+from .._model import ModelOptions, Robot, check_robot, friction_sign, friction_state_from_factor
 from .._statics import StaticsSolution, solve_statics
 from .._validation import any_tracer, check_configuration
 from ._options import Integrator, options_from
@@ -96,8 +87,7 @@ def initial_friction_state(robot: Robot, q0, tensions0, initial_friction) -> jax
     if tensions0 is None:
         tensions0 = jnp.zeros(robot.n_cables)
     applied = jnp.maximum(jnp.asarray(tensions0, jnp.float64), 0.0)
-    f, _ = cable_segments(robot, forward_kinematics(q0, robot.segment_length))
-    return friction_state_from_factor(robot, s, contact_angles(f), applied)
+    return friction_state_from_factor(robot, s, q0, applied)
 
 
 def checked_profile(robot: Robot, tensions, times: jax.Array, name: str) -> TensionProfile:

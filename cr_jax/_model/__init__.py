@@ -70,6 +70,7 @@ from ._robot import Robot as Robot
 from ._robot import check_robot as check_robot
 from ._robot import paper_robot as paper_robot
 from ._stiction import PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD
+from ._stiction import contact_angles_at as contact_angles_at
 from ._stiction import friction_state_from_factor as friction_state_from_factor
 from ._stiction import presliding_energy as presliding_energy
 from ._stiction import presliding_scale as presliding_scale

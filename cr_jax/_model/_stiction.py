@@ -35,7 +35,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._cables import tension_ratio
+from ._cables import cable_segments, contact_angles, tension_ratio
+from ._kinematics import forward_kinematics
 from ._robot import Robot
 
 #: F_0 (N): the contact load below which the presliding length of the "stiction" law grows
@@ -88,9 +89,15 @@ def presliding_energy(robot: Robot, zeta: jax.Array) -> jax.Array:
     return 0.5 * scale * jnp.sum(zeta * zeta * robot.contact_mask, axis=(-2, -1))
 
 
-def friction_state_from_factor(robot: Robot, s: jax.Array, eta: jax.Array,
+def contact_angles_at(robot: Robot, q: jax.Array) -> jax.Array:
+    """The contact angles η (N-1, C) rad at coordinates q (N, 3)."""
+    f, _ = cable_segments(robot, forward_kinematics(q, robot.segment_length))
+    return contact_angles(f)
+
+
+def friction_state_from_factor(robot: Robot, s: jax.Array, q: jax.Array,
                                applied: jax.Array) -> jax.Array:
     """ζ = s β (N-1, C): the friction state that holds the friction factors s (N-1, C) in
-    [-1, 1] (e.g. the statics' -1 loading / +1 unloading) at contact angles η and applied
+    [-1, 1] (e.g. the statics' -1 loading / +1 unloading) at coordinates q (N, 3) and applied
     tensions (C,) N."""
-    return s * presliding_scale(robot, eta, applied) * robot.contact_mask
+    return s * presliding_scale(robot, contact_angles_at(robot, q), applied) * robot.contact_mask

@@ -28,7 +28,7 @@ from .._model import (
     Robot,
     cable_segments,
     check_robot,
-    contact_angles,
+    contact_angles_at,
     forward_kinematics,
     friction_sign,
     friction_state_from_factor,
@@ -90,8 +90,7 @@ def _residual(robot: Robot, x, previous, tensions):
     q = x[: 3 * n].reshape(n, 3) / scale
     zeta = x[3 * n :].reshape(n - 1, c)
     q_prev, zeta_prev = previous
-    f, _ = cable_segments(robot, forward_kinematics(q, robot.segment_length))
-    eta = contact_angles(f)
+    eta = contact_angles_at(robot, q)
     beta = presliding_scale(robot, eta, tensions)
     force, seg = static_forces(robot, q, tensions, stiction_factor(robot, zeta, beta))
     slid = _distal_lengths(robot, q) - _distal_lengths(robot, q_prev)
@@ -166,9 +165,7 @@ def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=N
     check_positive_int("max_iterations", max_iterations)
     s0 = friction_sign(robot, "none" if initial_friction is None else initial_friction)
     start = solve_statics(robot, t[0], friction=s0, q0=q0)
-    kin = forward_kinematics(start.q, robot.segment_length)
-    eta = contact_angles(cable_segments(robot, kin)[0])
-    zeta0 = friction_state_from_factor(robot, s0, eta, jnp.asarray(t[0]))
+    zeta0 = friction_state_from_factor(robot, s0, start.q, jnp.asarray(t[0]))
     q, zeta, residual, iterations = _march(robot, jnp.asarray(t[1:]), start.q, zeta0,
                                            int(max_iterations))
     q = jnp.concatenate([start.q[None], q])
@@ -177,9 +174,9 @@ def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=N
     iterations = jnp.concatenate([jnp.zeros((1,), jnp.int32), iterations])
 
     def observe(qk, zk, tk):
-        kin = forward_kinematics(qk, robot.segment_length)
-        eta = contact_angles(cable_segments(robot, kin)[0])
-        return kin.positions[1:], stiction_factor(robot, zk, presliding_scale(robot, eta, tk))
+        beta = presliding_scale(robot, contact_angles_at(robot, qk), tk)
+        positions = forward_kinematics(qk, robot.segment_length).positions[1:]
+        return positions, stiction_factor(robot, zk, beta)
 
     positions, factors = jax.vmap(observe)(q, zeta, jnp.asarray(t))
     converged = (residual <= HISTORY_TOLERANCE) & jnp.all(jnp.isfinite(q), axis=(1, 2))
