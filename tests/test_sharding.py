@@ -23,7 +23,7 @@ SCRIPT = textwrap.dedent("""
         placed.append(device)
         return device_put(x, device, *args, **kwargs)
     jax.device_put = spy
-    robot = cr.paper_robot(n_disks=4)
+    robot = cr.paper_robot(n_disks=2)
     tensions = np.random.default_rng(0).uniform(0.0, 5.0, (7, 3))
     # chunk_size 3 is rounded up to 4, a multiple of the 2 devices; 7 rows make 2 chunks.
     sweep = cr.sweep_statics(robot, tensions, chunk_size=3)
@@ -38,7 +38,7 @@ SCRIPT = textwrap.dedent("""
     print("sharded sweep == one device")
 
     # simulate_batch: 3 profiles, chunk 3 -> 4 (two per device), against single runs.
-    small = cr.paper_robot(n_disks=3)
+    small = cr.paper_robot(n_disks=2)
     integrator = cr.Integrator(solver="ros34pw2", dt0=1e-3,
                                stepsize_controller=diffrax.ConstantStepSize())
     profiles = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.5, 0.0, 3.0]])

@@ -8,8 +8,6 @@ run settles in a second), ROS34PW2, a `SampledTension` of 121 samples over 3 s."
 
 from __future__ import annotations
 
-import json
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -168,14 +166,15 @@ def test_slow_cycle_traces_the_hysteresis_loop_of_the_statics():
     `hysteresis_loop`: on both branches within 5 % of the widest band (2.5 % measured); after
     the reversal at 10 N the contacts stick and the tip crosses the band while the tension
     falls to ~8.5 N, where the statics jump from one bound to the other."""
-    robot = eqx.tree_at(lambda r: r.bending_damping, ROBOT, jnp.asarray(1e-5))
+    robot = eqx.tree_at(lambda r: r.bending_damping, ROBOT, jnp.asarray(1e-5, jnp.float64))
     times = np.linspace(0.0, DURATION, SAMPLES)
     cable1 = 5.0 * (1.0 - np.cos(2.0 * np.pi * np.clip(times / 2.5, 0.0, 1.0)))
     res = _run(times, np.stack([cable1, 0 * times, 0 * times], -1), robot=robot)
-    loop = cr.hysteresis_loop(robot, 1, 10.0, 21)
-    tension = np.asarray(loop.tensions)[:21, 0]
-    x_static = np.asarray(loop.tip_position)[:, 0]
-    lo, hi = x_static[:21], x_static[21:][::-1]
+    # The branches of `hysteresis_loop` are the equilibria at the two bounds; solved here point
+    # by point with the solve the other tests compiled already (no continuation to compile).
+    tension = np.linspace(0.0, 10.0, 21)
+    lo = np.array([_tip_x([t, 0, 0], "loading", robot) for t in tension])
+    hi = np.array([_tip_x([t, 0, 0], "unloading", robot) for t in tension])
     band = float(np.max(hi - lo))
     ts, x = np.asarray(res.ts), np.asarray(res.tip_position[:, 0])
     applied = np.asarray(res.applied_tensions[:, 0])
@@ -212,7 +211,7 @@ def test_statics_with_history_follow_the_slow_dynamics(ramp_result):
         assert abs(gap) < 0.02, (k, gap)
     assert np.all(np.asarray(history.friction_factor[60])[:, 0] <= -0.9)  # cable 1 slid in
     # Without friction every row is the frictionless equilibrium.
-    smooth = eqx.tree_at(lambda r: r.friction_coefficient, ROBOT, jnp.asarray(0.0))
+    smooth = eqx.tree_at(lambda r: r.friction_coefficient, ROBOT, jnp.asarray(0.0, jnp.float64))
     free = cr.solve_statics_history(smooth, values)
     for k in (30, 60, 120):
         ref = cr.solve_statics(smooth, values[k], friction="none")
@@ -267,13 +266,11 @@ def _run_cli(capsys, *argv):
     return code, out.out, out.err
 
 
-def test_cli_simulate_with_stiction(capsys):
-    code, text, _ = _run_cli(capsys, "simulate", "--tensions", "5", "0", "0", "--duration", "0.02",
-                            "--friction", "stiction", "--solver", "ros34pw2", "--json",
-                            "--quiet")
-    data = json.loads(text)
-    assert code == 0 and data["success"] and data["friction_law"] == "stiction"
-    assert max(data["energies"]["presliding"]) > 0.0
-    code, _, err = _run_cli(capsys, "simulate", "--tensions", "5", "0", "0", "--duration", "0.02",
-                           "--friction", "sticky")
-    assert code == 2 and "--friction" in err
+def test_cli_friction_flag_is_checked(capsys):
+    """`cr-jax simulate --friction` takes the laws' names and not together with
+    `--no-friction` (exit 2 before anything is compiled); the stiction law itself runs through
+    the CLI in `cr-jax paper` (tests/test_paper_dynamics.py)."""
+    for extra in (["--friction", "sticky"], ["--friction", "stiction", "--no-friction"]):
+        code, _, err = _run_cli(capsys, "simulate", "--tensions", "5", "0", "0",
+                                "--duration", "0.02", *extra)
+        assert code == 2 and "--friction" in err

@@ -330,9 +330,10 @@ def reproduce_dynamics(
              initial="equilibrium")
     c2 = run("cable2_step", StepTension(step_tensions(robot, 1)), settle_duration, 1000.0,
              initial="equilibrium")
-    # 4. Fig. 14 again with friction that holds at rest (the "stiction" law)
+    # 4. Fig. 14 again with friction that holds at rest (the "stiction" law; Tsit5, which is
+    # faster than ROS34PW2 for this lightly damped robot: README, bench_dynamics --frictions)
     c1s = run("cable1_step_stiction", StepTension(step_tensions(robot, 0)), settle_duration,
-              1000.0, initial="equilibrium", friction="stiction", solver="ros34pw2")
+              1000.0, initial="equilibrium", friction="stiction")
     timings = run.timings
     t0 = time.perf_counter()
     statics, modes_zero, modes_c1 = static_references(robot)
