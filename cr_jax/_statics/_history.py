@@ -28,6 +28,7 @@ from .._model import (
     Robot,
     cable_segments,
     check_robot,
+    contact_angles,
     contact_angles_at,
     forward_kinematics,
     friction_sign,
@@ -84,16 +85,19 @@ def _distal_lengths(robot: Robot, q: jax.Array) -> jax.Array:
 
 
 def _residual(robot: Robot, x, previous, tensions):
-    """The equations of one equilibrium in state units: (Q·L0-scale/K, ζ increment law)."""
+    """The equations of one equilibrium in state units: (Q·L0-scale/K, ζ increment law);
+    `previous` = (distal lengths (N-1, C) m, ζ) of the previous equilibrium."""
     n, c = robot.n_disks, robot.n_cables
     scale = angle_scale(robot)
     q = x[: 3 * n].reshape(n, 3) / scale
     zeta = x[3 * n :].reshape(n - 1, c)
-    q_prev, zeta_prev = previous
-    eta = contact_angles_at(robot, q)
+    distal_prev, zeta_prev = previous
+    # One kinematics pass for the contact angles and the distal lengths.
+    f, d = cable_segments(robot, forward_kinematics(q, robot.segment_length))
+    eta = contact_angles(f)
     beta = presliding_scale(robot, eta, tensions)
     force, seg = static_forces(robot, q, tensions, stiction_factor(robot, zeta, beta))
-    slid = _distal_lengths(robot, q) - _distal_lengths(robot, q_prev)
+    slid = sliding_rates(robot, d) - distal_prev
     # The law's rate is homogeneous of degree 1 in the sliding rate: its "rate" for the
     # increment Δd is the increment of ζ.
     increment = stiction_rates(robot, zeta, beta, eta, seg, slid).rate
@@ -133,7 +137,8 @@ def _march(robot: Robot, tensions, q0, zeta0, max_iterations: int):
     def step(carry, t):
         q_prev, zeta_prev = carry
         x0 = jnp.concatenate([(q_prev * scale).reshape(-1), zeta_prev.reshape(-1)])
-        x, residual, iterations = _newton(robot, x0, (q_prev, zeta_prev), t, max_iterations)
+        previous = (_distal_lengths(robot, q_prev), zeta_prev)  # fixed over the Newton solve
+        x, residual, iterations = _newton(robot, x0, previous, t, max_iterations)
         q = x[: 3 * n].reshape(n, 3) / scale
         zeta = x[3 * n :].reshape(zeta_prev.shape)
         return (q, zeta), (q, zeta, residual, iterations)
