@@ -1,6 +1,8 @@
 """The tip Jacobian of displacement-controlled statics: with respect to the cable displacements
 and the tendon stiffnesses, from the implicit derivatives of `solve_statics_displacement`
-(forward mode through `tip_derivatives`, the machinery of the tension Jacobian)."""
+(forward mode through `tip_derivatives`, the machinery of the tension Jacobian); and the
+identification's kernel: every disk position and tension with respect to the robot's parameters
+at a batch of displacement-controlled equilibria (`displacement_derivative_kernel`)."""
 
 from __future__ import annotations
 
@@ -9,8 +11,10 @@ from typing import final
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .._model import ExternalLoad, Robot
+from .._batching import chunked_map
+from .._model import ExternalLoad, Robot, check_robot
 from .._statics import (
     DisplacementSolution,
     StaticsSolver,
@@ -19,7 +23,8 @@ from .._statics import (
     resolve_solver,
     solve_statics_displacement,
 )
-from ._derivatives import AT_NON_EQUILIBRIUM, tip_derivatives
+from .._validation import any_tracer, check_friction_iterations
+from ._derivatives import AT_NON_EQUILIBRIUM, KERNEL_CHUNK, PARAMETER_LEAVES, tip_derivatives
 
 
 @final
@@ -89,3 +94,78 @@ def displacement_tip_jacobian(
         return check_converged(out, out.solution.statics, "displacement_tip_jacobian",
                                AT_NON_EQUILIBRIUM)
     return out
+
+
+# -- the parameter-derivative kernel of displacement control -------------------------------------
+#: The robot leaves `displacement_derivative_kernel` differentiates: `PARAMETER_LEAVES` and the
+#: tendon compliance (C,) 1/N.
+DISPLACEMENT_LEAVES = (*PARAMETER_LEAVES, "tendon_compliance")
+
+
+@final
+class DisplacementParameterJacobian(eqx.Module):
+    """Derivatives of every disk position and of the applied tensions at displacement-controlled
+    equilibria (a leading batch axis everywhere).
+
+    - `solution`: the `DisplacementSolution`s.
+    - `positions[name]` (B, N, 3, *shape) and `tensions[name]` (B, C, *shape): derivatives of
+      the disk positions (m per unit) and of the base tensions (N per unit) with respect to
+      `name`, a leaf of `DISPLACEMENT_LEAVES` (its own shape and unit) or "pretension" ((C,), N).
+    """
+
+    solution: DisplacementSolution
+    positions: dict
+    tensions: dict
+
+
+def _leaves(robot):
+    return [getattr(robot, name) for name in DISPLACEMENT_LEAVES]
+
+
+def _displacement_derivatives(robot, displacements, pretension, s, iterations, solver):
+    def f(z):
+        leaves, pre = z
+        r = eqx.tree_at(_leaves, robot, list(leaves))
+        sol = solve_statics_displacement(r, displacements, friction=s,
+                                         friction_iterations=iterations, pretension=pre,
+                                         solver=solver, throw=False)
+        return (sol.disk_positions, sol.tensions), sol
+
+    names = (*DISPLACEMENT_LEAVES, "pretension")
+    (d_pos, d_ten), sol = jax.jacfwd(f, has_aux=True)((tuple(_leaves(robot)), pretension))
+    return DisplacementParameterJacobian(
+        solution=sol, positions=dict(zip(names, (*d_pos[0], d_pos[1]))),
+        tensions=dict(zip(names, (*d_ten[0], d_ten[1]))))
+
+
+@eqx.filter_jit
+def _displacement_kernel(robot, displacements, pretension, s, iterations, solver):
+    return jax.vmap(lambda d, f: _displacement_derivatives(robot, d, pretension, f, iterations,
+                                                           solver))(displacements, s)
+
+
+def displacement_derivative_kernel(robot: Robot, displacements, s, pretension=None,
+                                   friction_iterations=None,
+                                   solver: StaticsSolver | None = None
+                                   ) -> DisplacementParameterJacobian:
+    """`DisplacementParameterJacobian` for a batch (B, C) m of base displacements with
+    per-sample friction factors s (B, N-1, C) and one pre-tension (C,) N (None: 0), in chunks
+    of `KERNEL_CHUNK` (one compilation for any batch; numpy results), as `derivative_kernel` is
+    for the tension solve. Runs eagerly."""
+    if any_tracer(robot, displacements, s, pretension, solver):
+        raise ValueError("the displacement derivative kernel runs eagerly; under jit/vmap use "
+                         "jax.jacfwd(solve_statics_displacement) directly")
+    check_robot(robot)
+    iterations = check_friction_iterations(friction_iterations)
+    solver = resolve_solver(solver)
+    c = robot.n_cables
+    pre = jnp.zeros(c) if pretension is None else jnp.asarray(pretension, dtype=jnp.float64)
+    d = np.asarray(displacements, dtype=np.float64)
+    both = np.concatenate([d, np.asarray(s, dtype=np.float64).reshape(d.shape[0], -1)], axis=1)
+    shape = (robot.n_disks - 1, c)
+
+    def run(chunk):
+        return _displacement_kernel(robot, chunk[:, :c], pre, chunk[:, c:].reshape(-1, *shape),
+                                    iterations, solver)
+
+    return chunked_map(run, both, KERNEL_CHUNK, None, "derivatives")

@@ -8,7 +8,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from ._fit_specs import FitModel, bounded_step
+from ._fit_model import FitModel
+from ._fit_specs import bounded_step
 
 
 def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):

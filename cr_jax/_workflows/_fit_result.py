@@ -9,9 +9,11 @@ import equinox as eqx
 import numpy as np
 
 from .._model import Robot
-from ._fit_specs import OFFSET_SCALE, reported_value
+from ._fit_specs import reported_value
 
 Z95 = 1.959963984540054  # the two-sided 95 % quantile of the standard normal distribution
+#: A marker whose residual exceeds this multiple of a robust loss's scale is reported as flagged.
+FLAG_MULTIPLE = 3.0
 
 
 def covariance(j: np.ndarray, sigma2: float):
@@ -36,10 +38,13 @@ def covariance(j: np.ndarray, sigma2: float):
     return cov, undetermined | (np.sqrt(var) > 1.0)
 
 
-def parameter_estimates(specs, robot: Robot, fitted: Robot, offset, cov_u, std_u) -> dict:
+def parameter_estimates(specs, robot: Robot, fitted: Robot, linear: dict, cov_u, std_u,
+                        pretension=(None, None)) -> dict:
     """The fitted values in physical units from the unknowns' covariance `cov_u` (P, P) and
     standard errors `std_u` (P,): positive parameters on the log scale (value = value0 exp(u),
-    so their intervals stay positive), the offset linearly (in mm).
+    so their intervals stay positive); the frame unknowns k linearly, `linear[k]` = (value,
+    initial value, d value / d u) (offset and translation in mm: 1e-3; the rotation vector
+    with `cov_u` already transformed to it: 1). `pretension`: (start, fitted) (C,) N.
 
     **Returns:** a dict of the `FitResult` fields `values`, `initial`, `std`, `ci_low`,
     `ci_high` (P,), `units`, `covariance` and `correlation` (P, P).
@@ -47,16 +52,17 @@ def parameter_estimates(specs, robot: Robot, fitted: Robot, offset, cov_u, std_u
     values, initial, std, lo, hi, units, jac_value = [], [], [], [], [], [], []
     for k, (name, spec) in enumerate(specs):
         units.append(spec.unit)
-        if spec.kind == "offset":
-            val, val0 = float(offset[spec.index]), 0.0
-            d = OFFSET_SCALE
+        if not spec.log_factor:
+            val, val0, d = linear[k]
             values.append(val)
             std.append(d * std_u[k])
             lo.append(val - Z95 * d * std_u[k])
             hi.append(val + Z95 * d * std_u[k])
         else:
-            val, val0 = reported_value(fitted, name, spec), reported_value(robot, name, spec)
-            d = val  # d value / d u for value = value0 exp(u)
+            val = reported_value(fitted, name, spec, pretension[1])
+            val0 = reported_value(robot, name, spec, pretension[0])
+            # d value / d u for value = value0 exp(power u) (a mean of such for a common factor)
+            d = spec.power * val
             values.append(val)
             std.append(val * std_u[k])
             spread = min(Z95 * std_u[k], 700.0)  # exp overflows past ~709
@@ -65,7 +71,8 @@ def parameter_estimates(specs, robot: Robot, fitted: Robot, offset, cov_u, std_u
         initial.append(val0)
         jac_value.append(d)
     dv = np.asarray(jac_value)
-    cov = cov_u * np.outer(dv, dv)
+    with np.errstate(invalid="ignore"):
+        cov = cov_u * np.outer(dv, dv)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_u / np.outer(std_u, std_u)
     corr = np.where(np.isfinite(corr), corr, 0.0)
@@ -82,10 +89,21 @@ class FitResult(eqx.Module):
     - `std` (P,): standard errors from the Gauss-Newton covariance; `ci_low`, `ci_high` (P,): 95 %
       confidence intervals (on the log scale for positive parameters, so they stay positive).
     - `covariance`, `correlation` (P, P), in the units of `values`.
-    - `robot`: the fitted `Robot`; `offset` (3,) m.
-    - `predicted`, `residuals` (S, D, 3) m (model - measurement); `sample_rms` (S,) m: RMS disk
-      position error of each sample; `rms` m over all; `sigma` m: noise estimate
-      sqrt(|r|²/(M - P)).
+    - `robot`: the fitted `Robot`; `offset` (3,) m: the fitted offset, or the registration's
+      translation (the base point in the measurement frame).
+    - `rotation` (3, 3), `rotation_vector` (3,) rad and `translation` (3,) m: the transform
+      p_meas = R p_base + t (identity and `offset` without "registration"), with the standard
+      errors `rotation_vector_std`, `translation_std` (0 where not fitted).
+    - `predicted`, `residuals` (S, D, 3) m (model - measurement) in the measurement frame,
+      residuals 0 at missing markers (`present` (S, D) False); `sample_rms` (S,) m: RMS disk
+      position error of each sample (its present markers); `rms` m over all; `sigma` m: noise
+      estimate sqrt(rᵀWr/(M - P)) (W the final robust weights, M the data rows).
+    - `tension_residuals` (S, C) N (model - measurement) where measured tensions were data,
+      else None; `pretension` (C,) N of a displacement model (else None).
+    - `loss`, `loss_scale` m, `weights` (S, D): the robust loss and each marker's final weight
+      (1 for "l2"); `flagged`: (sample index, disk) of the markers whose residual exceeds
+      `FLAG_MULTIPLE` x `loss_scale` (none for "l2").
+    - `model`: "tension", "displacement" or "history".
     - `cost_history`: ½|r|² (m²) per accepted step; `iterations`, `evaluations`, `converged`,
       `message`, `method`, `seconds`.
     """
@@ -114,6 +132,19 @@ class FitResult(eqx.Module):
     method: str = eqx.field(static=True)
     seconds: float
     disks: tuple[int, ...] = eqx.field(static=True)
+    rotation: np.ndarray
+    rotation_vector: np.ndarray
+    rotation_vector_std: np.ndarray
+    translation: np.ndarray
+    translation_std: np.ndarray
+    present: np.ndarray
+    weights: np.ndarray
+    tension_residuals: np.ndarray | None
+    pretension: np.ndarray | None
+    loss: str = eqx.field(static=True)
+    loss_scale: float | None = eqx.field(static=True)
+    flagged: tuple[tuple[int, int], ...] = eqx.field(static=True)
+    model: str = eqx.field(static=True)
 
     def table(self) -> str:
         """The fitted values as a text table."""
@@ -123,6 +154,10 @@ class FitResult(eqx.Module):
                          f"[{self.ci_low[k]:12.6g}, {self.ci_high[k]:12.6g}]  {self.units[k]}")
         lines.append(f"RMS residual {1e3 * self.rms:.4g} mm, noise estimate sigma "
                      f"{1e3 * self.sigma:.4g} mm, {self.iterations} steps ({self.message})")
+        if self.loss != "l2":
+            where = ", ".join(f"row {k} disk {d}" for k, d in self.flagged) or "none"
+            lines.append(f"{self.loss} loss, scale {1e3 * self.loss_scale:.4g} mm; flagged "
+                         f"markers (> {FLAG_MULTIPLE:g} x scale): {where}")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
@@ -154,4 +189,25 @@ class FitResult(eqx.Module):
             "method": self.method,
             "seconds": float(self.seconds),
             "robot": self.robot.to_dict(),
+            "model": self.model,
+            "registration": {
+                "rotation_matrix": np.asarray(self.rotation).tolist(),
+                "rotation_vector_rad": np.asarray(self.rotation_vector).tolist(),
+                "rotation_vector_std_rad": np.asarray(self.rotation_vector_std).tolist(),
+                "translation_m": np.asarray(self.translation).tolist(),
+                "translation_std_m": np.asarray(self.translation_std).tolist(),
+                "frame": "p_measurement = R p_base + t; predicted and residuals in the "
+                         "measurement frame",
+            },
+            "present": np.asarray(self.present).tolist(),
+            "robust": {"loss": self.loss,
+                       "scale_m": None if self.loss_scale is None else float(self.loss_scale),
+                       "flag_multiple": FLAG_MULTIPLE,
+                       "flagged": [{"sample": k, "disk": d} for k, d in self.flagged],
+                       "weights": np.asarray(self.weights).tolist()},
+            "predicted_m": np.asarray(self.predicted).tolist(),
+            "tension_residuals_N": (None if self.tension_residuals is None
+                                    else np.asarray(self.tension_residuals).tolist()),
+            "pretension_N": (None if self.pretension is None
+                             else np.asarray(self.pretension).tolist()),
         }

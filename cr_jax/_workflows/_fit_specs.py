@@ -1,31 +1,37 @@
 """The parameters `fit_parameters` can fit (`FIT_PARAMETERS`), how unknowns u map onto a robot
-(log-factors of positive leaves, the offset in mm), and the fit's model: residuals and exact
-Jacobian columns from the shared derivative kernel of `_derivatives.py`."""
+(log-factors of positive leaves and of the pre-tension, the offset or the registration's
+translation in mm, the registration's rotation vector in rad), and the Jacobian columns of the
+physical parameters from a derivative kernel's output (`parameter_columns`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._io import Measurements
 from .._model import Robot
-from .._statics import StaticsSolver
-from ._derivatives import derivative_kernel
 
 
 @dataclasses.dataclass(frozen=True)
 class ParameterSpec:
-    """One fitted unknown: the robot leaf it scales (None: the offset), its unit, and its kind:
-    "scale" (all entries by one factor), "entry" (entry `index`) or "offset" (axis `index`)."""
+    """One fitted unknown: the robot leaf it scales (or "pretension"; None: a frame unknown), its
+    unit, and its kind: "scale" (all entries by one factor e^(power u)), "entry" (entry `index`),
+    "offset" or "translation" (axis `index`, in mm) or "rotation" (rotation-vector component
+    `index`, rad)."""
 
     leaf: str | None
     unit: str
     kind: str
     index: int | None = None
+    power: float = 1.0
+
+    @property
+    def log_factor(self) -> bool:
+        return self.kind in ("scale", "entry")
 
 
 #: Names accepted by `fit_parameters(params=...)`.
@@ -39,15 +45,27 @@ FIT_PARAMETERS = {
     "hole_radius": "radius of every cable hole, one common factor (m; reported as the mean)",
     "mass": "mass of every disk, one common factor (kg; reported as the mean)",
     "offset": "base-frame offset of the measured positions (offset_x/y/z, m)",
+    "tendon_stiffness": "axial stiffness E_t A_t of every cable, one common factor (N; reported "
+                        "as the mean; displacement data; the start must be finite)",
+    "pretension": "pre-tension of every cable, one common factor (N; reported as the mean; "
+                  "displacement data; start from fit_parameters(pretension=...) > 0)",
+    "registration": "rigid transform from the base frame to the measurement frame: rotation "
+                    "vector rotation_x/y/z (rad) and translation translation_x/y/z (m), "
+                    "started from a Kabsch fit of the data",
 }
 #: Parameters fitted as one common factor of a robot leaf: name -> (leaf, unit).
 _SCALED = {"E": ("youngs_modulus", "Pa"), "EJ": ("youngs_modulus", "N m^2"),
            "G": ("shear_modulus", "Pa"), "mu": ("friction_coefficient", "1"),
-           "hole_radius": ("hole_radius", "m"), "mass": ("disk_mass", "kg")}
+           "hole_radius": ("hole_radius", "m"), "mass": ("disk_mass", "kg"),
+           "pretension": ("pretension", "N")}
+#: The tendon stiffness k = 1/c is fitted as the compliance leaf c scaled by e^(-u).
+_INVERSE = {"tendon_stiffness": ("tendon_compliance", "N")}
+#: Parameters that only the displacement model has (not leaves of the tension solve).
+DISPLACEMENT_ONLY = ("pretension", "tendon_stiffness")
 #: Parameters fitted entry by entry (one unknown per subsegment): name -> leaf.
 _PER_SEGMENT = {"E_segments": "youngs_modulus", "G_segments": "shear_modulus"}
 #: Parameters of which at most one may be chosen (they scale the same leaf).
-_EXCLUSIVE = ({"E", "EJ", "E_segments"}, {"G", "G_segments"})
+_EXCLUSIVE = ({"E", "EJ", "E_segments"}, {"G", "G_segments"}, {"offset", "registration"})
 
 OFFSET_SCALE = 1e-3  # the offset is fitted in mm (keeps the unknowns of order one)
 #: Bound on the log-factors |u| of the positive parameters: a factor e^50 ~ 5e21 from the start
@@ -72,44 +90,62 @@ def _chosen(params) -> list[str]:
     return params
 
 
-def expand_parameters(params, robot: Robot) -> list[tuple[str, ParameterSpec]]:
+def _axes(prefix: str, kind: str, unit: str):
+    return [(f"{prefix}_{a}", ParameterSpec(None, unit, kind, i)) for i, a in enumerate("xyz")]
+
+
+def leaf_value(robot: Robot, pretension, leaf: str) -> np.ndarray:
+    """The value of a fitted leaf: a robot leaf, or the pre-tension (C,) N."""
+    value = pretension if leaf == "pretension" else getattr(robot, leaf)
+    return np.asarray(value, dtype=np.float64)
+
+
+def expand_parameters(params, robot: Robot, pretension=None) -> list[tuple[str, ParameterSpec]]:
     """The unknowns (name, spec) of the chosen `params` (names of `FIT_PARAMETERS`, a list or
     "E,mu"), in order; a bad choice or a starting value <= 0 raises `ValueError`."""
     specs = []
     for p in _chosen(params):
         if p in _SCALED:
             specs.append((p, ParameterSpec(*_SCALED[p], "scale")))
+        elif p in _INVERSE:
+            specs.append((p, ParameterSpec(*_INVERSE[p], "scale", power=-1.0)))
         elif p in _PER_SEGMENT:
             specs += [(f"{p[0]}{i + 1}", ParameterSpec(_PER_SEGMENT[p], "Pa", "entry", i))
                       for i in range(robot.n_disks)]
-        else:  # "offset"
-            specs += [(f"offset_{a}", ParameterSpec(None, "m", "offset", i))
-                      for i, a in enumerate("xyz")]
+        elif p == "offset":
+            specs += _axes("offset", "offset", "m")
+        else:  # "registration"
+            specs += _axes("rotation", "rotation", "rad") + _axes("translation", "translation",
+                                                                  "m")
     for name, spec in specs:
         if spec.leaf is not None:
-            v = np.asarray(getattr(robot, spec.leaf))
+            v = leaf_value(robot, np.zeros(robot.n_cables) if pretension is None else pretension,
+                           spec.leaf)
             v = v if spec.index is None else v[spec.index]
             if np.any(v <= 0):
-                raise ValueError(f"fit: the starting value of {name} must be > 0 (it is fitted "
-                                 f"on a log scale), got {v}")
+                what = ("finite (a finite tendon_stiffness of the robot)"
+                        if spec.power < 0 else "> 0")
+                raise ValueError(f"fit: the starting value of {name} must be {what} (it is "
+                                 f"fitted on a log scale), got {v if spec.power > 0 else 1 / v}")
     return specs
 
 
-def reported_value(robot: Robot, name: str, spec: ParameterSpec) -> float:
-    """The physical value reported for a parameter of `robot`."""
-    if spec.kind == "offset":
+def reported_value(robot: Robot, name: str, spec: ParameterSpec, pretension=None) -> float:
+    """The physical value reported for a parameter of `robot` (and its pre-tension)."""
+    if not spec.log_factor:
         raise AssertionError
-    v = np.asarray(getattr(robot, spec.leaf), dtype=np.float64)
+    v = leaf_value(robot, pretension, spec.leaf)
     if spec.kind == "entry":
         return float(v[spec.index])
     if name == "EJ":
         return float(np.mean(v * np.asarray(robot.area_moment)))
-    return float(np.mean(v))
+    return float(np.mean(v**spec.power))
 
 
 def log_factor_mask(specs) -> np.ndarray:
-    """(P,) bool: which unknowns are log-factors (bounded by `MAX_LOG_FACTOR`), not offsets."""
-    return np.array([spec.kind != "offset" for _, spec in specs])
+    """(P,) bool: which unknowns are log-factors (bounded by `MAX_LOG_FACTOR`), not frame
+    unknowns (offset, registration)."""
+    return np.array([spec.log_factor for _, spec in specs])
 
 
 def bounded_step(specs, u: np.ndarray, step: np.ndarray) -> np.ndarray:
@@ -128,72 +164,64 @@ def at_bound(specs, u: np.ndarray) -> list[str]:
     return [name for (name, _), h in zip(specs, hit) if h]
 
 
-def apply_unknowns(robot: Robot, specs, u: np.ndarray):
-    """Robot and offset (3,) m for unknowns u (log-factors relative to `robot`, each within
-    ±`MAX_LOG_FACTOR`, else a `ValueError`; offset in mm)."""
+class Unknowns(NamedTuple):
+    """What unknowns u stand for: the robot, the pre-tension (C,) N, the rotation vector (3,) rad
+    of the registration's correction (applied before its initial rotation) and the shift (3,) m
+    of the offset or of the registration's translation from its initial value."""
+
+    robot: Robot
+    pretension: np.ndarray
+    rotation: np.ndarray
+    shift: np.ndarray
+
+
+def apply_unknowns(robot: Robot, specs, u: np.ndarray, pretension=None) -> Unknowns:
+    """`Unknowns` for u (log-factors relative to `robot` and `pretension`, each within
+    ±`MAX_LOG_FACTOR`, else a `ValueError`; offset and translation in mm)."""
     outside = log_factor_mask(specs) & ~(np.abs(u) <= MAX_LOG_FACTOR)
     if outside.any():
         raise ValueError(f"fit: log-factors {u[outside].tolist()} outside ±{MAX_LOG_FACTOR:g}")
+    pretension = np.zeros(robot.n_cables) if pretension is None else pretension
     leaves = {}
-    offset = np.zeros(3)
+    shift, rotation = np.zeros(3), np.zeros(3)
     for (_, spec), uk in zip(specs, u):
-        if spec.kind == "offset":
-            offset[spec.index] = OFFSET_SCALE * uk
+        if spec.kind in ("offset", "translation"):
+            shift[spec.index] = OFFSET_SCALE * uk
             continue
-        base = leaves.get(spec.leaf, np.asarray(getattr(robot, spec.leaf), dtype=np.float64))
+        if spec.kind == "rotation":
+            rotation[spec.index] = uk
+            continue
+        base = leaves.get(spec.leaf, leaf_value(robot, pretension, spec.leaf))
         factor = np.ones_like(base)
         if spec.kind == "scale":
-            factor = factor * math.exp(uk)
+            factor = factor * math.exp(spec.power * uk)
         else:
             factor[spec.index] = math.exp(uk)
         leaves[spec.leaf] = base * factor
+    pretension = leaves.pop("pretension", pretension)
     out = robot
     for leaf, value in leaves.items():
         out = eqx.tree_at(lambda r, leaf=leaf: getattr(r, leaf), out, jnp.asarray(value))
-    return out, offset
+    return Unknowns(out, np.asarray(pretension, dtype=np.float64), rotation, shift)
 
 
-def jacobian_columns(robot: Robot, specs, kernel, disk_index):
-    """Jacobian columns (S, D, 3, P) of the predicted positions w.r.t. the unknowns u."""
+def parameter_columns(robot: Robot, pretension, specs, derivatives: dict, select,
+                      shape) -> np.ndarray:
+    """Jacobian columns (*shape, P) of a model output of `shape` w.r.t. the unknowns u, from its
+    derivatives `derivatives[leaf]` (S, K, ..., *leaf_shape) (a derivative kernel's output),
+    rows `select` of axis 1 (e.g. the measured disks); the frame unknowns' columns are 0 here
+    (the registration fills them in)."""
     cols = []
     for _, spec in specs:
-        if spec.kind == "offset":
-            col = np.zeros(kernel.positions["tensions"].shape[:1] + (len(disk_index), 3))
-            col[..., spec.index] = OFFSET_SCALE
-            cols.append(col)
+        if not spec.log_factor:
+            cols.append(np.zeros(shape))
             continue
-        d = np.asarray(kernel.positions[spec.leaf])[:, disk_index]  # (S, D, 3, *leaf_shape)
-        value = np.asarray(getattr(robot, spec.leaf), dtype=np.float64)
+        d = np.asarray(derivatives[spec.leaf])[:, select]
+        value = leaf_value(robot, pretension, spec.leaf)
         if spec.kind == "scale":
-            col = d * value if value.ndim == 0 else np.sum(d * value, axis=-1)
+            axes = tuple(range(d.ndim - value.ndim, d.ndim))
+            col = spec.power * (np.sum(d * value, axis=axes) if axes else d * value)
         else:
             col = d[..., spec.index] * value[spec.index]
         cols.append(col)
     return np.stack(cols, axis=-1)
-
-
-class FitModel:
-    """The fit's model: for unknowns u (P,), `model(u)` gives the residuals (S, D, 3) m, their
-    Jacobian (S, D, 3, P), which samples converged (S,), the robot and the offset (3,) m
-    (host-side; counts its `evaluations`). `s` holds each sample's friction bound."""
-
-    def __init__(self, robot, data: Measurements, specs, friction_iterations,
-                 solver: StaticsSolver):
-        self.robot, self.data, self.specs = robot, data, specs
-        self.iterations, self.solver = friction_iterations, solver
-        self.disk_index = np.asarray(data.disks) - 1
-        shape = (robot.n_disks - 1, robot.n_cables)
-        self.s = np.broadcast_to(np.asarray(data.friction, dtype=np.float64)[:, None, None],
-                                 (data.n_samples, *shape))
-        self.evaluations = 0
-
-    def __call__(self, u):
-        robot, offset = apply_unknowns(self.robot, self.specs, np.asarray(u, dtype=np.float64))
-        out = derivative_kernel(robot, self.data.tensions, self.s, self.iterations,
-                                solver=self.solver)
-        self.evaluations += 1
-        pos = np.asarray(out.solution.disk_positions)[:, self.disk_index] + offset
-        res = pos - self.data.positions
-        jac = jacobian_columns(robot, self.specs, out, self.disk_index)
-        ok = np.asarray(out.solution.status) == 0
-        return res, jac, ok, robot, offset

@@ -6,17 +6,20 @@ model).
 
 Fitting
 -------
-`fit_parameters(robot, data, params=("E", "mu"))` minimises Σ |p_model + offset - p_measured|²
-over the chosen parameters (`FIT_PARAMETERS`): positive ones as log(value), so they stay positive;
-the base-frame offset linearly. Every model evaluation (`FitModel` in `_fit_specs.py`) goes
-through the shared derivative kernel of `_derivatives.py` (implicit derivatives of all disk
-positions), so residuals and the exact Jacobian come together. Methods (`_fit_optimisers.py`):
+`fit_parameters(robot, data, params=("E", "mu"))` minimises Σ ρ(|R p_model + t - p_measured|)
+over the chosen parameters (`FIT_PARAMETERS`): positive ones as log(value), so they stay
+positive; the base-frame offset (R = I) or the registration (R, t) as in `_fit_registration`.
+Every model evaluation (`FitModel` in `_fit_model.py`) goes through a derivative kernel
+(implicit derivatives of all disk positions: tension or displacement control, or the tension
+history), so residuals and the exact Jacobian come together. Methods (`_fit_optimisers.py`):
 "lm" (Levenberg-Marquardt with Marquardt scaling, host loop around the compiled kernel; default)
-and "adam" (optax, gradient Jᵀr from the same kernel).
+and "adam" (optax, gradient Jᵀr from the same kernel); robust losses reweight around either
+(`_fit_robust.py`).
 
 The result reports the fitted values, their standard errors from the Gauss-Newton covariance
-σ² (JᵀJ)⁻¹ (σ² = |r|²/(M - P), M scalar measurements, P parameters; transformed from the log
-scale), 95 % confidence intervals, and residuals per sample (`_fit_result.py`).
+σ² (JᵀWJ)⁻¹ on the final robust weights W (σ² = rᵀWr/(M - P), M data rows, P parameters;
+transformed from the log scale), 95 % confidence intervals, and residuals per sample
+(`_fit_result.py`).
 """
 
 from __future__ import annotations
@@ -30,27 +33,73 @@ import numpy as np
 from .._io import Measurements, check_measurements
 from .._model import Robot, check_robot
 from .._statics import StaticsSolver, resolve_solver
+from .._validation import check_tensions
+from ._fit_model import FitModel
 from ._fit_optimisers import adam, levenberg_marquardt
+from ._fit_registration import initial_registration, rotation_report
 from ._fit_result import FitResult, covariance, parameter_estimates
-from ._fit_specs import MAX_LOG_FACTOR, FitModel, at_bound, expand_parameters
+from ._fit_robust import check_loss, flagged_markers, reweighted
+from ._fit_specs import (
+    DISPLACEMENT_ONLY,
+    MAX_LOG_FACTOR,
+    OFFSET_SCALE,
+    at_bound,
+    expand_parameters,
+)
+from ._inverse import rotation_vector
 
 #: A fit whose RMS residual exceeds this fraction of the robot length gets a warning.
 IMPLAUSIBLE_RMS = 0.05
+#: The tension noise (N) assumed for measured tensions as data when `tension_noise` is not
+#: given, and the position noise (m) a tension noise is weighed against without `noise_std`.
+DEFAULT_TENSION_NOISE = 0.05
+REFERENCE_POSITION_NOISE = 1e-4
 
 
-def _check_inputs(robot, data, params, method, noise_std):
-    """The checked measurements and the unknowns (name, spec) of a fit."""
+def _positive(name: str, value) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ValueError(f"fit: {name} must be > 0, got {value}")
+
+
+def _check_model_choice(robot, data, specs, history, pretension):
+    """The parameters and options that need a certain model (one-line `ValueError`s)."""
+    leaves = {spec.leaf for _, spec in specs}
+    names = [n for n, spec in specs if spec.leaf in DISPLACEMENT_ONLY
+             or spec.leaf == "tendon_compliance"]
+    if data.displacements is None and (names or pretension is not None):
+        raise ValueError(f"fit: {names or ['pretension']} need displacement inputs (D1_mm, ...)")
+    if history and (data.displacements is not None or data.tensions is None):
+        raise ValueError("fit: history=True fits a tension sequence (T columns, no D columns)")
+    if "presliding_length" in leaves and not history:
+        raise ValueError("fit: presliding_length is identifiable only from a history "
+                         "(history=True)")
+
+
+def _check_inputs(robot, data, params, method, noise_std, loss, loss_scale, allow_missing,
+                  history, pretension, tension_noise):
+    """The checked measurements, the unknowns (name, spec), the loss scale and pre-tension."""
     check_robot(robot)
-    if noise_std is not None and not (math.isfinite(noise_std) and noise_std > 0):
-        raise ValueError(f"fit: noise_std must be a positive length in m, got {noise_std}")
+    _positive("noise_std (m)", noise_std)
+    _positive("tension_noise (N)", tension_noise)
     if method not in ("lm", "adam"):
         raise ValueError(f"fit: method must be 'lm' or 'adam', got {method!r}")
-    data = check_measurements(data, robot)
-    specs = expand_parameters(params, robot)
-    m, p = data.positions.size, len(specs)
+    scale = check_loss(loss, loss_scale)
+    registered = "registration" in (params.split(",") if isinstance(params, str) else params)
+    data = check_measurements(data, robot, measurement_frame=registered)
+    if data.has_missing and not allow_missing:
+        raise ValueError("fit: the data have missing markers; pass allow_missing=True to leave "
+                         "them out of the fit")
+    if pretension is not None:
+        pretension = check_tensions(robot, np.broadcast_to(
+            np.asarray(pretension, dtype=np.float64), (robot.n_cables,)), "pretension")
+    specs = expand_parameters(params, robot, pretension)
+    _check_model_choice(robot, data, specs, history, pretension)
+    m, p = 3 * int(data.present_mask.sum()), len(specs)
+    if data.displacements is not None and data.tensions is not None:
+        m += data.tensions.size
     if m <= p:
         raise ValueError(f"fit: {m} measured coordinates cannot determine {p} parameters")
-    return data, specs
+    return data, specs, scale, pretension, m
 
 
 def _warn_if_implausible(robot, sigma2: float, rms: float, noise_std) -> None:
@@ -66,8 +115,62 @@ def _warn_if_implausible(robot, sigma2: float, rms: float, noise_std) -> None:
     if rms > IMPLAUSIBLE_RMS * length:
         warnings.warn(
             f"fit: implausible RMS residual {1e3 * rms:.3g} mm (> {100 * IMPLAUSIBLE_RMS:g} % of "
-            f"the {1e3 * length:.0f} mm robot): check the units, the base frame (fit 'offset'), "
-            "the friction labels and the robot model", stacklevel=3)
+            f"the {1e3 * length:.0f} mm robot): check the units, the base frame (fit 'offset' "
+            "or 'registration'), the friction labels and the robot model", stacklevel=3)
+
+
+def _frame_estimates(specs, pred, start, cov_u):
+    """The frame unknowns' (value, initial, d value/d u) for `parameter_estimates`, and the
+    covariance with the rotation block turned into that of the rotation vector of R."""
+    linear, frame = {}, pred.frame
+    rot = [k for k, (_, spec) in enumerate(specs) if spec.kind == "rotation"]
+    if rot:
+        phi, a = rotation_report(frame)
+        t = np.eye(len(specs))
+        t[np.ix_(rot, rot)] = a
+        finite = np.isfinite(np.diag(cov_u))
+        with np.errstate(invalid="ignore"):
+            cov_u = np.where(np.outer(finite, finite), t @ np.where(np.isfinite(cov_u), cov_u,
+                                                                    0.0) @ t.T, cov_u)
+        phi0 = rotation_vector(start[0])
+    for k, (_, spec) in enumerate(specs):
+        if spec.kind == "rotation":
+            linear[k] = (float(phi[spec.index]), float(phi0[spec.index]), 1.0)
+        elif spec.kind in ("offset", "translation"):
+            linear[k] = (float(frame.translation[spec.index]), float(start[1][spec.index]),
+                         OFFSET_SCALE)
+    return linear, cov_u
+
+
+def _frame_fields(specs, pred, estimates) -> dict:
+    """The `FitResult` fields of the transform (rotation, translation, their errors)."""
+    frame = pred.frame
+    rv_std, t_std = np.zeros(3), np.zeros(3)
+    for k, (_, spec) in enumerate(specs):
+        if spec.kind == "rotation":
+            rv_std[spec.index] = estimates["std"][k]
+        elif spec.kind in ("offset", "translation"):
+            t_std[spec.index] = estimates["std"][k]
+    return dict(rotation=frame.rotation, rotation_vector=rotation_vector(frame.rotation),
+                rotation_vector_std=rv_std, translation=frame.translation,
+                translation_std=t_std)
+
+
+def _optimise(model, p, method, max_steps, tol, verbose, learning_rate, loss, scale):
+    if max_steps is None:
+        max_steps = 50 if method == "lm" else 500
+    if method == "lm":
+        def solve(u):
+            return levenberg_marquardt(model, u, max_steps, tol, verbose)
+    else:
+        def solve(u):
+            return adam(model, u, max_steps, tol, verbose, learning_rate)
+    return reweighted(solve, model, np.zeros(p), loss, scale)
+
+
+def _model_name(data, history: bool) -> str:
+    return "displacement" if data.displacements is not None else (
+        "history" if history else "tension")
 
 
 def fit_parameters(
@@ -83,43 +186,69 @@ def fit_parameters(
     learning_rate: float = 0.02,
     noise_std: float | None = None,
     verbose: bool = False,
+    loss: str = "l2",
+    loss_scale: float | None = None,
+    allow_missing: bool = False,
+    pretension=None,
+    tension_noise: float | None = None,
+    history: bool = False,
 ) -> FitResult:
-    """Fit robot parameters to measured static shapes (least squares on positions).
+    """Fit robot parameters to measured static shapes (least squares, or a robust loss, on
+    marker positions; measured tensions too under displacement control).
 
     **Arguments:**
     - `robot`: the model; its values are the starting point (positive parameters must be > 0).
-    - `data`: `Measurements` (e.g. from `read_measurements`); checked against `robot`.
-    - `params`: names from `FIT_PARAMETERS` (a list or "E,mu").
+    - `data`: `Measurements` (e.g. from `read_measurements`); checked against `robot`. With
+      displacements the model is `solve_statics_displacement` (tensions, if also measured, are
+      data: one row per tension, weighted as below); else the tension solve.
+    - `params`: names from `FIT_PARAMETERS` (a list or "E,mu"); "registration" fits the
+      transform of an unknown measurement frame (started from a Kabsch fit).
     - `method`: "lm" (Levenberg-Marquardt, default) or "adam" (optax).
-    - `max_steps`: default 50 (lm) / 500 (adam); `tol`: stop when the largest change of an unknown
-      (log-factor, or offset in mm) is below it.
+    - `max_steps`: default 50 (lm) / 500 (adam) per reweighting round; `tol`: stop when the
+      largest change of an unknown (log-factor, rad, or offset in mm) is below it.
     - `friction_iterations`: the friction model (None = exact limit), as in `solve_statics`;
       each sample's friction bound comes from `data.friction`.
     - `solver`: the `StaticsSolver` settings of every statics solve of the fit (note that
       `max_steps` and `tol` here are the fit's own).
     - `noise_std`: the known measurement noise per coordinate (m), optional: a noise estimate
       sigma above 3 x this warns of a model mismatch.
+    - `loss`: "l2" (default), "huber" or "cauchy" on each marker's error length, with
+      `loss_scale` (m, required for the robust ones; e.g. 3-5 x the noise); markers beyond
+      `FLAG_MULTIPLE` x the scale are reported in `flagged`.
+    - `allow_missing`: accept data with missing markers (`data.present`); they are left out.
+    - `pretension`: the displacement model's pre-tension (N, scalar or (C,), default 0); the
+      start of "pretension" when fitted.
+    - `tension_noise`: the noise (N) of measured tensions as data (default 0.05 N): a tension
+      row is (T_model - T_meas) x noise_std / tension_noise (noise_std default 0.1 mm).
+    - `history`: the rows are one quasi-static sequence in time order (`solve_statics_history`:
+      each contact's friction carried from row to row; the first row's friction label is its
+      initial friction state); fits `mu`, `presliding_length`, stiffnesses.
 
-    **Returns:** a `FitResult`. Warns (`UserWarning`) if the RMS residual exceeds 5 % of the robot
-    length or a parameter is not identifiable from the data (singular JᵀJ). Positive parameters
-    stay within a factor e^±50 of their start; a fit that ends at that bound (or where the
-    statics solve fails) has `converged` False and says so in `message`.
+    **Returns:** a `FitResult` (positions in the measurement frame). Warns (`UserWarning`) if
+    the RMS residual exceeds 5 % of the robot length or a parameter is not identifiable from
+    the data (singular JᵀJ). Positive parameters stay within a factor e^±50 of their start; a
+    fit that ends at that bound (or where the statics solve fails) has `converged` False and
+    says so in `message`.
     """
-    data, specs = _check_inputs(robot, data, params, method, noise_std)
+    data, specs, scale, pretension, m = _check_inputs(
+        robot, data, params, method, noise_std, loss, loss_scale, allow_missing, history,
+        pretension, tension_noise)
     names = tuple(n for n, _ in specs)
-    p, m = len(specs), data.positions.size
-    if max_steps is None:
-        max_steps = 50 if method == "lm" else 500
-    model = FitModel(robot, data, specs, friction_iterations, resolve_solver(solver))
+    p = len(specs)
+    weight = (noise_std or REFERENCE_POSITION_NOISE) / (tension_noise or DEFAULT_TENSION_NOISE)
+    model = FitModel(robot, data, specs, friction_iterations, resolve_solver(solver),
+                     pretension=pretension, tension_weight=weight, history=history)
     start = time.perf_counter()
-    u0 = np.zeros(p)
-    if method == "lm":
-        u, history, steps, converged, message = levenberg_marquardt(model, u0, max_steps, tol,
-                                                                    verbose)
-    else:
-        u, history, steps, converged, message = adam(model, u0, max_steps, tol, verbose,
-                                                     learning_rate)
-    res, jac, ok, fitted, offset = model(u)
+    if "rotation" in {spec.kind for _, spec in specs}:
+        first = model.predict(np.zeros(p))
+        if not first.ok.all():
+            raise ValueError(f"fit: the statics solve fails at the starting parameters for "
+                             f"samples {np.flatnonzero(~first.ok).tolist()}")
+        model.start = initial_registration(first.base, data.positions, model.present)
+    u, history_, steps, converged, message = _optimise(model, p, method, max_steps, tol,
+                                                       verbose, learning_rate, loss, scale)
+    r, j, ok, fitted, offset = model(u)
+    pred = model.predict(u)
     seconds = time.perf_counter() - start
     if not ok.all():
         converged, message = False, "the statics solve failed at the fitted parameters"
@@ -127,23 +256,32 @@ def fit_parameters(
         converged, message = False, (
             f"{bound} stopped at the bound of the fit (a factor e^±{MAX_LOG_FACTOR:g} from the "
             "start): the data do not bound them (does the model fit the data?)")
-    r, j = res.reshape(-1), jac.reshape(-1, p)
     sigma2 = float(r @ r) / (m - p)
     cov_u, poorly = covariance(j, sigma2)
-    std_u = np.sqrt(np.diag(cov_u))
+    linear, cov_rep = _frame_estimates(specs, pred, model.start, cov_u)
+    std_u = np.sqrt(np.diag(cov_rep))
     if poorly.any():
         warnings.warn(
             f"fit: {[n for n, bad in zip(names, poorly) if bad]} not determined by these data "
             "(relative standard error > 100 % or a singular JᵀJ): a value drifting toward 0 "
             "means the data show no effect of it", stacklevel=2)
-    estimates = parameter_estimates(specs, robot, fitted, offset, cov_u, std_u)
-    sample_rms = np.sqrt(np.mean(np.sum(res**2, axis=-1), axis=-1))
-    rms = float(np.sqrt(np.mean(np.sum(res**2, axis=-1))))
+    estimates = parameter_estimates(specs, robot, fitted, linear, cov_rep, std_u,
+                                    (pretension, pred.unknowns.pretension))
+    res, res_t = model.residuals(pred)
+    present = model.present
+    count = np.maximum(present.sum(axis=1), 1)
+    sample_rms = np.sqrt(np.sum(res**2, axis=(-1, -2)) / count)
+    rms = float(np.sqrt(np.sum(res**2) / present.sum()))
     _warn_if_implausible(robot, sigma2, rms, noise_std)
     return FitResult(
-        names=names, **estimates, robot=fitted, offset=offset, predicted=res + data.positions,
+        names=names, **estimates, robot=fitted, offset=offset, predicted=pred.positions,
         residuals=res, sample_rms=sample_rms, rms=rms, sigma=math.sqrt(sigma2),
-        cost_history=np.asarray(history), iterations=int(steps),
+        cost_history=np.asarray(history_), iterations=int(steps),
         evaluations=model.evaluations, converged=bool(converged), message=message,
         method=method, seconds=seconds, disks=tuple(data.disks),
+        **_frame_fields(specs, pred, estimates), present=present,
+        weights=np.where(present, model.marker_weights, 0.0), tension_residuals=res_t,
+        pretension=None if data.displacements is None else pred.unknowns.pretension,
+        loss=loss, loss_scale=scale, flagged=flagged_markers(res, present, data.disks, scale),
+        model=_model_name(data, history),
     )
