@@ -135,6 +135,8 @@ from ._io import (
 
 # -- workflows ------------------------------------------------------------------------------------
 from ._workflows import (
+    FIT_FLAG_MULTIPLE as FIT_FLAG_MULTIPLE,
+    FIT_LOSSES as FIT_LOSSES,
     FIT_PARAMETERS as FIT_PARAMETERS,
     MODE_KINDS as MODE_KINDS,
     PARAMETER_LEAVES as PARAMETER_LEAVES,

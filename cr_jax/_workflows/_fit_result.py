@@ -13,7 +13,7 @@ from ._fit_specs import reported_value
 
 Z95 = 1.959963984540054  # the two-sided 95 % quantile of the standard normal distribution
 #: A marker whose residual exceeds this multiple of a robust loss's scale is reported as flagged.
-FLAG_MULTIPLE = 3.0
+FIT_FLAG_MULTIPLE = 3.0
 
 
 def covariance(j: np.ndarray, sigma2: float):
@@ -102,7 +102,7 @@ class FitResult(eqx.Module):
       else None; `pretension` (C,) N of a displacement model (else None).
     - `loss`, `loss_scale` m, `weights` (S, D): the robust loss and each marker's final weight
       (1 for "l2"); `flagged`: (sample index, disk) of the markers whose residual exceeds
-      `FLAG_MULTIPLE` x `loss_scale` (none for "l2").
+      `FIT_FLAG_MULTIPLE` x `loss_scale` (none for "l2").
     - `model`: "tension", "displacement" or "history".
     - `cost_history`: ½|r|² (m²) per accepted step; `iterations`, `evaluations`, `converged`,
       `message`, `method`, `seconds`.
@@ -157,7 +157,7 @@ class FitResult(eqx.Module):
         if self.loss != "l2":
             where = ", ".join(f"row {k} disk {d}" for k, d in self.flagged) or "none"
             lines.append(f"{self.loss} loss, scale {1e3 * self.loss_scale:.4g} mm; flagged "
-                         f"markers (> {FLAG_MULTIPLE:g} x scale): {where}")
+                         f"markers (> {FIT_FLAG_MULTIPLE:g} x scale): {where}")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
@@ -202,7 +202,7 @@ class FitResult(eqx.Module):
             "present": np.asarray(self.present).tolist(),
             "robust": {"loss": self.loss,
                        "scale_m": None if self.loss_scale is None else float(self.loss_scale),
-                       "flag_multiple": FLAG_MULTIPLE,
+                       "flag_multiple": FIT_FLAG_MULTIPLE,
                        "flagged": [{"sample": k, "disk": d} for k, d in self.flagged],
                        "weights": np.asarray(self.weights).tolist()},
             "predicted_m": np.asarray(self.predicted).tolist(),

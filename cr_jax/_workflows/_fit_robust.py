@@ -20,9 +20,9 @@ import math
 import numpy as np
 
 from ._fit_model import FitModel
-from ._fit_result import FLAG_MULTIPLE
+from ._fit_result import FIT_FLAG_MULTIPLE
 
-LOSSES = ("l2", "huber", "cauchy")
+FIT_LOSSES = ("l2", "huber", "cauchy")
 #: Outer reweighting rounds at most, and the largest weight change that ends them.
 MAX_REWEIGHTS = 20
 WEIGHT_TOLERANCE = 1e-3
@@ -31,8 +31,8 @@ WEIGHT_TOLERANCE = 1e-3
 def check_loss(loss: str, loss_scale) -> float | None:
     """The loss scale (m) for `loss`, checked (one-line `ValueError`s): a robust loss needs a
     finite scale > 0; "l2" takes none."""
-    if loss not in LOSSES:
-        raise ValueError(f"fit: loss must be one of {list(LOSSES)}, got {loss!r}")
+    if loss not in FIT_LOSSES:
+        raise ValueError(f"fit: loss must be one of {list(FIT_LOSSES)}, got {loss!r}")
     if loss == "l2":
         if loss_scale is not None:
             raise ValueError("fit: loss_scale is for the robust losses (huber, cauchy), not l2")
@@ -55,11 +55,11 @@ def loss_weights(loss: str, scale: float, e: np.ndarray) -> np.ndarray:
 
 
 def flagged_markers(residuals: np.ndarray, present, disks, scale) -> tuple:
-    """(sample index, disk) of the present markers with |residual| > `FLAG_MULTIPLE` x
+    """(sample index, disk) of the present markers with |residual| > `FIT_FLAG_MULTIPLE` x
     `scale` (none without a scale)."""
     if scale is None:
         return ()
-    hit = present & (np.linalg.norm(residuals, axis=-1) > FLAG_MULTIPLE * scale)
+    hit = present & (np.linalg.norm(residuals, axis=-1) > FIT_FLAG_MULTIPLE * scale)
     return tuple((int(k), int(disks[d])) for k, d in np.argwhere(hit))
 
 

@@ -214,7 +214,7 @@ def fit_parameters(
       sigma above 3 x this warns of a model mismatch.
     - `loss`: "l2" (default), "huber" or "cauchy" on each marker's error length, with
       `loss_scale` (m, required for the robust ones; e.g. 3-5 x the noise); markers beyond
-      `FLAG_MULTIPLE` x the scale are reported in `flagged`.
+      `FIT_FLAG_MULTIPLE` x the scale are reported in `flagged`.
     - `allow_missing`: accept data with missing markers (`data.present`); they are left out.
     - `pretension`: the displacement model's pre-tension (N, scalar or (C,), default 0); the
       start of "pretension" when fitted.

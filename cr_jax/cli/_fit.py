@@ -2,6 +2,8 @@
 
     cr-jax fit DATA.csv [--params E,mu] [--robot FILE] [--method lm|adam] [--max-steps N]
                [--friction-iterations K] [--default-friction MODE] [--noise-mm S]
+               [--allow-missing] [--loss l2|huber|cauchy --loss-scale-mm C]
+               [--pretension-n P] [--tension-noise-n S] [--history]
                [--force] --out fit.json [--plot FILE] [--save-robot FILE]
 
 Writes the fitted values, errors, 95 % intervals and residuals as JSON; the library's warnings
@@ -22,7 +24,13 @@ import numpy as np
 
 from .._io import fit_json, read_measurements, save_robot
 from .._plots import fit_figure, save_figure
-from .._workflows import FIT_PARAMETERS, IMPLAUSIBLE_RMS, fit_parameters
+from .._workflows import (
+    FIT_FLAG_MULTIPLE,
+    FIT_LOSSES,
+    FIT_PARAMETERS,
+    IMPLAUSIBLE_RMS,
+    fit_parameters,
+)
 from ._common import (
     PLOT_SUFFIXES,
     add_friction_iterations_argument,
@@ -59,6 +67,22 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-mm", type=float, default=None,
                    help="known measurement noise per coordinate, mm: warn if the fit's noise "
                         "estimate is more than 3 times larger (model mismatch)")
+    p.add_argument("--allow-missing", action="store_true",
+                   help="blank position cells are dropped markers, left out of the fit")
+    p.add_argument("--loss", choices=FIT_LOSSES, default="l2",
+                   help="l2 (default) or a robust loss on each marker's error length")
+    p.add_argument("--loss-scale-mm", type=float, default=None,
+                   help="scale of the robust loss, mm (e.g. 3-5 x the marker noise); markers "
+                        f"beyond {FIT_FLAG_MULTIPLE:g} x it are reported as flagged")
+    p.add_argument("--pretension-n", type=float, default=None,
+                   help="pre-tension of every cable of a displacement-driven fit, N (default 0; "
+                        "the start when 'pretension' is fitted)")
+    p.add_argument("--tension-noise-n", type=float, default=None,
+                   help="noise of measured tensions used as data (displacement data), N "
+                        "(default 0.05)")
+    p.add_argument("--history", action="store_true",
+                   help="the rows are one quasi-static sequence in time order (friction "
+                        "carried along: solve_statics_history)")
     p.add_argument("--force", action="store_true",
                    help="accept (exit code 0) a converged fit whose RMS residual exceeds "
                         f"{100 * IMPLAUSIBLE_RMS:g} %% of the robot length; without it such a "
@@ -71,13 +95,13 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="write the fitted robot description (.json or .toml)")
 
 
-def _noise_std(noise_mm: float | None) -> float | None:
-    """`--noise-mm` in m (None when not given)."""
-    if noise_mm is None:
+def _positive_option(flag: str, value: float | None, scale: float = 1.0) -> float | None:
+    """A positive option (`flag`) times `scale` (None when not given)."""
+    if value is None:
         return None
-    if not (math.isfinite(noise_mm) and noise_mm > 0):
-        raise ValueError(f"--noise-mm must be > 0, got {noise_mm}")
-    return 1e-3 * noise_mm
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{flag} must be > 0, got {value}")
+    return scale * value
 
 
 def run(args) -> int:
@@ -92,14 +116,26 @@ def run(args) -> int:
     distinct_outputs(out=out, plot=plot, save_robot=save)
     if args.max_steps is not None:
         check_at_least("--max-steps", args.max_steps, 1)
-    noise = _noise_std(args.noise_mm)
+    noise = _positive_option("--noise-mm", args.noise_mm, 1e-3)
+    loss_scale = _positive_option("--loss-scale-mm", args.loss_scale_mm, 1e-3)
+    if (args.loss == "l2") != (loss_scale is None):
+        raise ValueError("--loss-scale-mm goes with a robust --loss (huber, cauchy), and a "
+                         "robust loss needs it")
+    if args.pretension_n is not None and not (math.isfinite(args.pretension_n)
+                                              and args.pretension_n >= 0):
+        raise ValueError(f"--pretension-n must be >= 0, got {args.pretension_n}")
     k = friction_iterations_from_args(args)
-    data = read_measurements(data_path, robot, default_friction=args.default_friction)
+    data = read_measurements(data_path, robot, default_friction=args.default_friction,
+                             allow_missing=args.allow_missing,
+                             measurement_frame="registration" in args.params.split(","))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = fit_parameters(robot, data, args.params, method=args.method,
-                                max_steps=args.max_steps, friction_iterations=k,
-                                noise_std=noise)
+        result = fit_parameters(
+            robot, data, args.params, method=args.method, max_steps=args.max_steps,
+            friction_iterations=k, noise_std=noise, loss=args.loss, loss_scale=loss_scale,
+            allow_missing=args.allow_missing, pretension=args.pretension_n,
+            tension_noise=_positive_option("--tension-noise-n", args.tension_noise_n),
+            history=args.history)
     notes = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
     try:
         out.write_text(fit_json(result, data_path, {"command": "fit", "robot_source": info,
@@ -112,7 +148,9 @@ def run(args) -> int:
     except OSError as err:
         raise ValueError(f"cannot write the fit results: {err}") from err
     print(f"robot: {info['source']}; data: {data_path} ({data.n_samples} samples, disks "
-          f"{', '.join(map(str, data.disks))})")
+          f"{', '.join(map(str, data.disks))}"
+          + (f"; {int((~data.present_mask).sum())} missing markers left out)"
+             if data.has_missing else ")"))
     print(result.table())
     print(f"json: {out}" + ("" if plot is None else f"; plot: {plot}")
           + ("" if save is None else f"; robot: {save}"))
