@@ -125,8 +125,9 @@ def expand_parameters(params, robot: Robot, pretension=None) -> list[tuple[str, 
             if np.any(v <= 0):
                 what = ("finite (a finite tendon_stiffness of the robot)"
                         if spec.power < 0 else "> 0")
+                shown = v if spec.power > 0 else "inf (inextensible)"
                 raise ValueError(f"fit: the starting value of {name} must be {what} (it is "
-                                 f"fitted on a log scale), got {v if spec.power > 0 else 1 / v}")
+                                 f"fitted on a log scale), got {shown}")
     return specs
 
 
