@@ -49,6 +49,8 @@ FIT_PARAMETERS = {
                         "as the mean; displacement data; the start must be finite)",
     "pretension": "pre-tension of every cable, one common factor (N; reported as the mean; "
                   "displacement data; start from fit_parameters(pretension=...) > 0)",
+    "presliding_length": "presliding length δ of the contacts' stiction law (m; history=True "
+                         "only)",
     "registration": "rigid transform from the base frame to the measurement frame: rotation "
                     "vector rotation_x/y/z (rad) and translation translation_x/y/z (m), "
                     "started from a Kabsch fit of the data",
@@ -57,7 +59,7 @@ FIT_PARAMETERS = {
 _SCALED = {"E": ("youngs_modulus", "Pa"), "EJ": ("youngs_modulus", "N m^2"),
            "G": ("shear_modulus", "Pa"), "mu": ("friction_coefficient", "1"),
            "hole_radius": ("hole_radius", "m"), "mass": ("disk_mass", "kg"),
-           "pretension": ("pretension", "N")}
+           "pretension": ("pretension", "N"), "presliding_length": ("presliding_length", "m")}
 #: The tendon stiffness k = 1/c is fitted as the compliance leaf c scaled by e^(-u).
 _INVERSE = {"tendon_stiffness": ("tendon_compliance", "N")}
 #: Parameters that only the displacement model has (not leaves of the tension solve).
