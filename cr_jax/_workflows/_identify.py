@@ -84,7 +84,8 @@ def _check_inputs(robot, data, params, method, noise_std, loss, loss_scale, allo
     if method not in ("lm", "adam"):
         raise ValueError(f"fit: method must be 'lm' or 'adam', got {method!r}")
     scale = check_loss(loss, loss_scale)
-    registered = "registration" in (params.split(",") if isinstance(params, str) else params)
+    chosen = [p.strip() for p in params.split(",")] if isinstance(params, str) else params
+    registered = "registration" in chosen
     data = check_measurements(data, robot, measurement_frame=registered)
     if data.has_missing and not allow_missing:
         raise ValueError("fit: the data have missing markers; pass allow_missing=True to leave "

@@ -127,7 +127,8 @@ def run(args) -> int:
     k = friction_iterations_from_args(args)
     data = read_measurements(data_path, robot, default_friction=args.default_friction,
                              allow_missing=args.allow_missing,
-                             measurement_frame="registration" in args.params.split(","))
+                             measurement_frame="registration" in [p.strip() for p in
+                                                                  args.params.split(",")])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = fit_parameters(
