@@ -15,9 +15,18 @@ with d_dsk the cable length distal of each disk. This is the quasi-static limit 
 with that law (no inertia, no damping), so a slow tension history gives the same rest states in
 both. Each equilibrium is a Newton solve in (q, ζ) from the previous one (its step limited);
 the whole sequence is one compiled `lax.scan`.
+
+Derivatives (forward and reverse mode, with respect to the robot, the tensions and the start)
+are implicit row by row: with F(x_k; x_{k−1}, T_k, θ) = 0 the equations of row k,
+dx_k = −(∂F/∂x_k)⁻¹ (∂F/∂x_{k−1} dx_{k−1} + ∂F/∂T_k dT_k + ∂F/∂θ dθ), one linear solve per row
+with the Jacobian at the solution, instead of the derivative of every Newton iterate (which
+is as accurate at a converged row but compiles second derivatives of the residual inside the
+loop: ~4x the compile time).
 """
 
 from __future__ import annotations
+
+from functools import partial
 
 import equinox as eqx
 import jax
@@ -39,7 +48,7 @@ from .._model import (
     stiction_factor,
     stiction_rates,
 )
-from .._validation import check_positive_int, check_tension_batch
+from .._validation import any_tracer, check_positive_int, check_tension_batch
 from ._residual import angle_scale
 from ._solve import solve_statics
 
@@ -129,6 +138,26 @@ def _newton(robot: Robot, x0, previous, tensions, max_iterations: int):
     return x, jnp.max(jnp.abs(r)), k
 
 
+@partial(jax.custom_jvp, nondiff_argnums=(4,))
+def _equilibrium(robot: Robot, x0, previous, tensions, max_iterations: int):
+    """`_newton`, with the implicit derivative of its solution (module docstring); the
+    tangent of the initial guess x0 does not enter (the solution does not depend on it)."""
+    return _newton(robot, x0, previous, tensions, max_iterations)
+
+
+@_equilibrium.defjvp
+def _equilibrium_jvp(max_iterations, primals, tangents):
+    robot, x0, previous, tensions = primals
+    d_robot, _, d_previous, d_tensions = tangents
+    x, residual, iterations = _newton(robot, x0, previous, tensions, max_iterations)
+    _, d_f = jax.jvp(lambda r, p, t: _residual(r, x, p, t), (robot, previous, tensions),
+                     (d_robot, d_previous, d_tensions))
+    jac = jax.jacfwd(lambda z: _residual(robot, z, previous, tensions))(x)
+    d_x = -jnp.linalg.solve(jac, d_f)
+    no_tangent = np.zeros(np.shape(iterations), dtype=jax.dtypes.float0)
+    return (x, residual, iterations), (d_x, jnp.zeros_like(residual), no_tangent)
+
+
 @eqx.filter_jit
 def _march(robot: Robot, tensions, q0, zeta0, max_iterations: int):
     n = robot.n_disks
@@ -138,7 +167,7 @@ def _march(robot: Robot, tensions, q0, zeta0, max_iterations: int):
         q_prev, zeta_prev = carry
         x0 = jnp.concatenate([(q_prev * scale).reshape(-1), zeta_prev.reshape(-1)])
         previous = (_distal_lengths(robot, q_prev), zeta_prev)  # fixed over the Newton solve
-        x, residual, iterations = _newton(robot, x0, previous, t, max_iterations)
+        x, residual, iterations = _equilibrium(robot, x0, previous, t, max_iterations)
         q = x[: 3 * n].reshape(n, 3) / scale
         zeta = x[3 * n :].reshape(zeta_prev.shape)
         return (q, zeta), (q, zeta, residual, iterations)
@@ -164,9 +193,12 @@ def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=N
 
     **Returns:** a `HistorySolution`; read `converged` (a row that did not converge says so
     with its `residual`, and the rows after it start from it).
+
+    Traceable (jit, vmap) and differentiable (implicit derivatives, module docstring).
     """
     check_robot(robot)
-    t = check_tension_batch(robot, tensions)
+    # Traced tensions (under jit, e.g. the identification's kernel) are used as they are.
+    t = tensions if any_tracer(tensions) else check_tension_batch(robot, tensions)
     check_positive_int("max_iterations", max_iterations)
     s0 = friction_sign(robot, "none" if initial_friction is None else initial_friction)
     start = solve_statics(robot, t[0], friction=s0, q0=q0)
@@ -185,7 +217,7 @@ def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=N
 
     positions, factors = jax.vmap(observe)(q, zeta, jnp.asarray(t))
     converged = (residual <= HISTORY_TOLERANCE) & jnp.all(jnp.isfinite(q), axis=(1, 2))
-    converged = converged.at[0].set(bool(start.converged))
+    converged = converged.at[0].set(start.converged)
     return HistorySolution(tensions=jnp.asarray(t), q=q, disk_positions=positions,
                            tip_position=positions[:, -1], friction_factor=factors,
                            friction_state=zeta, residual=residual, iterations=iterations,
