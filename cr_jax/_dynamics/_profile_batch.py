@@ -17,10 +17,19 @@ import numpy as np
 
 from .._model import Robot
 from .._validation import any_tracer, check_tension_batch, is_tracer
-from ._profiles import ConstantTension, RampTension, SampledTension, StepTension, TensionProfile
+from ._profiles import (
+    TENSION,
+    ConstantTension,
+    InputKind,
+    InputProfile,
+    RampTension,
+    SampledProfile,
+    StepTension,
+    TensionProfile,
+)
 
-#: Fields of the built-in profiles that hold tensions (N): checked to be >= 0.
-_TENSION_FIELDS = ("values", "before", "initial")
+#: Fields of the built-in profiles that hold the input values: checked to be >= 0 for tensions.
+_VALUE_FIELDS = ("values", "before", "initial")
 
 
 def _arrays(tree):
@@ -103,9 +112,9 @@ def _first_bad(mask) -> int:
     return int(np.argwhere(mask.reshape(mask.shape[0], -1).any(axis=1))[0][0])
 
 
-def _check_leaves(batched: TensionProfile, label) -> None:
-    """Finite array leaves, tension fields >= 0, sampled times increasing (member `k` is
-    named `label(k)`)."""
+def _check_leaves(batched: InputProfile, label, kind: InputKind = TENSION) -> None:
+    """Finite array leaves, value fields >= 0 (for a `kind` that asks for it), sampled times
+    increasing (member `k` is named `label(k)`)."""
     name = type(batched).__name__
     for field in getattr(batched, "__dataclass_fields__", {}):
         x = getattr(batched, field)
@@ -118,34 +127,35 @@ def _check_leaves(batched: TensionProfile, label) -> None:
             k = _first_bad(~np.isfinite(x))
             raise ValueError(f"{label(k)} ({name}.{field}): values must be finite, got "
                              f"{x[k].tolist()}")
-        if field in _TENSION_FIELDS and np.any(x < 0):
+        if kind.non_negative and field in _VALUE_FIELDS and np.any(x < 0):
             k = _first_bad(x < 0)
-            raise ValueError(f"{label(k)} ({name}.{field}): tensions must be >= 0 (cables "
-                             f"cannot push), got {x[k].tolist()}")
-    if isinstance(batched, SampledTension):
+            raise ValueError(f"{label(k)} ({name}.{field}): {kind.quantity} must be >= 0 "
+                             f"({kind.reason}), got {x[k].tolist()}")
+    if isinstance(batched, SampledProfile):
         t = np.asarray(batched.times)
         if np.any(np.diff(t, axis=-1) <= 0):
             k = _first_bad(np.diff(t, axis=-1) <= 0)
-            raise ValueError(f"{label(k)} (SampledTension.times): times must be strictly "
+            raise ValueError(f"{label(k)} ({name}.times): times must be strictly "
                              "increasing")
 
 
-def _check_at_times(evaluate, times: jax.Array, label) -> None:
-    """The tensions `evaluate(times)` (B, T, C) N are finite and >= 0: the check that also
-    covers custom profiles and functions. Skipped for a function of traced values (under
+def _check_at_times(evaluate, times: jax.Array, label, kind: InputKind = TENSION) -> None:
+    """The values `evaluate(times)` (B, T, C) are finite (and >= 0 for tensions): the check
+    that also covers custom profiles and functions. Skipped for a function of traced values (under
     `jit`/`grad`), which has no values to check."""
     with jax.ensure_compile_time_eval():  # concrete also inside a caller's jit
         values = evaluate(times)
     if is_tracer(values):
         return
     values = np.asarray(values)
-    bad = ~np.isfinite(values) | (values < 0)
+    bad = ~np.isfinite(values) | ((values < 0) if kind.non_negative else False)
     if np.any(bad):
         k, i, c = np.argwhere(bad)[0]
         t = float(np.asarray(times)[i])  # concrete output times, also under a caller's jit
-        raise ValueError(f"{label(k)}: the tension of cable {c + 1} at t = {t:g} s is "
-                         f"{values[k, i, c]:g} N; tensions must be finite and >= 0 (cables "
-                         "cannot push)")
+        rule = f"finite and >= 0 ({kind.reason})" if kind.non_negative else "finite"
+        raise ValueError(f"{label(k)}: the {kind.quantity[:-1]} of cable {c + 1} at t = {t:g} "
+                         f"s is {values[k, i, c]:g} {kind.unit}; {kind.quantity} must be "
+                         f"{rule}")
 
 
 def check_batch_values(batched: TensionProfile, times: jax.Array) -> None:
@@ -159,22 +169,24 @@ def check_batch_values(batched: TensionProfile, times: jax.Array) -> None:
     _check_at_times(lambda ts: jax.vmap(lambda p: jax.vmap(p)(ts))(batched), times, label)
 
 
-def check_profile_values(profile: TensionProfile, times: jax.Array, name: str) -> None:
-    """`check_batch_values` for the one concrete profile of `simulate` and
-    `tip_trajectory_fn` (`name`: its argument, for messages): before integrating, so that a
-    negative or NaN tension is an input error, not a silent clamp or a run to the step limit.
+def check_profile_values(profile: InputProfile, times: jax.Array, name: str) -> None:
+    """`check_batch_values` for the one concrete profile of `simulate`, `simulate_displacement`
+    and `tip_trajectory_fn` (`name`: its argument, for messages; the rules of its `kind`):
+    before integrating, so that a negative or NaN tension (a NaN displacement) is an input
+    error, not a silent clamp or a run to the step limit.
     """
     def label(k):
         return name
 
+    kind = profile.kind
     _check_leaves(jax.tree_util.tree_map(lambda x: x[None] if eqx.is_array(x) else x, profile),
-                  label)
-    _check_at_times(lambda ts: jax.vmap(profile)(ts)[None], times, label)
+                  label, kind)
+    _check_at_times(lambda ts: jax.vmap(profile)(ts)[None], times, label, kind)
 
 
 def batch_jump_times(batched: TensionProfile, b: int) -> list[float] | set[float]:
     """The union of the jump times (s) of the `b` members, in any order."""
-    if isinstance(batched, SampledTension):
+    if isinstance(batched, SampledProfile):
         return [float(t) for t in np.unique(np.asarray(batched.times).reshape(-1))]
     jumps = set()
     for k in range(b):

@@ -23,10 +23,13 @@ class Energies(eqx.Module):
     """Energy bookkeeping at the output times, each (T,) J.
 
     `kinetic`, `elastic`, `gravity` (potential, −Σ m g·p), `cable_work` (work done on the robot by
-    the actuators, ∫ −Σ T_app ℓ̇ dt), `external_work`, `friction_loss` and `damping_loss` (energy
-    dissipated so far, >= 0), `presliding` (the energy stored in the presliding states of the
-    "stiction" friction law, 0 for the other laws). `mechanical` = kinetic + elastic + gravity;
-    `balance` = mechanical + presliding − cable_work − external_work + friction_loss +
+    the actuators, ∫ −Σ T_app ℓ̇ dt; in a displacement run the motors' work on the cables,
+    ∫ Σ Δ̇ (T + ½ c T²) dt, see `simulate_displacement`), `external_work`, `friction_loss` and
+    `damping_loss` (energy dissipated so far, >= 0), `presliding` (the energy stored in the
+    presliding states of the "stiction" friction law, 0 for the other laws), `tendon` (the
+    elastic energy of the stretched tendons, Σ ½ c T² × unstretched length, in a displacement
+    run; 0 in a tension run). `mechanical` = kinetic + elastic + gravity; `balance` =
+    mechanical + presliding + tendon − cable_work − external_work + friction_loss +
     damping_loss is constant for an exact solution; `balance_error` is its drift from t0.
     """
 
@@ -38,6 +41,7 @@ class Energies(eqx.Module):
     friction_loss: jax.Array
     damping_loss: jax.Array
     presliding: jax.Array
+    tendon: jax.Array = 0.0
 
     @property
     def mechanical(self):
@@ -45,8 +49,8 @@ class Energies(eqx.Module):
 
     @property
     def balance(self):
-        return (self.mechanical + self.presliding - self.cable_work - self.external_work
-                + self.friction_loss + self.damping_loss)
+        return (self.mechanical + self.presliding + self.tendon - self.cable_work
+                - self.external_work + self.friction_loss + self.damping_loss)
 
     @property
     def balance_error(self):
@@ -67,6 +71,10 @@ class SimulationResult(eqx.Module):
       the other laws; the last row starts a continuation, `simulate(initial_friction=...)`).
     - `energies`: `Energies` (None if `energy=False`).
     - `num_steps`, `num_accepted_steps`, `num_rejected_steps`: solver statistics.
+    - Driven by displacements (`simulate_displacement`; None otherwise): `displacements`
+      (T, C) m, the input Δ(t); `slack` (T, C) bool, cables slack at the sample;
+      `elongation` (T, C) m, each cable's stretch. `applied_tensions` are then the base
+      tensions the tendons carry.
     - `status`: diffrax result code (0 = success); `reached` (T,) bool: outputs actually computed
       (a failed run fills the others with NaN). `message` describes the status (for a run
       that used up its step budget, where to raise it).
@@ -91,6 +99,9 @@ class SimulationResult(eqx.Module):
     status: jax.Array
     reached: jax.Array
     result: Any
+    displacements: jax.Array | None = None
+    slack: jax.Array | None = None
+    elongation: jax.Array | None = None
 
     @property
     def success(self) -> bool:

@@ -12,7 +12,8 @@ approximation of the Jacobian, so the matrix may be the cheap one:
     J ≈ [[0, I], [−M⁻¹K, −M⁻¹C]]      (scaled state; the energy accumulators get J = 0)
 
 (with the "stiction" friction law, also the coupling of its presliding states, see
-`PreslidingCoupling`)
+`PreslidingCoupling`; driven by displacements, K also holds the tendons' Gauss–Newton
+stiffness Σ_j (∂T_j/∂ℓ_j) ∇ℓ_j ∇ℓ_jᵀ, `tendon_stiffness_matrix`)
 
 with M, C from `newton_blocks` (≈ one vector-field evaluation) and K = diag(`Robot.stiffness`).
 The stage systems (I/(hγ) − J) u = r never form M⁻¹: with r = (r_q, r_v),
@@ -48,6 +49,7 @@ import numpy as np
 
 from .._model import newton_blocks
 from ._state import split_extras, state_scale, unpack_state
+from ._tendon import DisplacementDrive, applied_tensions, tendon_stiffness_matrix
 
 # ROS34PW2 (Rang & Angermann 2005) in the (alpha, gamma) form: k_i from
 # (I − hγJ) k_i = h f(y + Σ α_ij k_j) + hJ Σ γ_ij k_j, y1 = y + Σ b_i k_i.
@@ -100,7 +102,7 @@ class StageSystem:
     """The factorised stage matrix I/(hγ) − J at one step, solving for scaled right-hand
     sides r (len(y),) (see the module docstring)."""
 
-    def __init__(self, robot, q, qd, zeta, tensions, model, step_gamma):
+    def __init__(self, robot, q, qd, zeta, tensions, model, step_gamma, tendon=None):
         # The matrix is held constant under differentiation: a W-method's order holds for
         # any matrix, so the tangents are the same W-method applied to the sensitivity
         # equations (with the same approximate Jacobian), and nothing of `newton_blocks`
@@ -117,12 +119,19 @@ class StageSystem:
         matrix = mass / step_gamma + damp + step_gamma * self.stiffness[None, :] * jnp.eye(n3)
         if coupling is not None:
             matrix = matrix + step_gamma * coupling.stiffness()
+        # The tendons of a displacement run, springs in series with the robot: their
+        # stiffness (3N, 3N) joins K in the matrix and in the right-hand side.
+        self.tendon = None if tendon is None else jax.lax.stop_gradient(tendon)
+        if self.tendon is not None:
+            matrix = matrix + step_gamma * self.tendon
         self.factor = jax.scipy.linalg.lu_factor(matrix)
 
     def solve(self, r):
         n3, sc, hg = self.n3, self.scale, self.step_gamma
         r_q, r_v, r_e = r[:n3] / sc, r[n3 : 2 * n3] / sc, r[2 * n3 :]
         rhs = self.mass @ r_v - hg * self.stiffness * r_q
+        if self.tendon is not None:
+            rhs = rhs - hg * (self.tendon @ r_q)
         if self.coupling is None:
             u_v = jax.scipy.linalg.lu_solve(self.factor, rhs)
             u_e = hg * r_e
@@ -138,7 +147,7 @@ class StageSystem:
 
 class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
     """ROS34PW2, a Rosenbrock-W method of order 3 (embedded order 2), for `vector_field` with
-    args = (robot, profile, model): see the module docstring. For an `ODETerm` of cr_jax's
+    args = (robot, drive, model): see the module docstring. For an `ODETerm` of cr_jax's
     vector field only (it builds its matrix from the args); use it with a PID controller
     (adaptive, `Integrator(solver="ros34pw2", rtol=...)`) or a constant step.
     """
@@ -157,12 +166,15 @@ class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
         return terms.vf(t0, y0, args)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        robot, profile, model = args
+        robot, drive, model = args
         f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
         h = t1 - t0
         q, qd, extra = unpack_state(robot, y0)
         zeta, _ = split_extras(robot, model, extra)
-        system = StageSystem(robot, q, qd, zeta, profile(t0), model, GAMMA * h)
+        tensions = applied_tensions(robot, drive, model, t0, q, qd, zeta)
+        tendon = (tendon_stiffness_matrix(robot, drive, t0, q)
+                  if isinstance(drive, DisplacementDrive) else None)
+        system = StageSystem(robot, q, qd, zeta, tensions, model, GAMMA * h, tendon)
         first = system.solve(f0)
         stages = jnp.zeros((4,) + y0.shape, y0.dtype).at[0].set(first)
 

@@ -17,7 +17,7 @@ from .._statics import StaticsSolution, solve_statics
 from .._validation import any_tracer, check_configuration
 from ._options import Integrator, options_from
 from ._profile_batch import check_profile_values
-from ._profiles import TensionProfile, as_profile
+from ._profiles import TENSION, InputKind, InputProfile, as_input_profile
 from ._solve import SolveSettings, solve_settings
 from ._state import energy_size, pack_state
 
@@ -90,10 +90,12 @@ def initial_friction_state(robot: Robot, q0, tensions0, initial_friction) -> jax
     return friction_state_from_factor(robot, s, q0, applied)
 
 
-def checked_profile(robot: Robot, tensions, times: jax.Array, name: str) -> TensionProfile:
-    """`as_profile(robot, tensions)`, its tensions checked to be finite and >= 0 at the output
-    times `times` (s) when it is concrete (`check_profile_values`; `name`: the argument)."""
-    profile = as_profile(robot, tensions)
+def checked_profile(robot: Robot, values, times: jax.Array, name: str,
+                    kind: InputKind = TENSION) -> InputProfile:
+    """The profile of `kind` meant by `values` (`as_input_profile`; tensions by default), its
+    values checked to be finite (tensions also >= 0) at the output times `times` (s) when it
+    is concrete (`check_profile_values`; `name`: the argument)."""
+    profile = as_input_profile(robot, values, kind)
     if not any_tracer(profile):
         check_profile_values(profile, times, name)
     return profile

@@ -33,27 +33,36 @@ from ._setup import (
 )
 from ._solve import SolveSettings, integrate
 from ._state import energy_size, split_extras, unpack_state
+from ._tendon import DisplacementDrive, tendon_state
 
 
-def _observe(robot, ys, ts, profile, model: ModelOptions):
-    """Coordinates, applied tensions, observables and energies at the output times; the
-    samples the solver did not reach (not finite) are NaN."""
+def _observe(robot, ys, ts, drive, model: ModelOptions):
+    """Coordinates, applied tensions, observables, energies and (driven by displacements) the
+    `TendonState` at the output times; the samples the solver did not reach (not finite) are
+    NaN."""
     reached = jnp.all(jnp.isfinite(ys), axis=-1)
     ys = jnp.where(reached[:, None], ys, ys[:1])  # evaluate on finite values only
 
     def one(t, y):
         q, qd, extra = unpack_state(robot, y)
         zeta, acc = split_extras(robot, model, extra)
-        tensions = jnp.maximum(profile(t), 0.0)
+        tendon = None
+        if isinstance(drive, DisplacementDrive):
+            tendon = tendon_state(robot, drive, model, t, q, qd, zeta)
+            tensions = tendon.tensions
+        else:
+            tensions = jnp.maximum(drive(t), 0.0)
         obs = observables(robot, q, qd, tensions, model, friction_state=zeta)
-        return q, qd, zeta, acc, tensions, obs
+        return q, qd, zeta, acc, tensions, obs, tendon
 
     out = jax.vmap(one)(ts, ys)
 
     def mask(a):
+        if a.dtype == bool:
+            return a & reached.reshape((-1,) + (1,) * (a.ndim - 1))
         return jnp.where(reached.reshape((-1,) + (1,) * (a.ndim - 1)), a, jnp.nan)
 
-    q, qd, zeta, acc, applied, obs = jax.tree_util.tree_map(mask, out)
+    q, qd, zeta, acc, applied, obs, tendon = jax.tree_util.tree_map(mask, out)
     energies = None
     if model.energy:
         ext = acc[:, 3] if energy_size(model) > 3 else jnp.zeros_like(acc[:, 0])
@@ -61,16 +70,21 @@ def _observe(robot, ys, ts, profile, model: ModelOptions):
             kinetic=obs.kinetic, elastic=obs.elastic, gravity=obs.gravity,
             cable_work=acc[:, 0], external_work=ext, friction_loss=acc[:, 1],
             damping_loss=acc[:, 2], presliding=obs.presliding_energy,
+            tendon=jnp.zeros_like(obs.kinetic) if tendon is None else tendon.energy,
         )
-    return q, qd, zeta, applied, obs, energies, reached
+    return q, qd, zeta, applied, obs, energies, reached, tendon
 
 
 @eqx.filter_jit
-def run_simulation(robot, profile, model: ModelOptions, y0, ts, jump_ts,
+def run_simulation(robot, drive, model: ModelOptions, y0, ts, jump_ts,
                    settings: SolveSettings, progress: bool = False) -> SimulationResult:
-    """One integration and its `SimulationResult` (compiled; also traceable under `vmap`)."""
-    sol = integrate(robot, profile, model, y0, ts, jump_ts, settings, progress)
-    q, qd, zeta, applied, obs, energies, reached = _observe(robot, sol.ys, ts, profile, model)
+    """One integration and its `SimulationResult` (compiled; also traceable under `vmap`);
+    `drive` a `TensionProfile` or a `DisplacementDrive`."""
+    sol = integrate(robot, drive, model, y0, ts, jump_ts, settings, progress)
+    q, qd, zeta, applied, obs, energies, reached, tendon = _observe(robot, sol.ys, ts, drive,
+                                                                    model)
+    displaced = {} if tendon is None else dict(
+        displacements=tendon.displacements, slack=tendon.slack, elongation=tendon.elongation)
     return SimulationResult(
         ts=ts, q=q, qd=qd, disk_positions=obs.positions, disk_rotations=obs.rotations,
         applied_tensions=applied, segment_tensions=obs.segment_tensions,
@@ -79,8 +93,16 @@ def run_simulation(robot, profile, model: ModelOptions, y0, ts, jump_ts,
         energies=energies,
         num_steps=sol.stats["num_steps"], num_accepted_steps=sol.stats["num_accepted_steps"],
         num_rejected_steps=sol.stats["num_rejected_steps"], status=result_code(sol.result),
-        reached=reached, result=sol.result,
+        reached=reached, result=sol.result, **displaced,
     )
+
+
+def raise_if_failed(entry: str, result: SimulationResult, throw: bool) -> SimulationResult:
+    """`result`, or with `throw` an `IntegrationError` if the integration failed."""
+    if throw and not result.success:
+        raise IntegrationError(f"{entry}: integration failed ({result.message}) after "
+                               f"{int(result.num_steps)} steps")
+    return result
 
 
 def simulate(
@@ -131,7 +153,4 @@ def simulate(
     jump_ts = jump_times_between(profile.jump_times, prep.t0, prep.t1)
     result = run_simulation(robot, profile, prep.model, y0, prep.times, jump_ts, prep.settings,
                             bool(progress))
-    if throw and not result.success:
-        raise IntegrationError(f"simulate: integration failed ({result.message}) after "
-                               f"{int(result.num_steps)} steps")
-    return result
+    return raise_if_failed("simulate", result, throw)

@@ -3,7 +3,8 @@
 The state is scaled to radians, y = (L0 β, L0 γ, ε, L0 β̇, L0 γ̇, ε̇, ζ, energy accumulators), so
 that `rtol`/`atol` mean the same thing for bending and twist (atol in rad and rad/s). ζ
 ((N-1)·C, dimensionless) is the presliding state of the "stiction" friction law, absent for the
-other laws. The energy accumulators (`ModelOptions.energy`) are the cable work, the friction
+other laws. The energy accumulators (`ModelOptions.energy`) are the cable (or, driven by
+displacements, the motor) work, the friction
 and damping losses and, with a load, the external work (see `Energies`); the friction loss
 is the heat only, so with the "stiction" law it leaves out the presliding energy stored in ζ.
 """
@@ -14,6 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from .._model import ModelOptions, Robot, jacobian_blocks, kane_state
+from ._tendon import DisplacementDrive, applied_tensions, tendon_energy_rates
 
 #: Energy accumulators without a load: cable work, friction loss, damping loss (a load adds
 #: the external work).
@@ -61,18 +63,29 @@ def unpack_state(robot: Robot, y):
 
 
 def vector_field(t, y, args):
-    """dy/dt of the scaled state; `args` = (robot, profile, model) (`ModelOptions`)."""
-    robot, profile, model = args
+    """dy/dt of the scaled state; `args` = (robot, drive, model): the drive is a
+    `TensionProfile` or a `DisplacementDrive` (`_tendon`), the model a `ModelOptions`.
+
+    For a displacement run the first accumulator is the motor's work and the friction loss
+    includes the friction's share of the tendon's energy balance (see `_tendon`)."""
+    robot, drive, model = args
     q, qd, extra = unpack_state(robot, y)
     zeta, _ = split_extras(robot, model, extra)
-    st = kane_state(robot, q, qd, profile(t), model, friction_state=zeta)
+    tensions = applied_tensions(robot, drive, model, t, q, qd, zeta)
+    st = kane_state(robot, q, qd, tensions, model, friction_state=zeta)
     sc = state_scale(robot)
     qdd = st.accelerations()
     parts = [(qd * sc).reshape(-1), (qdd * sc).reshape(-1)]
     if zeta is not None:
         parts.append(st.friction_state_rate.reshape(-1))
     if model.energy:
-        parts.append(jnp.stack([st.power_cable, st.power_dissipation, -st.power_damping]))
+        if isinstance(drive, DisplacementDrive):
+            p_motor, tendon_rate = tendon_energy_rates(robot, drive, model, t, q, qd, zeta, qdd,
+                                                       st.friction_state_rate, tensions)
+            heat = st.power_dissipation + (p_motor - st.power_cable - tendon_rate)
+            parts.append(jnp.stack([p_motor, heat, -st.power_damping]))
+        else:
+            parts.append(jnp.stack([st.power_cable, st.power_dissipation, -st.power_damping]))
         if model.load is not None:
             parts.append(st.power_external[None])
     return jnp.concatenate(parts)
@@ -82,10 +95,11 @@ def approximate_jacobian(t, y, args):
     """Approximate ∂f/∂y (len(y), len(y)) of `vector_field` in the scaled state (see
     `jacobian_blocks`): [[0, I, 0], [S A_q S⁻¹, S A_q̇ S⁻¹, 0], [0, 0, 0]] (the presliding
     states and the accumulators get zero rows and columns)."""
-    robot, profile, model = args
+    robot, drive, model = args
     q, qd, extra = unpack_state(robot, y)
     zeta, _ = split_extras(robot, model, extra)
-    a_q, a_qd = jacobian_blocks(robot, q, qd, profile(t), model, friction_state=zeta)
+    tensions = applied_tensions(robot, drive, model, t, q, qd, zeta)
+    a_q, a_qd = jacobian_blocks(robot, q, qd, tensions, model, friction_state=zeta)
     n3 = a_q.shape[0]
     sc = state_scale(robot).reshape(n3)
     a_q = sc[:, None] * a_q / sc[None, :]

@@ -47,6 +47,7 @@ from ._kane import Observables as Observables
 from ._kane import accelerations as accelerations
 from ._kane import check_friction_state as check_friction_state
 from ._kane import damping_forces as damping_forces
+from ._kane import dynamic_tensions as dynamic_tensions
 from ._kane import forcing_vector as forcing_vector
 from ._kane import kane_state as kane_state
 from ._kane import kinetic_energy as kinetic_energy

@@ -34,3 +34,5 @@ from ._solve import solve_statics as solve_statics
 from ._solve import statics_arguments as statics_arguments
 from ._stretch import GAP_STIFFNESS as GAP_STIFFNESS
 from ._stretch import SLACK_SMOOTHING as SLACK_SMOOTHING
+from ._stretch import rest_lengths as rest_lengths
+from ._stretch import stretch as stretch

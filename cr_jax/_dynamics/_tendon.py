@@ -1,0 +1,162 @@
+"""Displacement-driven (motor) dynamics: the tendon as a massless spring in series with the
+robot (`simulate_displacement`). The equations of the stretch are those of the displacement
+statics (`cr_jax._statics._stretch`); here the base tension is a function of the state.
+
+Cable j has the rest length Λ_j (unstretched, inside the robot, at zero input) and the base
+displacement Δ_j(t) (m, positive = pulled in), so Λ_j − Δ_j of unstretched cable lies between
+the base hole and the tie disk. Its segments i have the stretched lengths d_ij(q) and the
+tensions T_ij = T_j φ_ij (the friction law's segment tensions, `dynamic_tensions`), and need
+λ_j(q, T) = Σ_i d_ij / (1 + c_j T_ij) of unstretched cable (Hooke: stretched = unstretched ·
+(1 + cT), c = 1/(E_t A_t)). With the gap g_j = Λ_j − Δ_j − λ_j, measured as the force
+
+    b_j(T) = g_j (1 + c_j T) / (c_j (Λ_j − Δ_j))      (N; = T − x_j without friction),
+
+the base tension solves the smoothed complementarity of the statics, ψ_μ(T_j, b_j(T_j)) = 0,
+i.e. T b = μ² with T, b > 0 (μ = `SLACK_SMOOTHING`): a taut cable has b ≈ 0, a slack one
+T ≈ 0, and the transition is smooth (T = μ at x = 0, the straight robot at zero input).
+Without friction b = T − x exactly, with the taut tension x_j = (ℓ_j − Λ_j + Δ_j) /
+(c_j (Λ_j − Δ_j)) = E_t A_t (ℓ − Λ + Δ)/(Λ − Δ), so T = (x + √(x² + 4μ²))/2. With friction
+`NEWTON_ITERATIONS` fixed iterations linearise b about the current T (b ≈ αT − x', α = ∂b/∂T,
+per cable by one forward-mode pass) and solve ψ_μ(T, αT − x') = 0 exactly; b is increasing in
+T (more tension, more stretch), so they converge from the frictionless value like Newton's
+method and every iterate stays > 0. With the "stiction" law the segment tensions depend on T
+also through β = √(1 + 2tT/F_0); the same iteration handles it.
+
+Energy (`tendon_energy_rates`): a segment of unstretched length u at tension T stores
+∫ T de = ½ c T² u (e = c T u), so U_tendon = Σ_ij ½ c_j T_ij² d_ij/(1 + c_j T_ij). The motor
+takes in unstretched cable at the rate Δ̇ against the base tension: it does the work
+T(1 + cT)Δ̇ on the cable and the cable it takes in carries ½cT²Δ̇ of elastic energy out of the
+robot, so the energy it puts into the robot's cable is P_motor = Σ_j Δ̇_j (T_j + ½ c_j T_j²)
+(= ∂U_tendon/∂Δ at fixed q). Without friction and damping K + V + U_tendon − ∫P_motor dt is
+constant; with friction the heat is P_motor − P_cable − U̇_tendon plus the law's own
+dissipation (P_cable = −Σ T_j ℓ̇_j).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._model import (
+    RATE_LAWS,
+    ModelOptions,
+    Robot,
+    cable_lengths,
+    cable_segments,
+    dynamic_tensions,
+    forward_kinematics,
+)
+from .._statics import SLACK_SMOOTHING, stretch
+from ._profiles import DisplacementProfile
+
+#: Fixed iterations of the base-tension equation with friction (the frictionless value is
+#: exact; each iteration squares the relative error of the friction's share, ~0.3 at most).
+NEWTON_ITERATIONS = 4
+
+
+class DisplacementDrive(eqx.Module):
+    """What drives a displacement run (the second of the vector field's args, in place of a
+    `TensionProfile`): the displacement profile Δ(t) (C,) m and the rest lengths Λ (C,) m."""
+
+    displacements: DisplacementProfile
+    rest_lengths: jax.Array
+
+    @property
+    def jump_times(self) -> tuple[float, ...]:
+        return self.displacements.jump_times
+
+
+class TendonState(NamedTuple):
+    """The cables of a displacement run at one state: `tensions` (C,) N at the base,
+    `segment_tensions` (N, C) N, `energy` U_tendon J, `elongation` (C,) m, `slack` (C,) bool
+    (the gap side of the complementarity is the larger), `displacements` Δ(t) (C,) m."""
+
+    tensions: jax.Array
+    segment_tensions: jax.Array
+    energy: jax.Array
+    elongation: jax.Array
+    slack: jax.Array
+    displacements: jax.Array
+
+
+def _smooth_root(x, slope):
+    """T > 0 with T (slope T − x) = μ², the root of ψ_μ(T, slope T − x) (slope > 0)."""
+    return (x + jnp.sqrt(x * x + 4.0 * slope * SLACK_SMOOTHING**2)) / (2.0 * slope)
+
+
+def tendon_state(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t, q, qd,
+                 zeta) -> TendonState:
+    """The base tensions and the tendons' state at time `t` (s) and (q, q̇) (N, 3), ζ
+    (N-1, C) or None (the module docstring)."""
+    delta = drive.displacements(t)
+    c = robot.tendon_compliance
+    free = drive.rest_lengths - delta  # unstretched cable inside the robot, m
+
+    def geometry(x):
+        return cable_segments(robot, forward_kinematics(x, robot.segment_length))
+
+    if model.friction in RATE_LAWS:  # the friction factors follow the sliding rates
+        (f, d), (_, d_rate) = jax.jvp(geometry, (q,), (qd,))
+    else:
+        f, d = geometry(q)
+        d_rate = jnp.zeros_like(d)
+
+    def segment_tensions(tensions):
+        return dynamic_tensions(robot, tensions, f, d_rate, model, zeta)[2]
+
+    def gap_force(tensions):
+        elongation, needed = stretch(robot, d, segment_tensions(tensions))
+        return (free - needed) * (1.0 + c * tensions) / (c * free), elongation
+
+    taut = (jnp.sum(d * robot.segment_mask, axis=0) - free) / (c * free)
+    tensions = _smooth_root(taut, 1.0)
+    if model.friction != "none":
+        for _ in range(NEWTON_ITERATIONS):
+            (b, _), (slope, _) = jax.jvp(gap_force, (tensions,), (jnp.ones_like(tensions),))
+            slope = jnp.maximum(slope, 1e-3)  # b rises with T; a floor keeps a slack cable finite
+            tensions = _smooth_root(slope * tensions - b, slope)
+    seg = segment_tensions(tensions)
+    b, elongation = gap_force(tensions)
+    strain = jnp.maximum(c * seg, 0.0)
+    energy = 0.5 * jnp.sum(c * seg * seg * d / (1.0 + strain) * robot.segment_mask)
+    return TendonState(tensions=tensions, segment_tensions=seg, energy=energy,
+                       elongation=elongation, slack=b > tensions, displacements=delta)
+
+
+def applied_tensions(robot: Robot, drive, model: ModelOptions, t, q, qd, zeta) -> jax.Array:
+    """The base tensions (C,) N at time `t`: `drive(t)` for a `TensionProfile`, from the stretch
+    for a `DisplacementDrive`."""
+    if isinstance(drive, DisplacementDrive):
+        return tendon_state(robot, drive, model, t, q, qd, zeta).tensions
+    return drive(t)
+
+
+def tendon_energy_rates(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t, q, qd,
+                        zeta, qdd, zeta_rate, tensions):
+    """(P_motor W, U̇_tendon W) along the motion (q̇, q̈, ζ̇) at time `t` for the base tensions
+    `tensions` (C,) N (the module docstring)."""
+    rate = jax.jvp(drive.displacements, (t,), (jnp.ones_like(t),))[1]
+    p_motor = jnp.sum(rate * (tensions + 0.5 * robot.tendon_compliance * tensions * tensions))
+
+    def energy(t, q, qd, zeta=None):
+        return tendon_state(robot, drive, model, t, q, qd, zeta).energy
+
+    primals, tangents = (t, q, qd), (jnp.ones_like(t), qd, qdd)
+    if zeta is not None:  # the presliding states move the "stiction" law's tensions too
+        primals, tangents = primals + (zeta,), tangents + (zeta_rate,)
+    return p_motor, jax.jvp(energy, primals, tangents)[1]
+
+
+def tendon_stiffness_matrix(robot: Robot, drive: DisplacementDrive, t, q) -> jax.Array:
+    """The Gauss–Newton tendon stiffness Σ_j (∂T_j/∂ℓ_j) ∇ℓ_j ∇ℓ_jᵀ (3N, 3N), N m per unit of
+    q, with the frictionless ∂T/∂ℓ = σ(x)/(c (Λ − Δ)) (σ the slope of the smooth root): the
+    stiff part the tendons add to the equations of motion, for `KaneRosenbrock`'s matrix."""
+    c = robot.tendon_compliance
+    free = drive.rest_lengths - drive.displacements(t)
+    grad = jax.jacfwd(lambda x: cable_lengths(robot, x))(q).reshape(robot.n_cables, -1)
+    taut = (cable_lengths(robot, q) - free) / (c * free)
+    slope = 0.5 * (1.0 + taut / jnp.sqrt(taut * taut + 4.0 * SLACK_SMOOTHING**2))
+    return jnp.einsum("c,ca,cb->ab", slope / (c * free), grad, grad)
