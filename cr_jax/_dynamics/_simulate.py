@@ -66,11 +66,14 @@ def _observe(robot, ys, ts, drive, model: ModelOptions):
     energies = None
     if model.energy:
         ext = acc[:, 3] if energy_size(model) > 3 else jnp.zeros_like(acc[:, 0])
+        friction_loss, stored = acc[:, 1], jnp.zeros_like(obs.kinetic)
+        if tendon is not None:  # what the tendons took in and did not store (`_tendon`)
+            stored = tendon.energy
+            friction_loss = friction_loss - (stored - stored[0])
         energies = Energies(
             kinetic=obs.kinetic, elastic=obs.elastic, gravity=obs.gravity,
-            cable_work=acc[:, 0], external_work=ext, friction_loss=acc[:, 1],
-            damping_loss=acc[:, 2], presliding=obs.presliding_energy,
-            tendon=jnp.zeros_like(obs.kinetic) if tendon is None else tendon.energy,
+            cable_work=acc[:, 0], external_work=ext, friction_loss=friction_loss,
+            damping_loss=acc[:, 2], presliding=obs.presliding_energy, tendon=stored,
         )
     return q, qd, zeta, applied, obs, energies, reached, tendon
 

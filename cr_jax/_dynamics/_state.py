@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from .._model import ModelOptions, Robot, jacobian_blocks, kane_state
-from ._tendon import DisplacementDrive, applied_tensions, tendon_energy_rates
+from ._tendon import DisplacementDrive, applied_tensions, motor_power
 
 #: Energy accumulators without a load: cable work, friction loss, damping loss (a load adds
 #: the external work).
@@ -66,8 +66,9 @@ def vector_field(t, y, args):
     """dy/dt of the scaled state; `args` = (robot, drive, model): the drive is a
     `TensionProfile` or a `DisplacementDrive` (`_tendon`), the model a `ModelOptions`.
 
-    For a displacement run the first accumulator is the motor's work and the friction loss
-    includes the friction's share of the tendon's energy balance (see `_tendon`)."""
+    For a displacement run the first accumulator is the motor's work and the second adds the
+    power the tendons take in and do not pass on (the samples subtract their stored energy
+    from it, see `_tendon`)."""
     robot, drive, model = args
     q, qd, extra = unpack_state(robot, y)
     zeta, _ = split_extras(robot, model, extra)
@@ -79,11 +80,10 @@ def vector_field(t, y, args):
     if zeta is not None:
         parts.append(st.friction_state_rate.reshape(-1))
     if model.energy:
-        if isinstance(drive, DisplacementDrive):
-            p_motor, tendon_rate = tendon_energy_rates(robot, drive, model, t, q, qd, zeta, qdd,
-                                                       st.friction_state_rate, tensions)
-            heat = st.power_dissipation + (p_motor - st.power_cable - tendon_rate)
-            parts.append(jnp.stack([p_motor, heat, -st.power_damping]))
+        if isinstance(drive, DisplacementDrive):  # motor work; the tendons' books (`_tendon`)
+            p_motor = motor_power(robot, drive, t, tensions)
+            passed = st.power_dissipation + (p_motor - st.power_cable)
+            parts.append(jnp.stack([p_motor, passed, -st.power_damping]))
         else:
             parts.append(jnp.stack([st.power_cable, st.power_dissipation, -st.power_damping]))
         if model.load is not None:

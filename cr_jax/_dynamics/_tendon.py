@@ -22,14 +22,18 @@ T (more tension, more stretch), so they converge from the frictionless value lik
 method and every iterate stays > 0. With the "stiction" law the segment tensions depend on T
 also through β = √(1 + 2tT/F_0); the same iteration handles it.
 
-Energy (`tendon_energy_rates`): a segment of unstretched length u at tension T stores
+Energy (`motor_power`, `TendonState.energy`): a segment of unstretched length u at tension T stores
 ∫ T de = ½ c T² u (e = c T u), so U_tendon = Σ_ij ½ c_j T_ij² d_ij/(1 + c_j T_ij). The motor
 takes in unstretched cable at the rate Δ̇ against the base tension: it does the work
 T(1 + cT)Δ̇ on the cable and the cable it takes in carries ½cT²Δ̇ of elastic energy out of the
 robot, so the energy it puts into the robot's cable is P_motor = Σ_j Δ̇_j (T_j + ½ c_j T_j²)
-(= ∂U_tendon/∂Δ at fixed q). Without friction and damping K + V + U_tendon − ∫P_motor dt is
-constant; with friction the heat is P_motor − P_cable − U̇_tendon plus the law's own
-dissipation (P_cable = −Σ T_j ℓ̇_j).
+(= ∂U_tendon/∂Δ at fixed q). The robot receives P_cable = −Σ_j T_j ℓ̇_j, and what the tendons
+neither store nor pass on is the heat of the friction at the contacts: its integral is
+∫ (P_motor − P_cable) dt − (U_tendon(t) − U_tendon(t0)), plus the law's own dissipation. So
+the integrator accumulates ∫ (P_motor − P_cable + dissipation) dt (no derivative of the
+tension solve in the vector field) and the samples subtract the change of U_tendon. Without
+friction this heat is 0 and K + V + U_tendon − W_motor is constant (a test of U_tendon and
+P_motor against the integrated motion), with friction it must not decrease.
 """
 
 from __future__ import annotations
@@ -113,11 +117,13 @@ def tendon_state(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t,
 
     taut = (jnp.sum(d * robot.segment_mask, axis=0) - free) / (c * free)
     tensions = _smooth_root(taut, 1.0)
-    if model.friction != "none":
-        for _ in range(NEWTON_ITERATIONS):
-            (b, _), (slope, _) = jax.jvp(gap_force, (tensions,), (jnp.ones_like(tensions),))
-            slope = jnp.maximum(slope, 1e-3)  # b rises with T; a floor keeps a slack cable finite
-            tensions = _smooth_root(slope * tensions - b, slope)
+    def iterate(_, tensions):
+        (b, _), (slope, _) = jax.jvp(gap_force, (tensions,), (jnp.ones_like(tensions),))
+        slope = jnp.maximum(slope, 1e-3)  # b rises with T; a floor keeps a slack cable finite
+        return _smooth_root(slope * tensions - b, slope)
+
+    if model.friction != "none":  # one loop body in the program, not one copy per iteration
+        tensions = jax.lax.fori_loop(0, NEWTON_ITERATIONS, iterate, tensions)
     seg = segment_tensions(tensions)
     b, elongation = gap_force(tensions)
     strain = jnp.maximum(c * seg, 0.0)
@@ -134,20 +140,11 @@ def applied_tensions(robot: Robot, drive, model: ModelOptions, t, q, qd, zeta) -
     return drive(t)
 
 
-def tendon_energy_rates(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t, q, qd,
-                        zeta, qdd, zeta_rate, tensions):
-    """(P_motor W, U̇_tendon W) along the motion (q̇, q̈, ζ̇) at time `t` for the base tensions
-    `tensions` (C,) N (the module docstring)."""
+def motor_power(robot: Robot, drive: DisplacementDrive, t, tensions) -> jax.Array:
+    """P_motor = Σ_j Δ̇_j (T_j + ½ c_j T_j²) (W) at time `t` for the base tensions (C,) N (the
+    module docstring)."""
     rate = jax.jvp(drive.displacements, (t,), (jnp.ones_like(t),))[1]
-    p_motor = jnp.sum(rate * (tensions + 0.5 * robot.tendon_compliance * tensions * tensions))
-
-    def energy(t, q, qd, zeta=None):
-        return tendon_state(robot, drive, model, t, q, qd, zeta).energy
-
-    primals, tangents = (t, q, qd), (jnp.ones_like(t), qd, qdd)
-    if zeta is not None:  # the presliding states move the "stiction" law's tensions too
-        primals, tangents = primals + (zeta,), tangents + (zeta_rate,)
-    return p_motor, jax.jvp(energy, primals, tangents)[1]
+    return jnp.sum(rate * (tensions + 0.5 * robot.tendon_compliance * tensions * tensions))
 
 
 def tendon_stiffness_matrix(robot: Robot, drive: DisplacementDrive, t, q) -> jax.Array:

@@ -1,10 +1,18 @@
-"""`cr-jax simulate`: the dynamic response to cable tensions applied as a step at t = 0.
+"""`cr-jax simulate`: the dynamic response to cable tensions or motor displacements applied as
+a step at t = 0.
 
     cr-jax simulate --tensions T1 T2 T3 --duration S [--initial equilibrium|straight]
                     [--friction sat|smooth|stiction|none | --no-friction] [--no-damping]
                     [--rtol R | --fixed-step H] [--solver NAME]
                     [--sample-rate HZ] [--max-steps N] [--robot FILE] [--json] [--plot FILE]
                     [--quiet]
+    cr-jax simulate --displacements D1 D2 D3 [--units m|mm] [--pretension T] --duration S
+                    [...the same]
+
+With `--displacements` (how far each motor pulls its cable in; the robot file's
+`tendon_stiffness` E_t A_t makes the tendons springs in series, and must be finite) the run is
+`simulate_displacement`; its JSON records the `displacements` (m) and the resulting base
+`tensions` (T, C) N, `slack` and `elongation` (m) at every sample, and the tendon energy.
 
 The flags become a `ModelOptions` and an `Integrator` (`_options`), so their values are checked
 by the same code as `simulate`'s options. Bad input raises `ValueError` (the CLI prints one line
@@ -23,7 +31,14 @@ import time
 import diffrax
 import numpy as np
 
-from .._dynamics import DEFAULT_SOLVER, SOLVERS, Integrator, simulate
+from .._dynamics import (
+    DEFAULT_SOLVER,
+    SOLVERS,
+    Integrator,
+    StepDisplacement,
+    simulate,
+    simulate_displacement,
+)
 from .._model import FRICTION_LAWS, ModelOptions
 from .._plots import draw_timelapse, new_figure, save_figure, setup_axes
 from ._common import (
@@ -41,16 +56,28 @@ from ._common import (
     warn,
     write_or_fail,
 )
+from ._statics import DISPLACEMENT_UNITS
 
-HELP = "simulate the motion after a step in the cable tensions (Kane's equations, diffrax)"
+HELP = ("simulate the motion after a step in the cable tensions or motor displacements "
+        "(Kane's equations, diffrax)")
 # At most this many output samples (keeps --json output and plots a sensible size).
 MAX_SAMPLES = 200_001
 
 
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `simulate` arguments to a parser."""
-    p.add_argument("--tensions", metavar="T", type=float, nargs="+", required=True,
-                   help="tension of each cable at the base, N, applied as a step at t = 0")
+    inputs = p.add_mutually_exclusive_group(required=True)
+    inputs.add_argument("--tensions", metavar="T", type=float, nargs="+",
+                        help="tension of each cable at the base, N, applied as a step at t = 0")
+    inputs.add_argument("--displacements", metavar="D", type=float, nargs="+",
+                        help="how far each motor pulls its cable in at the base (negative = "
+                             "paid out), in --units, as a step at t = 0; needs a robot file "
+                             "with a finite tendon_stiffness")
+    p.add_argument("--units", choices=tuple(DISPLACEMENT_UNITS), default="m",
+                   help="unit of --displacements (default m)")
+    p.add_argument("--pretension", metavar="T", type=float, default=None,
+                   help="with --displacements: the tension of every cable at the straight "
+                        "robot at zero displacement, N (default 0)")
     p.add_argument("--duration", metavar="S", type=float, required=True,
                    help="simulated time, s")
     p.add_argument("--initial", choices=("equilibrium", "straight"), default="equilibrium",
@@ -138,37 +165,66 @@ def _plot(path: pathlib.Path, robot, res, title: str) -> None:
     save_figure(fig, path)
 
 
-def run(args) -> int:
-    """Run `cr-jax simulate`; returns the exit code (0 ok, 3 integration failed)."""
-    plot = _check_args(args)
-    model, integrator = _options(args)
-    robot, info = robot_from_args(args)
-    tensions = parse_tensions(robot, args.tensions)
+def _integrate(args, robot, model, integrator):
+    """The run of the input flags: (result, label, displaced, JSON input fields, their units,
+    wall time s). The inputs are checked before anything is compiled."""
+    displaced = args.displacements is not None
+    if displaced:
+        d = np.asarray(args.displacements, dtype=float) * DISPLACEMENT_UNITS[args.units]
+        drive = StepDisplacement(d)  # checks the values (finite)
+        if drive.n_cables != robot.n_cables:
+            raise ValueError(f"expected {robot.n_cables} displacements (one per cable of the "
+                             f"robot), got {drive.n_cables}")
+        label = f"displacements {', '.join(f'{x:g}' for x in args.displacements)} {args.units}"
+    else:
+        if args.pretension is not None:
+            raise ValueError("--pretension needs --displacements")
+        tensions = parse_tensions(robot, args.tensions)
+        label = f"tensions {', '.join(f'{t:g}' for t in tensions)} N"
     progress = not args.quiet
     if progress:
         print(f"simulate: compiling and integrating {args.duration:g} s ...", file=sys.stderr,
               flush=True)
     start = time.perf_counter()
-    res = simulate(robot, tensions, args.duration, sample_rate=args.sample_rate,
-                   initial=args.initial, model=model, integrator=integrator, progress=progress)
+    common = dict(sample_rate=args.sample_rate, initial=args.initial, model=model,
+                  integrator=integrator, progress=progress)
+    if displaced:
+        res = simulate_displacement(robot, drive, args.duration, pretension=args.pretension,
+                                    **common)
+        inputs = {"displacements": d, "pretension": args.pretension or 0.0,
+                  "tensions": res.applied_tensions, "slack": np.asarray(res.slack).tolist(),
+                  "elongation": res.elongation}
+        units = {"displacements": "m", "pretension": "N", "elongation": "m",
+                 "tensions": "N (base tension of each cable at each sample)"}
+    else:
+        res = simulate(robot, tensions, args.duration, **common)
+        inputs, units = {"tensions": tensions.tolist()}, {}
     res.q.block_until_ready()
-    wall = time.perf_counter() - start
+    return res, label, displaced, inputs, units, time.perf_counter() - start
+
+
+def run(args) -> int:
+    """Run `cr-jax simulate`; returns the exit code (0 ok, 3 integration failed)."""
+    plot = _check_args(args)
+    model, integrator = _options(args)
+    robot, info = robot_from_args(args)
+    res, label, displaced, inputs, input_units, wall = _integrate(args, robot, model,
+                                                                  integrator)
     stats = {**res.stats, "wall_time_s": wall}
     e = res.energies
     energies = {name: getattr(e, name) for name in
                 ("kinetic", "elastic", "gravity", "cable_work", "friction_loss",
-                 "damping_loss", "presliding")}
+                 "damping_loss", "presliding") + (("tendon",) if displaced else ())}
     balance = np.asarray(e.balance_error)
     balance_max = float(np.nanmax(np.abs(balance))) if np.any(np.isfinite(balance)) else None
-    title = (f"tensions {', '.join(f'{t:g}' for t in tensions)} N, "
-             f"friction {'off' if _law(args) == 'none' else _law(args)}, "
+    title = (f"{label}, friction {'off' if _law(args) == 'none' else _law(args)}, "
              f"damping {'off' if args.no_damping else 'on'}")
     if plot is not None:
         write_or_fail("--plot", plot, lambda: _plot(plot, robot, res, title))
 
     if args.json:
         out = {
-            "command": "simulate", "robot": info, "tensions": tensions.tolist(),
+            "command": "simulate", "robot": info, **inputs,
             "duration": args.duration, "initial": args.initial,
             "friction": _law(args) != "none", "friction_law": _law(args),
             "damping": not args.no_damping,
@@ -181,7 +237,7 @@ def run(args) -> int:
             "stats": stats, "success": res.success, "message": res.message,
             "units": {"t": "s", "q": "(beta 1/m, gamma 1/m, epsilon rad) per subsegment",
                       "qd": "per s", "tip_position": "m (base frame)",
-                      "disk_positions": "m (base frame)", "energies": "J"},
+                      "disk_positions": "m (base frame)", "energies": "J", **input_units},
             "plot": None if plot is None else str(plot),
         }
         print_json(out)
