@@ -56,9 +56,10 @@ from .._model import (
 from .._statics import SLACK_SMOOTHING, stretch
 from ._profiles import DisplacementProfile
 
-#: Fixed iterations of the base-tension equation with friction (the frictionless value is
-#: exact; each iteration squares the relative error of the friction's share, ~0.3 at most).
-NEWTON_ITERATIONS = 4
+#: Fixed iterations of the base-tension equation with friction, from the frictionless value
+#: (b is nearly linear in T: on a bent, moving 4-disk robot the second iterate agrees with the
+#: 16th to 1e-13 N for "sat", "smooth" and "stiction").
+NEWTON_ITERATIONS = 3
 
 
 class DisplacementDrive(eqx.Module):
