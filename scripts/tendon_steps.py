@@ -4,7 +4,9 @@ axial stiffness E_t A_t (what stiff tendons do to the step size; issue 11 §2).
     python scripts/tendon_steps.py [--stiffness 1e3 1e4 1e5] [--duration 0.2] [--disks 8]
 
 The paper robot (or its first `--disks` disks), pre-tension 1 N (every cable taut), a 1 mm
-step of cable 1 at t = 0, the default model (paper friction, damping) and rtol 1e-6. Prints
+step of cable 1 at t = 0, the paper's friction (or `--friction`), its damping and rtol 1e-6;
+`--baseline` also runs the tension step from the start's tensions and pose to the final
+tensions, for comparison. Prints
 one line per (stiffness, solver): steps, rejected steps, the final base tensions and the wall
 time (the first run of each solver includes its compilation).
 """
@@ -26,7 +28,11 @@ def main() -> None:
     p.add_argument("--disks", type=int, default=8)
     p.add_argument("--solvers", nargs="+", default=["tsit5", "ros34pw2"])
     p.add_argument("--max-steps", type=int, default=400_000)
+    p.add_argument("--friction", default="sat", help="friction law (default: the paper's)")
+    p.add_argument("--baseline", action="store_true",
+                   help="also run the tension-driven step to the same final tensions")
     args = p.parse_args()
+    model = cr.ModelOptions(friction=args.friction)
     for solver in args.solvers:
         integrator = cr.Integrator(solver=solver, rtol=1e-6, max_steps=args.max_steps)
         for k in args.stiffness:
@@ -34,7 +40,7 @@ def main() -> None:
             start = time.perf_counter()
             res = cr.simulate_displacement(robot, cr.StepDisplacement([1e-3, 0.0, 0.0]),
                                            args.duration, sample_rate=1000.0, pretension=1.0,
-                                           integrator=integrator)
+                                           model=model, integrator=integrator)
             res.q.block_until_ready()
             wall = time.perf_counter() - start
             tensions = np.asarray(res.applied_tensions)[np.asarray(res.reached)][-1]
@@ -42,6 +48,13 @@ def main() -> None:
                   f"(rejected {int(res.num_rejected_steps):6d})  T_end = "
                   f"{np.array2string(tensions, precision=3)} N  {res.message}  "
                   f"wall {wall:.1f} s", flush=True)
+            if args.baseline:  # the tension step between the same tensions, same start
+                start_tensions = np.asarray(res.applied_tensions)[0]
+                rest = cr.solve_statics(robot, start_tensions, friction="none")
+                base = cr.simulate(robot, cr.StepTension(tensions), args.duration,
+                                   initial=rest, model=model, integrator=integrator)
+                print(f"    tension step to T_end: steps {int(base.num_steps):7d} "
+                      f"(rejected {int(base.num_rejected_steps):6d})", flush=True)
 
 
 if __name__ == "__main__":

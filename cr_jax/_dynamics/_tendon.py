@@ -118,6 +118,7 @@ def tendon_state(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t,
 
     taut = (jnp.sum(d * robot.segment_mask, axis=0) - free) / (c * free)
     tensions = _smooth_root(taut, 1.0)
+
     def iterate(_, tensions):
         (b, _), (slope, _) = jax.jvp(gap_force, (tensions,), (jnp.ones_like(tensions),))
         slope = jnp.maximum(slope, 1e-3)  # b rises with T; a floor keeps a slack cable finite
