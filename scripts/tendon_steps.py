@@ -5,8 +5,8 @@ axial stiffness E_t A_t (what stiff tendons do to the step size; issue 11 §2).
 
 The paper robot (or its first `--disks` disks), pre-tension 1 N (every cable taut), a 1 mm
 step of cable 1 at t = 0, the paper's friction (or `--friction`), its damping and rtol 1e-6;
-`--baseline` also runs the tension step from the start's tensions and pose to the final
-tensions, for comparison. Prints
+`--baseline` also runs the tension step to the final tensions from the same start (the
+zero-input equilibrium), for comparison. Prints
 one line per (stiffness, solver): steps, rejected steps, the final base tensions and the wall
 time (the first run of each solver includes its compilation).
 """
@@ -48,11 +48,11 @@ def main() -> None:
                   f"(rejected {int(res.num_rejected_steps):6d})  T_end = "
                   f"{np.array2string(tensions, precision=3)} N  {res.message}  "
                   f"wall {wall:.1f} s", flush=True)
-            if args.baseline:  # the tension step between the same tensions, same start
-                start_tensions = np.asarray(res.applied_tensions)[0]
-                rest = cr.solve_statics(robot, start_tensions, friction="none")
+            if args.baseline:  # the tension step to the same tensions, from the same start
+                rest = cr.solve_statics_displacement(robot, np.zeros(3), friction="none",
+                                                     pretension=1.0)
                 base = cr.simulate(robot, cr.StepTension(tensions), args.duration,
-                                   initial=rest, model=model, integrator=integrator)
+                                   initial=rest.statics, model=model, integrator=integrator)
                 print(f"    tension step to T_end: steps {int(base.num_steps):7d} "
                       f"(rejected {int(base.num_rejected_steps):6d})", flush=True)
 

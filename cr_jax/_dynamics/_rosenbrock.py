@@ -12,8 +12,8 @@ approximation of the Jacobian, so the matrix may be the cheap one:
     J ≈ [[0, I], [−M⁻¹K, −M⁻¹C]]      (scaled state; the energy accumulators get J = 0)
 
 (with the "stiction" friction law, also the coupling of its presliding states, see
-`PreslidingCoupling`; driven by displacements, K also holds the tendons' Gauss–Newton
-stiffness Σ_j (∂T_j/∂ℓ_j) ∇ℓ_j ∇ℓ_jᵀ, `tendon_stiffness_matrix`)
+`PreslidingCoupling`; driven by displacements, K and C also hold the tendons' stiffness
+Σ_j ∇ℓ_j (∂T_j/∂q)ᵀ and damping Σ_j ∇ℓ_j (∂T_j/∂q̇)ᵀ, `tendon_matrices`)
 
 with M, C from `newton_blocks` (≈ one vector-field evaluation) and K = diag(`Robot.stiffness`).
 The stage systems (I/(hγ) − J) u = r never form M⁻¹: with r = (r_q, r_v),
@@ -49,7 +49,7 @@ import numpy as np
 
 from .._model import newton_blocks
 from ._state import split_extras, state_scale, unpack_state
-from ._tendon import DisplacementDrive, applied_tensions, tendon_stiffness_matrix
+from ._tendon import DisplacementDrive, applied_tensions, tendon_matrices
 
 # ROS34PW2 (Rang & Angermann 2005) in the (alpha, gamma) form: k_i from
 # (I − hγJ) k_i = h f(y + Σ α_ij k_j) + hJ Σ γ_ij k_j, y1 = y + Σ b_i k_i.
@@ -120,10 +120,14 @@ class StageSystem:
         if coupling is not None:
             matrix = matrix + step_gamma * coupling.stiffness()
         # The tendons of a displacement run, springs in series with the robot: their
-        # stiffness (3N, 3N) joins K in the matrix and in the right-hand side.
-        self.tendon = None if tendon is None else jax.lax.stop_gradient(tendon)
-        if self.tendon is not None:
+        # stiffness (3N, 3N) joins K in the matrix and in the right-hand side, their damping
+        # (the base tensions follow the friction band) joins C.
+        self.tendon = None
+        if tendon is not None:
+            self.tendon, tendon_damping = jax.lax.stop_gradient(tendon)
             matrix = matrix + step_gamma * self.tendon
+            if tendon_damping is not None:
+                matrix = matrix + tendon_damping
         self.factor = jax.scipy.linalg.lu_factor(matrix)
 
     def solve(self, r):
@@ -172,7 +176,7 @@ class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
         q, qd, extra = unpack_state(robot, y0)
         zeta, _ = split_extras(robot, model, extra)
         tensions = applied_tensions(robot, drive, model, t0, q, qd, zeta)
-        tendon = (tendon_stiffness_matrix(robot, drive, t0, q)
+        tendon = (tendon_matrices(robot, drive, model, t0, q, qd, zeta)
                   if isinstance(drive, DisplacementDrive) else None)
         system = StageSystem(robot, q, qd, zeta, tensions, model, GAMMA * h, tendon)
         first = system.solve(f0)

@@ -149,13 +149,27 @@ def motor_power(robot: Robot, drive: DisplacementDrive, t, tensions) -> jax.Arra
     return jnp.sum(rate * (tensions + 0.5 * robot.tendon_compliance * tensions * tensions))
 
 
-def tendon_stiffness_matrix(robot: Robot, drive: DisplacementDrive, t, q) -> jax.Array:
-    """The Gauss–Newton tendon stiffness Σ_j (∂T_j/∂ℓ_j) ∇ℓ_j ∇ℓ_jᵀ (3N, 3N), N m per unit of
-    q, with the frictionless ∂T/∂ℓ = σ(x)/(c (Λ − Δ)) (σ the slope of the smooth root): the
-    stiff part the tendons add to the equations of motion, for `KaneRosenbrock`'s matrix."""
-    c = robot.tendon_compliance
-    free = drive.rest_lengths - drive.displacements(t)
-    grad = jax.jacfwd(lambda x: cable_lengths(robot, x))(q).reshape(robot.n_cables, -1)
-    taut = (cable_lengths(robot, q) - free) / (c * free)
-    slope = 0.5 * (1.0 + taut / jnp.sqrt(taut * taut + 4.0 * SLACK_SMOOTHING**2))
-    return jnp.einsum("c,ca,cb->ab", slope / (c * free), grad, grad)
+def tendon_matrices(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t, q, qd,
+                    zeta) -> tuple[jax.Array, jax.Array | None]:
+    """(K_t, C_t), each (3N, 3N): the stiffness and the velocity damping the tendons add to
+    the equations of motion, for `KaneRosenbrock`'s matrix (the stiff part it must hold).
+
+    The tendon force is Q_t ≈ −Σ_j T_j ∇ℓ_j (its direction taken without friction), so
+    K_t = Σ_j ∇ℓ_j (∂T_j/∂q)ᵀ and C_t = Σ_j ∇ℓ_j (∂T_j/∂q̇)ᵀ with the exact derivatives of the
+    base tensions (forward mode): with a rate friction law the base tension follows the
+    friction factors, and so the sliding rates with the slope 1/ḋ_sat (C_t is None for the
+    other laws). Without friction K_t = Σ_j σ_j/(c_j(Λ_j − Δ_j)) ∇ℓ_j ∇ℓ_jᵀ (σ the slope of
+    the smooth slack root), the Gauss–Newton part of the tendons' stiffness.
+    """
+    n3 = 3 * robot.n_disks
+    grad = jax.jacfwd(lambda x: cable_lengths(robot, x))(q).reshape(robot.n_cables, n3)
+
+    def tensions(x, xd):
+        return tendon_state(robot, drive, model, t, x, xd, zeta).tensions
+
+    if model.friction not in RATE_LAWS:
+        by_q = jax.jacfwd(tensions, argnums=0)(q, qd).reshape(robot.n_cables, n3)
+        return grad.T @ by_q, None
+    by_q, by_qd = jax.jacfwd(tensions, argnums=(0, 1))(q, qd)  # one pass of 6N tangents
+    return (grad.T @ by_q.reshape(robot.n_cables, n3),
+            grad.T @ by_qd.reshape(robot.n_cables, n3))
