@@ -2,17 +2,12 @@
 cables (position-controlled motors), with extensible tendons and slack cables; the equations
 are in `_stretch.py`.
 
-The unknowns x = (q (3N,), T (C,)) are solved together by the scheme of the tension solve's
-`quasi_newton`: Broyden's method from the exact Jacobian of the joint residual at the start
-(3N + C forward-mode columns, 27 for the paper's robot), steps capped at `max_step` rad of
-bend or twist per subsegment, the same Armijo line search on ½‖F‖² (F scaled to N m). A
-failed line search rebuilds the exact Jacobian and switches to Levenberg–Marquardt steps
-(damping ×10 per failure, /10 per success, down to plain quasi-Newton steps again): the
-complementarity rows bend sharply where a cable goes slack, and there a secant update alone
-can stall. More than `MAX_RESTARTS` failures end the solve with status `RESTART_LIMIT`.
-When the quasi-Newton solve fails (and
-`StaticsSolver.continuation`), `displacement_continuation` follows the displacements from 0
-to their full value instead (many cables pulled in at once load the robot like a column).
+The unknowns x = (q (3N,), T (C,)) are solved together by `joint_quasi_newton`
+(`_joint_newton.py`: Broyden's method on the smooth part of the residual, the
+complementarity exact at every step, Levenberg–Marquardt after a failed line search). When
+the quasi-Newton solve fails (and `StaticsSolver.continuation`), `displacement_continuation`
+follows the displacements from 0 to their full value instead (many cables pulled in at once
+load the robot like a column).
 
 Derivatives come from the implicit function theorem on F(x*, θ) = 0 (`implicit_root`), with θ
 the robot (tendon compliance included), the displacements, the pre-tension, the friction
@@ -36,8 +31,8 @@ from .._validation import (
     check_friction_iterations,
     check_tensions,
 )
-from ._broyden import MAX_RESTARTS, broyden_update, line_search, matvec
 from ._displacement_solution import DisplacementSolution
+from ._joint_newton import joint_quasi_newton
 from ._options import StaticsSolver, resolve_solver
 from ._plausibility import implausible_shape
 from ._solution import (
@@ -45,27 +40,19 @@ from ._solution import (
     CONVERGED,
     IMPLAUSIBLE_SHAPE,
     INVALID_INPUT,
-    NON_FINITE,
-    RESTART_LIMIT,
     STEP_LIMIT,
     StaticsSolution,
     check_converged,
 )
 from ._solve import CONTINUATION, QUASI_NEWTON, solve_with_fallback
-from ._stretch import GAP_STIFFNESS, displacement_equations, joint_residual, joint_scale
+from ._stretch import GAP_STIFFNESS, displacement_equations, joint_residual
 
-#: A quasi-Newton step that lowers the merit ½‖F‖² by less than this fraction is followed by
-#: a fresh exact Jacobian.
-SLOW_STEP = 0.5
 #: Steps of the quasi-Newton solve before the continuation fallback takes over.
 FIRST_PHASE_STEPS = 50
 #: Quasi-Newton steps one stage of the continuation fallback may take.
 STAGE_STEPS = 30
 #: The first step of the displacement fraction in the continuation, and the smallest.
 FIRST_LOAD_STEP, MIN_LOAD_STEP = 0.25, 2.0**-10
-#: Levenberg–Marquardt damping after a failed line search (relative to diag(JᵀJ)), and below
-#: which it is dropped again (plain quasi-Newton steps).
-FIRST_DAMPING, LEAST_DAMPING = 1e-6, 1e-9
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(2,))
@@ -84,93 +71,6 @@ def _implicit_root_jvp(iterations, primals, tangents):
     _, rhs = jax.jvp(lambda p: joint_residual(x_star, p, iterations), (params,), (dparams,))
     factor = jax.scipy.linalg.lu_factor(jax.lax.stop_gradient(jac))
     return x_star, -jax.scipy.linalg.lu_solve(factor, rhs)
-
-
-def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps):
-    """The quasi-Newton solve of the module docstring from x0 (3N + C,), of at most
-    `max_steps` steps; `skip` (a traced bool) takes no step (a member of a batch with invalid
-    input).
-
-    **Returns:** `(x, residual () N m, steps (), status ())` with the codes of `_solution.py`.
-    """
-    robot = params[0]
-    n = robot.n_coordinates
-    m = n + robot.n_cables
-    scale = joint_scale(robot)
-    stiff = robot.stiffness.reshape(n)
-
-    def residual(x):
-        return joint_residual(x, params, iterations)
-
-    def measure(x, r):
-        rs = r * scale
-        res = jnp.max(jnp.abs(rs))
-        ref = jnp.max(jnp.abs(stiff * x[:n] * scale[:n]))
-        return res, res <= solver.atol + solver.rtol * ref, 0.5 * jnp.sum(rs * rs)
-
-    def inverse(jac, damping):
-        # Newton's J⁻¹, or with damping the Levenberg–Marquardt map r -> step, (JsᵀJs +
-        # λ diag(JsᵀJs))⁻¹ Jsᵀ diag(scale), of the scaled Js = diag(scale) J.
-        newton = jnp.linalg.inv(jac)
-        scaled = jac * scale[:, None]
-        normal = scaled.T @ scaled
-        diag = jnp.diag(normal)
-        lam = jnp.maximum(damping, LEAST_DAMPING)
-        damped = jnp.linalg.solve(normal + lam * jnp.diag(diag + 1e-12 * jnp.max(diag)),
-                                  scaled.T * scale[None, :])
-        use_newton = (damping == 0) & jnp.all(jnp.isfinite(newton))
-        return jnp.where(use_newton, newton, jnp.where(jnp.isfinite(damped), damped, 0.0))
-
-    def refresh(state):
-        # The exact Jacobian one column (a forward-mode tangent) per trip: all at once would
-        # be loop-invariant in this loop, and XLA would hoist it out, into every step (as in
-        # the tension solve's `quasi_newton`).
-        x, r, inv, k, ok, _, restarts, damping = state
-
-        def column(c):
-            jac, j = c
-            _, col = jax.jvp(residual, (x,), (jnp.zeros(m).at[j].set(1.0),))
-            return jac.at[:, j].set(col), j + 1
-
-        jac, _ = jax.lax.while_loop(lambda c: c[1] < m, column, (jnp.zeros((m, m)), 0))
-        return x, r, inverse(jac, damping), k, ok, False, restarts, damping
-
-    def active(state):
-        _, r, _, k, ok, _, restarts, _ = state
-        return ((~ok) & (k < max_steps) & (restarts <= MAX_RESTARTS)
-                & jnp.all(jnp.isfinite(r)) & ~skip)
-
-    def step(state):
-        state = jax.lax.while_loop(lambda s: s[5], refresh, state)
-        x, r, inv, k, _, _, restarts, damping = state
-        dx = -matvec(inv, r)
-        biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
-        dx = dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
-        alpha, r_new, good = line_search(residual, measure, x, r, dx)
-        inv = broyden_update(inv, alpha * dx, r_new - r)
-        # A failed line search keeps the point and asks for the exact Jacobian, damped more; a
-        # step that took less than `SLOW_STEP` of the merit asks for it too (a secant update
-        # lags behind a cable going slack or taut).
-        _, _, merit = measure(x, r)
-        _, _, merit_new = measure(x + alpha * dx, r_new)
-        slow = good & (merit_new > (1.0 - SLOW_STEP) * merit)
-        x = jnp.where(good, x + alpha * dx, x)
-        r = jnp.where(good, r_new, r)
-        _, ok, _ = measure(x, r)
-        calmer = jnp.where(damping / 10 < LEAST_DAMPING, 0.0, damping / 10)
-        damping = jnp.where(good, calmer, jnp.maximum(10 * damping, FIRST_DAMPING))
-        return x, r, inv, k + 1, ok, ~good | slow, restarts + (~good), damping
-
-    r0 = residual(x0)
-    _, ok0, _ = measure(x0, r0)
-    state = (x0, r0, jnp.zeros((m, m)), 0, ok0, True, 0, jnp.zeros(()))
-    x, r, _, k, ok, _, restarts, _ = jax.lax.while_loop(active, step, state)
-    res, _, _ = measure(x, r)
-    finite = jnp.all(jnp.isfinite(r))
-    failed = jnp.where(restarts > MAX_RESTARTS, RESTART_LIMIT, STEP_LIMIT)
-    status = jnp.where(ok, CONVERGED, jnp.where(finite, failed, NON_FINITE))
-    status = jnp.where(skip, INVALID_INPUT, status)
-    return x, jnp.where(skip, jnp.inf, res), k, status
 
 
 def displacement_program(robot, displacements, pretension, s, load, q0, t0, iterations,

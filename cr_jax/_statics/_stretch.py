@@ -91,11 +91,32 @@ def displacement_equations(q, tensions, params, iterations):
     m)`.
     """
     robot, displacements, pretension, s, load = params
+    residual, seg, elongation, needed = equilibrium_and_stretch(q, tensions, robot, s, load,
+                                                                iterations)
+    gap = rest_lengths(robot, pretension) - displacements - needed
+    return residual, slack_complementarity(tensions, gap), seg, gap, elongation
+
+
+def equilibrium_and_stretch(q, tensions, robot, s, load, iterations):
+    """The parts of the residual that do not depend on the displacements or the pre-tension
+    (smooth in (q, T): the complementarity, which bends sharply, is applied to them after).
+
+    **Returns:** `(Q (N, 3), segment tensions (N, C) N, elongation (C,) m, unstretched length
+    needed λ (C,) m)`.
+    """
     residual, seg = static_forces(robot, q, tensions, s, iterations, load)
     _, d = cable_segments(robot, forward_kinematics(q, robot.segment_length))
     elongation, needed = stretch(robot, d, seg)
-    gap = rest_lengths(robot, pretension) - displacements - needed
-    return residual, slack_complementarity(tensions, gap), seg, gap, elongation
+    return residual, seg, elongation, needed
+
+
+def smooth_residual(x, robot, s, load, iterations):
+    """(Q.ravel(), λ) (3N + C,) at the joint unknowns x = (q.ravel(), T): what the joint
+    residual is made of before the complementarity (`equilibrium_and_stretch`)."""
+    n = robot.n_coordinates
+    residual, _, _, needed = equilibrium_and_stretch(x[:n].reshape(robot.n_disks, 3), x[n:],
+                                                     robot, s, load, iterations)
+    return jnp.concatenate([residual.reshape(-1), needed])
 
 
 def joint_scale(robot) -> jax.Array:
@@ -112,3 +133,11 @@ def joint_residual(x, params, iterations):
     residual, psi, *_ = displacement_equations(x[:n].reshape(robot.n_disks, 3), x[n:], params,
                                                iterations)
     return jnp.concatenate([residual.reshape(-1), psi])
+
+
+def complementarity_slopes(tensions, gap) -> tuple[jax.Array, jax.Array]:
+    """∂ψ/∂T (C,) and ∂ψ/∂g (C,) N/m of `slack_complementarity` at (T, g): what turns the
+    Jacobian of `smooth_residual` into that of the joint residual."""
+    a, b = tensions, GAP_STIFFNESS * gap
+    root = jnp.sqrt(a * a + b * b + 2.0 * SLACK_SMOOTHING**2)
+    return 1.0 - a / root, GAP_STIFFNESS * (1.0 - b / root)

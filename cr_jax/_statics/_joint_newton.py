@@ -1,0 +1,179 @@
+"""The quasi-Newton solve of displacement statics: the joint unknowns x = (q (3N,), T (C,))
+of `_stretch.py`'s residual F(x) = (Q(q, T), ψ(T, k g)), g = Λ − Δ − λ(q, T).
+
+F is the smooth map G(x) = (Q, λ) followed by the complementarity ψ, which bends sharply
+where a cable goes slack or taut. So the solve keeps a model of the Jacobian of G alone and
+assembles that of F from it at every step with ψ's exact slopes at the current point
+(`complementarity_slopes`): the kink is never approximated by a secant. The model is the
+Jacobian at the start pose as an affine function of the tensions (`tension_model`: the
+geometric stiffness of the cables, which changes most as they take up tension, is in it
+exactly) plus a Broyden secant correction (rank one per step, one residual per step). The
+exact Jacobian of G (3N + C forward-mode columns, 27 for the paper's robot) is needed only
+after a failed line search. At the straight robot with the pre-tension (the default start)
+the model depends on neither the displacements nor the pre-tension, so under `vmap` over
+those it is computed once for the whole batch; and rebuilds, which a batch pays whenever
+any member needs one, are rare (a batch of the paper's robot: one member in 200).
+
+Steps are capped at `max_step` rad of bend or twist per subsegment, with the tension solve's
+Armijo line search on ½‖F‖² (F scaled to N m). A failed line search rebuilds the exact
+Jacobian of G and switches to Levenberg–Marquardt steps (damping ×10 per failure, /10 per
+success, down to plain Newton steps again); more than `MAX_RESTARTS` failures end the solve
+with status `RESTART_LIMIT`.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ._broyden import MAX_RESTARTS, line_search, matvec
+from ._options import StaticsSolver
+from ._residual import angle_scale, forward_difference_jacobian
+from ._solution import CONVERGED, INVALID_INPUT, NON_FINITE, RESTART_LIMIT, STEP_LIMIT
+from ._stretch import (
+    complementarity_slopes,
+    joint_scale,
+    rest_lengths,
+    slack_complementarity,
+    smooth_residual,
+)
+
+#: Levenberg–Marquardt damping after a failed line search (relative to diag(JᵀJ)), and below
+#: which it is dropped again (plain Newton steps).
+FIRST_DAMPING, LEAST_DAMPING = 1e-6, 1e-9
+
+
+def tension_model(x0, robot, s, load, iterations):
+    """∂G/∂x at the pose of x0 as an affine function of the tensions: `(J0 (m, m), D (C, m,
+    m))` with ∂G/∂x(q0, T) ≈ J0 + Σ_j (T_j − T0_j) D_j (exact for the equilibrium rows, whose
+    forces are linear in the applied tensions at a fixed pose, and to first order in the
+    tendon compliance for λ). It seeds Broyden's method, so forward differences (steps of
+    1e-7 rad of bend or twist, 1e-6 N) at T0 and T0 + 1 N e_j are accurate enough: C + 1
+    Jacobians from (C + 1)(m + 1) residuals in one vectorised evaluation."""
+    n, c = robot.n_coordinates, robot.n_cables
+    unit = jnp.concatenate([jnp.zeros((1, c)), jnp.eye(c)])
+    points = jnp.concatenate([jnp.broadcast_to(x0[:n], (c + 1, n)), x0[n:] + unit], axis=1)
+    h = jnp.concatenate([1e-7 * angle_scale(robot).reshape(n), jnp.full(c, 1e-6)])
+
+    def residual(x):
+        return smooth_residual(x, robot, s, load, iterations)
+
+    jacs = jax.vmap(lambda x: forward_difference_jacobian(residual, x, residual(x), h))(points)
+    return jacs[0], jacs[1:] - jacs[0]
+
+
+def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps):
+    """The solve of the module docstring from x0 (3N + C,), of at most `max_steps` steps;
+    `skip` (a traced bool) takes no step (a member of a batch with invalid input).
+
+    **Returns:** `(x, residual () N m, steps (), status ())` with the codes of `_solution.py`.
+    """
+    robot, displacements, pretension, s, load = params
+    n = robot.n_coordinates
+    scale = joint_scale(robot)
+    stiff = robot.stiffness.reshape(n)
+    free_length = rest_lengths(robot, pretension) - displacements  # Λ − Δ (C,) m
+
+    def evaluate(x):
+        # (F, G) stacked (2 (3N + C),): the line search measures F, the secant update uses G.
+        g = smooth_residual(x, robot, s, load, iterations)
+        psi = slack_complementarity(x[n:], free_length - g[n:])
+        return jnp.concatenate([g[:n], psi, g])
+
+    def measure(x, z):
+        rs = z[:scale.size] * scale
+        res = jnp.max(jnp.abs(rs))
+        ref = jnp.max(jnp.abs(stiff * x[:n] * scale[:n]))
+        return res, res <= solver.atol + solver.rtol * ref, 0.5 * jnp.sum(rs * rs)
+
+    # At the default start (straight, with the pre-tension) the model depends on neither the
+    # displacements nor the pre-tension: under `vmap` over those, one for the whole batch.
+    jac0, slopes = tension_model(x0, robot, s, load, iterations)
+    t0 = x0[n:]
+
+    def model(x):
+        return jac0 + jnp.sum((x[n:] - t0)[:, None, None] * slopes, axis=0)
+
+    def newton_step(x, z, jac_g, damping):
+        # The Jacobian of F: G's rows for Q, and for ψ its slopes times those of (T, g).
+        m = scale.size
+        jac_g = model(x) + jac_g
+        slope_t, slope_g = complementarity_slopes(x[n:], free_length - z[m + n:])
+        rows = jnp.eye(m)[n:] * slope_t[:, None] - slope_g[:, None] * jac_g[n:]
+        jac = jnp.concatenate([jac_g[:n], rows])
+        r = z[:m]
+        newton = -jnp.linalg.solve(jac, r)
+
+        def damped(c):
+            # Levenberg–Marquardt on the scaled Js = diag(scale) J: (JsᵀJs + λ diag(JsᵀJs))
+            # dx = −Jsᵀ diag(scale) r; a loop of at most one trip, so that under `vmap` it
+            # is computed only while some member is damped.
+            scaled = jac * scale[:, None]
+            normal = scaled.T @ scaled
+            diag = jnp.diag(normal)
+            lam = jnp.maximum(damping, LEAST_DAMPING)
+            step = -jnp.linalg.solve(normal + lam * jnp.diag(diag + 1e-12 * jnp.max(diag)),
+                                     scaled.T @ (scale * r))
+            return jnp.where(jnp.isfinite(step), step, 0.0), False
+
+        dx, _ = jax.lax.while_loop(lambda c: c[1], damped,
+                                   (jnp.where(jnp.isfinite(newton), newton, 0.0), damping > 0))
+        return dx
+
+    def refresh(carry):
+        # The exact Jacobian of G at x, one forward-mode column per trip of this loop itself:
+        # a loop nested in it would be loop-invariant here (x does not change), and XLA would
+        # hoist it out, into every step, needed or not.
+        state, jac, j = carry
+        x, z, correction, k, ok, _, restarts, damping = state
+        _, col = jax.jvp(lambda y: smooth_residual(y, robot, s, load, iterations), (x,),
+                         (jnp.zeros(scale.size).at[j].set(1.0),))
+        jac = jac.at[:, j].set(col)
+        done = j == scale.size - 1
+        correction = jnp.where(done, jac - model(x), correction)
+        return (x, z, correction, k, ok, ~done, restarts, damping), jac, jnp.where(done, 0, j + 1)
+
+    def active(state):
+        _, z, _, k, ok, _, restarts, _ = state
+        return ((~ok) & (k < max_steps) & (restarts <= MAX_RESTARTS)
+                & jnp.all(jnp.isfinite(z)) & ~skip)
+
+    def step(state):
+        state, _, _ = jax.lax.while_loop(lambda c: c[0][5], refresh,
+                                         (state, jnp.zeros((scale.size, scale.size)), 0))
+        x, z, jac_g, k, _, _, restarts, damping = state
+        dx = newton_step(x, z, jac_g, damping)
+        biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
+        dx = dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
+        alpha, z_new, good = line_search(evaluate, measure, x, z, dx)
+        ds = alpha * dx
+        predicted = model(x + ds)
+        jac_g = secant_update(predicted + jac_g, ds, z_new[scale.size:] - z[scale.size:])
+        jac_g = jac_g - predicted  # the correction to the model at the new point
+        # A failed line search keeps the point and asks for the exact Jacobian, damped more.
+        x = jnp.where(good, x + alpha * dx, x)
+        z = jnp.where(good, z_new, z)
+        _, ok, _ = measure(x, z)
+        calmer = jnp.where(damping / 10 < LEAST_DAMPING, 0.0, damping / 10)
+        damping = jnp.where(good, calmer, jnp.maximum(10 * damping, FIRST_DAMPING))
+        return x, z, jac_g, k + 1, ok, ~good & ~ok, restarts + (~good), damping
+
+    z0 = evaluate(x0)
+    _, ok0, _ = measure(x0, z0)
+    state = (x0, z0, jnp.zeros_like(jac0), 0, ok0, jnp.asarray(False), 0, jnp.zeros(()))
+    x, z, _, k, ok, _, restarts, _ = jax.lax.while_loop(active, step, state)
+    res, _, _ = measure(x, z)
+    finite = jnp.all(jnp.isfinite(z))
+    failed = jnp.where(restarts > MAX_RESTARTS, RESTART_LIMIT, STEP_LIMIT)
+    status = jnp.where(ok, CONVERGED, jnp.where(finite, failed, NON_FINITE))
+    status = jnp.where(skip, INVALID_INPUT, status)
+    return x, jnp.where(skip, jnp.inf, res), k, status
+
+
+def secant_update(jac, ds, dg):
+    """Broyden's rank-one update of a Jacobian J after a step ds that changed G by dg:
+    J + (dg − J ds) dsᵀ / (dsᵀ ds); J is kept for a vanishing step."""
+    norm2 = jnp.sum(ds * ds)
+    usable = norm2 > 0
+    update = (dg - matvec(jac, ds))[:, None] * ds[None, :] / jnp.where(usable, norm2, 1.0)
+    return jnp.where(usable, jac + update, jac)
