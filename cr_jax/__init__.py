@@ -160,6 +160,7 @@ from ._workflows import (
     static_stiffness as static_stiffness,
     sweep_grid as sweep_grid,
     sweep_statics as sweep_statics,
+    sweep_statics_displacement as sweep_statics_displacement,
     tension_grid as tension_grid,
     tension_path as tension_path,
     tip_bend_angles as tip_bend_angles,

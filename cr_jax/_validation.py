@@ -89,7 +89,18 @@ def check_per_cable(robot, values, name: str, *, check_traced: bool, non_negativ
 
 def check_tension_batch(robot, tensions, name: str = "tensions") -> np.ndarray:
     """A batch (B, C) of applied tensions N: finite, >= 0, float64 numpy (not traced)."""
-    t = as_float64(tensions, name)
+    return check_batch(robot, tensions, name, non_negative=True)
+
+
+def check_displacement_batch(robot, displacements, name: str = "displacements") -> np.ndarray:
+    """A batch (B, C) of base displacements m: finite, any sign, float64 numpy (not traced)."""
+    return check_batch(robot, displacements, name, non_negative=False)
+
+
+def check_batch(robot, values, name: str, *, non_negative: bool) -> np.ndarray:
+    """A batch (B, C), one row per equilibrium and one column per cable: finite and
+    (`non_negative`) >= 0, float64 numpy (not traced)."""
+    t = as_float64(values, name)
     if t.ndim != 2 or t.shape[1] != robot.n_cables or t.shape[0] < 1:
         raise ValueError(f"{name}: expected shape (B, {robot.n_cables}) with B >= 1 (one row "
                          f"per equilibrium, one column per cable), got {t.shape}")
@@ -97,7 +108,7 @@ def check_tension_batch(robot, tensions, name: str = "tensions") -> np.ndarray:
     if bad.any():
         row = int(np.argwhere(bad)[0][0])
         raise ValueError(f"{name}: row {row} is not finite: {t[row].tolist()}")
-    if np.any(t < 0):
+    if non_negative and np.any(t < 0):
         row = int(np.argwhere(t < 0)[0][0])
         raise ValueError(f"{name}: row {row} has a negative tension {t[row].tolist()} "
                          "(cables cannot push)")

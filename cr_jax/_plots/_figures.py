@@ -22,8 +22,13 @@ from ._drawing import new_figure
 def sweep_figure(result: SweepResult, cable: int, title: str | None = None):
     """Tip x0, tip z0 (mm) and tip bend (deg) against the tension of `cable` (1-based), one line
     per run of a friction mode in path order: a loading-unloading cycle shows its hysteresis
-    loop, closed at the turning tension by the jump between the bounds. Returns a `Figure`."""
-    t = np.asarray(result.tensions)[:, cable - 1]
+    loop, closed at the turning tension by the jump between the bounds. A displacement sweep
+    is drawn against the displacement of `cable` (mm) instead. Returns a `Figure`."""
+    if result.displacements is None:
+        t, axis = np.asarray(result.tensions)[:, cable - 1], f"tension of cable {cable} (N)"
+    else:
+        t = 1e3 * np.asarray(result.displacements)[:, cable - 1]
+        axis = f"displacement of cable {cable} (mm)"
     tip = 1e3 * np.asarray(result.tip_position)
     values = [(tip[:, 0], "tip x0 (mm)"), (tip[:, 2], "tip z0 (mm)"),
               (tip_bend_angles(result), "tip bend in x0-z0 (deg)")]
@@ -46,7 +51,7 @@ def sweep_figure(result: SweepResult, cable: int, title: str | None = None):
                 start = k
         if not conv.all():
             ax.plot(t[~conv], y[~conv], "kx", ms=7, label="not converged")
-        ax.set_xlabel(f"tension of cable {cable} (N)")
+        ax.set_xlabel(axis)
         ax.set_ylabel(name)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")

@@ -13,6 +13,7 @@ complementarity) -> `_displacement_solution` -> `_displacement` (solve_statics_d
 from ._compiled import CompiledStatics as CompiledStatics
 from ._compiled import compile_statics as compile_statics
 from ._displacement import displacement_arguments as displacement_arguments
+from ._displacement import pretension_argument as pretension_argument
 from ._displacement import solve_statics_displacement as solve_statics_displacement
 from ._displacement_solution import DisplacementSolution as DisplacementSolution
 from ._history import HistorySolution as HistorySolution

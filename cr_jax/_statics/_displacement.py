@@ -188,13 +188,7 @@ def displacement_arguments(robot: Robot, displacements, friction, friction_itera
     """
     check_robot(robot)
     displacements = check_displacements(robot, displacements, check_traced=throw)
-    if pretension is None:
-        pretension = np.zeros(robot.n_cables)
-    else:
-        pretension = as_float64(pretension, "pretension")
-        if pretension.ndim == 0:
-            pretension = jnp.broadcast_to(pretension, (robot.n_cables,))
-        pretension = check_tensions(robot, pretension, "pretension", check_traced=throw)
+    pretension = pretension_argument(robot, pretension, throw)
     start = check_configuration(robot, q0)
     if start is None:
         start = jnp.zeros((robot.n_disks, 3))
@@ -203,6 +197,17 @@ def displacement_arguments(robot: Robot, displacements, friction, friction_itera
                                                       check_traced=False)
     return (displacements, pretension, friction_sign(robot, friction),
             check_friction_iterations(friction_iterations), start, jnp.asarray(t0))
+
+
+def pretension_argument(robot: Robot, pretension, throw=True):
+    """The checked pre-tension (C,) N of a displacement solve: None is 0, a scalar is every
+    cable's; finite and >= 0 (a one-line `ValueError`; traced, as `check_tensions`)."""
+    if pretension is None:
+        return np.zeros(robot.n_cables)
+    pretension = as_float64(pretension, "pretension")
+    if pretension.ndim == 0:
+        pretension = jnp.broadcast_to(pretension, (robot.n_cables,))
+    return check_tensions(robot, pretension, "pretension", check_traced=throw)
 
 
 def solve_statics_displacement(

@@ -32,4 +32,5 @@ from ._paths import tension_path as tension_path
 from ._sweep import SweepResult as SweepResult
 from ._sweep import sweep_grid as sweep_grid
 from ._sweep import sweep_statics as sweep_statics
+from ._sweep import sweep_statics_displacement as sweep_statics_displacement
 from ._sweep import tip_bend_angles as tip_bend_angles

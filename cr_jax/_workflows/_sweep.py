@@ -1,6 +1,7 @@
-"""Batches of independent static equilibria: `sweep_statics` over tensions (B, C) and
-`sweep_grid` over every combination of per-cable values, and their result, `SweepResult`
-(also what `continuation` returns).
+"""Batches of independent static equilibria: `sweep_statics` over tensions (B, C),
+`sweep_statics_displacement` over base displacements (B, C) and `sweep_grid` over every
+combination of per-cable tensions, and their result, `SweepResult` (also what `continuation`
+returns).
 
 Each equilibrium starts from the straight pose; the batch is evaluated by `vmap` in chunks of
 `chunk_size` (every chunk has the same shape, the last one is padded, so one compilation serves
@@ -19,12 +20,20 @@ from .._batching import chunked_map
 from .._model import FRICTION_MODES, ExternalLoad, Robot, check_robot, friction_sign
 from .._statics import (
     STATUS_MESSAGES,
+    DisplacementSolution,
     StaticsSolution,
     StaticsSolver,
+    pretension_argument,
     resolve_solver,
     solve_statics,
+    solve_statics_displacement,
 )
-from .._validation import any_tracer, check_friction_iterations, check_tension_batch
+from .._validation import (
+    any_tracer,
+    check_displacement_batch,
+    check_friction_iterations,
+    check_tension_batch,
+)
 from ._paths import tension_grid
 
 DEFAULT_CHUNK = 256
@@ -47,11 +56,16 @@ class SweepResult(eqx.Module):
       (B,) quasi-Newton steps (also `iterations`); `status` (B,): the codes of
       `StaticsSolution.status` (0 converged, 1 step limit, 2 non-finite, 3 invalid input,
       4 restart limit); `converged` (B,); `tip_position` (B, 3) m; `tip_rotation` (B, 3, 3).
+    - `displacements` (B, C) m: the base displacements of a displacement sweep
+      (`sweep_statics_displacement`; None otherwise). There `tensions` are the tensions solved
+      for, `solutions` is a batched `DisplacementSolution`, and `slack` (B, C) bool, `gap`
+      (B, C) m and `elongation` (B, C) m are its fields (None for a tension sweep).
     """
 
     tensions: jax.Array
     friction: jax.Array
-    solutions: StaticsSolution
+    solutions: StaticsSolution | DisplacementSolution
+    displacements: jax.Array | None = None
 
     q = _of_solutions("q", "(B, N, 3): (β [1/m], γ [1/m], ε [rad]) per subsegment.")
     disk_positions = _of_solutions("disk_positions", "(B, N, 3) m, base frame.")
@@ -64,6 +78,16 @@ class SweepResult(eqx.Module):
     converged = _of_solutions("converged", "(B,) status == 0.")
     tip_position = _of_solutions("tip_position", "(B, 3) m.")
     tip_rotation = _of_solutions("tip_rotation", "(B, 3, 3).")
+
+    slack = property(lambda self: self._of_displacement("slack"),
+                     doc="(B, C) bool: slack cables (a displacement sweep; else None).")
+    gap = property(lambda self: self._of_displacement("gap"),
+                   doc="(B, C) m: spare unstretched cable (a displacement sweep; else None).")
+    elongation = property(lambda self: self._of_displacement("elongation"),
+                          doc="(B, C) m: cable stretch (a displacement sweep; else None).")
+
+    def _of_displacement(self, name: str):
+        return None if self.displacements is None else getattr(self.solutions, name)
 
     def __len__(self) -> int:
         return int(self.tensions.shape[0])
@@ -97,7 +121,34 @@ def _solve_batch(robot, tensions, s, load, iterations, solver):
     return jax.vmap(one)(tensions)
 
 
+def _solve_displacement_batch(robot, displacements, s, load, iterations, solver, pretension):
+    def one(d):
+        return solve_statics_displacement(robot, d, friction=s, friction_iterations=iterations,
+                                          pretension=pretension, load=load, solver=solver,
+                                          throw=False)
+
+    return jax.vmap(one)(displacements)
+
+
 _solve_batch_compiled = eqx.filter_jit(_solve_batch)
+_solve_displacement_batch_compiled = eqx.filter_jit(_solve_displacement_batch)
+
+
+def _batch_solve(solve, compiled, check, robot, inputs, s, options, chunk_size, progress):
+    """A sweep's `solve(robot, inputs (B, C), s, *options)`: one `vmap` when anything is
+    traced, else the batch `check`ed and solved by `compiled` (the same, jitted) in chunks.
+
+    **Returns:** `(inputs, solutions, friction (B,))`, the friction factor of each row the
+    mean of `s` (`SweepResult.friction`)."""
+    if any_tracer(inputs, robot, s, options):
+        x = jnp.asarray(inputs, dtype=jnp.float64)
+        mean = jnp.mean(jnp.asarray(s, dtype=jnp.float64))
+        return x, solve(robot, x, s, *options), jnp.full(x.shape[0], mean)
+    x = check(robot, inputs)
+    s_arr = jnp.asarray(s, dtype=jnp.float64)
+    sol = chunked_map(lambda chunk: compiled(robot, chunk, s_arr, *options), x, chunk_size,
+                      progress, "sweep")
+    return x, sol, np.full(x.shape[0], float(np.mean(np.asarray(s))))
 
 
 def sweep_statics(
@@ -122,20 +173,38 @@ def sweep_statics(
     **Returns:** a `SweepResult` (numpy-backed when called eagerly).
     """
     check_robot(robot)
-    iterations = check_friction_iterations(friction_iterations)
-    s = friction_sign(robot, friction)
-    solver = resolve_solver(solver)
-    if any_tracer(tensions, robot, load, s):
-        t = jnp.asarray(tensions, dtype=jnp.float64)
-        sol = _solve_batch(robot, t, s, load, iterations, solver)
-        return SweepResult(t, jnp.full(t.shape[0], jnp.mean(jnp.asarray(s, dtype=jnp.float64))),
-                           sol)
-    t = check_tension_batch(robot, tensions)
-    s_arr = jnp.asarray(s, dtype=jnp.float64)
-    sol = chunked_map(
-        lambda chunk: _solve_batch_compiled(robot, chunk, s_arr, load, iterations, solver),
-        t, chunk_size, progress, "sweep")
-    return SweepResult(t, np.full(t.shape[0], float(np.mean(np.asarray(s)))), sol)
+    options = (load, check_friction_iterations(friction_iterations), resolve_solver(solver))
+    t, sol, s = _batch_solve(_solve_batch, _solve_batch_compiled, check_tension_batch, robot,
+                             tensions, friction_sign(robot, friction), options, chunk_size,
+                             progress)
+    return SweepResult(t, s, sol)
+
+
+def sweep_statics_displacement(
+    robot: Robot, displacements, *, friction="loading", friction_iterations: int | None = None,
+    pretension=None, load: ExternalLoad | None = None, solver: StaticsSolver | None = None,
+    chunk_size: int = DEFAULT_CHUNK, progress: bool | None = None,
+) -> SweepResult:
+    """Independent displacement-controlled equilibria for a batch of base displacements
+    (B, C) m (positive = pulled in), each from the straight pose with the pre-tension: the
+    batched `solve_statics_displacement`.
+
+    **Arguments:** `friction`, `friction_iterations`, `pretension` (None, a scalar or (C,) N),
+    `load`, `solver`: as in `solve_statics_displacement`, shared by the batch; `chunk_size`,
+    `progress`: as in `sweep_statics` (chunks are split across local devices the same way).
+
+    **Returns:** a `SweepResult` with `displacements` (B, C) m, the solved `tensions` (B, C) N,
+    `slack`, `gap`, `elongation` (B, C) and, per row, `q`, `status`, `num_steps`, ...
+    (`solutions` is a batched `DisplacementSolution`). Rows that did not converge keep their
+    `status` (nothing is raised).
+    """
+    check_robot(robot)
+    options = (load, check_friction_iterations(friction_iterations), resolve_solver(solver),
+               pretension_argument(robot, pretension))
+    d, sol, s = _batch_solve(_solve_displacement_batch, _solve_displacement_batch_compiled,
+                             check_displacement_batch, robot, displacements,
+                             friction_sign(robot, friction), options, chunk_size, progress)
+    return SweepResult(sol.tensions, s, sol, d)
 
 
 def sweep_grid(robot: Robot, *values, **kwargs) -> tuple[SweepResult, tuple[int, ...]]:

@@ -108,11 +108,15 @@ def _print_summary(info, robot, sol, record, tensions, friction_text, plot) -> N
         print(f"plot: {plot}")
 
 
+def check_pretension(value: float | None) -> None:
+    """`--pretension`: None or a finite number >= 0 N (a one-line `ValueError`)."""
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise ValueError(f"--pretension must be a finite number >= 0 N, got {value}")
+
+
 def _displacement_solve(args, robot, friction, k, options):
     """The displacement solve of `run`: (solution, tensions (C,), extra JSON fields)."""
-    if args.pretension is not None and not (math.isfinite(args.pretension)
-                                            and args.pretension >= 0):
-        raise ValueError(f"--pretension must be a finite number >= 0 N, got {args.pretension}")
+    check_pretension(args.pretension)
     d = np.asarray(args.displacements, dtype=float) * DISPLACEMENT_UNITS[args.units]
     solver = StaticsSolver(**options)
     sol = solve_statics_displacement(robot, d, friction=friction, friction_iterations=k,

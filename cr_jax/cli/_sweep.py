@@ -5,6 +5,8 @@
                  [--dynamics DURATION [--rtol R] [--sample-rate HZ] [--no-damping]
                   [--chunk-size B]]
                  --out sweep.csv [--plot FILE] [--json]
+    cr-jax sweep --displacement --cable J --from D0 --to D1 --steps K [--units m|mm]
+                 [--pretension T] [--displacements D1 ... DC] [...the same]
 
 The CSV has one row per equilibrium (tensions, friction, tip and disk positions in m, residual,
 converged). `--friction cycle` loads up to --to and unloads back (the hysteresis loop). Without
@@ -15,7 +17,9 @@ one-line warning. With
 `--dynamics DURATION` the sweep is dynamic: for each tension a step from the zero-tension
 equilibrium, simulated for DURATION s (all profiles in one batched `simulate_batch`); the CSV
 then has one row per profile (tensions, final tip position, peak tip displacement, steps,
-status). Rows that did not converge (or integrations that failed) give exit code 3.
+status). Rows that did not converge (or integrations that failed) give exit code 3. With
+`--displacement` the swept input is the cable's base displacement and the tensions are solved
+for (`_sweep_displacement.py`).
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ from ._common import (
     warn,
     write_or_fail,
 )
+from ._statics import DISPLACEMENT_UNITS
+from ._sweep_displacement import check_displacement_options, run_displacement
 
 HELP = "static equilibria along a tension sweep of one cable (with hysteresis cycle)"
 MAX_STEPS = 1_000_000
@@ -59,9 +65,11 @@ def configure(p: argparse.ArgumentParser) -> None:
     """Add the `sweep` arguments to a parser."""
     p.add_argument("--cable", type=int, required=True, help="cable to sweep (1-based)")
     p.add_argument("--from", dest="start", metavar="T0", type=float, default=0.0,
-                   help="first tension of the swept cable, N (default 0)")
+                   help="first tension of the swept cable, N (default 0; with --displacement "
+                        "its displacement, in --units)")
     p.add_argument("--to", dest="stop", metavar="T1", type=float, required=True,
-                   help="last (turning, for cycle) tension of the swept cable, N")
+                   help="last (turning, for cycle) tension of the swept cable, N (with "
+                        "--displacement its displacement, in --units)")
     p.add_argument("--steps", type=int, default=100,
                    help="equilibria from --from to --to (a cycle has twice as many)")
     p.add_argument("--friction", choices=("loading", "unloading", "none", "cycle"),
@@ -81,6 +89,20 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FILE", default=None,
                    help="plot of tip x0/z0 and tip bend angle against the tension (PNG/PDF/SVG)")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
+    m = p.add_argument_group("displacement sweep")
+    m.add_argument("--displacement", action="store_true",
+                   help="sweep the base displacement of --cable instead of its tension "
+                        "(position-controlled motors; --from/--to in --units, pulled in > 0); "
+                        "the tensions are solved for (static equilibria only)")
+    m.add_argument("--displacements", metavar="D", type=float, nargs="+", default=None,
+                   help="with --displacement: displacements of all cables, in --units, held "
+                        "during the sweep (the swept cable's entry is ignored); default 0")
+    m.add_argument("--units", choices=tuple(DISPLACEMENT_UNITS), default=None,
+                   help="with --displacement: unit of --from, --to and --displacements, and of "
+                        "the CSV's D columns (default m)")
+    m.add_argument("--pretension", metavar="T", type=float, default=None,
+                   help="with --displacement: the tension of every cable at the straight robot "
+                        "at zero displacement, N (default 0)")
     d = p.add_argument_group("dynamic sweep")
     d.add_argument("--dynamics", metavar="DURATION", type=float, default=None,
                    help="simulate, for each tension, a step from the zero-tension equilibrium for "
@@ -104,6 +126,15 @@ def _check_sweep(args, robot) -> None:
     check_at_least("--steps", args.steps, 2)
     if args.steps > MAX_STEPS:
         raise ValueError(f"--steps must be <= {MAX_STEPS}, got {args.steps}")
+    if args.displacement:
+        check_displacement_options(args, robot)
+        for name, v in (("--from", args.start), ("--to", args.stop)):
+            if not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite displacement, got {v}")
+        return
+    for name in ("--displacements", "--units", "--pretension"):
+        if getattr(args, name[2:]) is not None:
+            raise ValueError(f"{name} needs --displacement")
     for name, v in (("--from", args.start), ("--to", args.stop)):
         if not math.isfinite(v) or v < 0:
             raise ValueError(f"{name} must be a finite tension >= 0 N, got {v}")
@@ -143,6 +174,9 @@ def run(args) -> int:
     distinct_outputs(out=out, plot=plot)
     if against_direction is not None:
         warn(against_direction)
+    if args.displacement:
+        args.units = args.units or "m"
+        return run_displacement(args, robot, info, k, out, plot)
     if args.dynamics is not None:
         return _run_dynamic(args, robot, info, base, k, out, plot)
 
