@@ -7,11 +7,14 @@ trust-region Newton corrector), `_plausibility` (disk collisions) and `_implicit
 JVP) -> `_solve` (solve_statics) -> `_compiled` (compile_statics: a fixed robot's solve as a
 compiled callable), `_history` (solve_statics_history: a tension sequence with the contacts'
 friction carried along). Displacement control: `_stretch` (cable stretch and slack
-complementarity) -> `_displacement_solution` -> `_displacement` (solve_statics_displacement).
+complementarity) -> `_displacement_solution`, `_joint_newton` (its quasi-Newton solve) ->
+`_displacement` (solve_statics_displacement) -> `_compiled` (compile_statics_displacement).
 """
 
+from ._compiled import CompiledDisplacementStatics as CompiledDisplacementStatics
 from ._compiled import CompiledStatics as CompiledStatics
 from ._compiled import compile_statics as compile_statics
+from ._compiled import compile_statics_displacement as compile_statics_displacement
 from ._displacement import displacement_arguments as displacement_arguments
 from ._displacement import pretension_argument as pretension_argument
 from ._displacement import solve_statics_displacement as solve_statics_displacement

@@ -192,11 +192,18 @@ def displacement_arguments(robot: Robot, displacements, friction, friction_itera
     start = check_configuration(robot, q0)
     if start is None:
         start = jnp.zeros((robot.n_disks, 3))
+    return (displacements, pretension, friction_sign(robot, friction),
+            check_friction_iterations(friction_iterations), start,
+            start_tensions(robot, q0, pretension))
+
+
+def start_tensions(robot: Robot, q0, pretension) -> jax.Array:
+    """The tensions (C,) N a solve starts from: those of `q0` if it is a previous solution
+    (it has `tensions`), else the pre-tension."""
     t0 = getattr(q0, "tensions", None)
     t0 = pretension if t0 is None else check_tensions(robot, t0, "q0.tensions",
                                                       check_traced=False)
-    return (displacements, pretension, friction_sign(robot, friction),
-            check_friction_iterations(friction_iterations), start, jnp.asarray(t0))
+    return jnp.asarray(t0)
 
 
 def pretension_argument(robot: Robot, pretension, throw=True):
