@@ -6,7 +6,8 @@ Reports, in one run: compile time; median warm single-solve time (`solve_statics
 costs when no member needs it); a path of 1,000 tensions by `continuation` (warm starts) beside
 `sweep_statics`; the same for the tip Jacobian with respect to the tensions
 (implicit differentiation); displacement-controlled statics (`solve_statics_displacement`,
-tendons of E_t A_t = 2e4 N, displacements of -1..1 mm) single and batched beside the tension
+tendons of E_t A_t = 2e4 N, displacements of -1..1 mm: a single solve through the public API,
+a call of `compile_statics_displacement`, a jitted single solve, batches) beside the tension
 solve; and, as the baseline, a plain Newton method that forms the dense
 autodiff Jacobian at every step (8 fixed steps, the same residual).
 
@@ -76,8 +77,9 @@ DISPLACEMENT_STIFFNESS, DISPLACEMENT_RANGE = 2e4, 1e-3
 
 
 def displacement_rows(sizes, repeats, rng, tension_single_s) -> dict:
-    """Displacement statics on the paper robot with tendons of `DISPLACEMENT_STIFFNESS`:
-    a jitted single solve and a `vmap` batch of each size (random displacements within
+    """Displacement statics on the paper robot with tendons of `DISPLACEMENT_STIFFNESS`: a
+    single solve end to end (public API, eager), a call of the compiled solver, a jitted
+    single solve and a `vmap` batch of each size (random displacements within
     ±`DISPLACEMENT_RANGE`), each with its compile time, beside the jitted tension solve."""
     robot = cr.paper_robot(tendon_stiffness=DISPLACEMENT_STIFFNESS)
 
@@ -86,13 +88,17 @@ def displacement_rows(sizes, repeats, rng, tension_single_s) -> dict:
         return sol.tip_position, sol.status
 
     single, batched = jax.jit(solve), jax.jit(jax.vmap(solve))
+    compiled = cr.compile_statics_displacement(robot, throw=False)
     inputs = [jnp.asarray(rng.uniform(-DISPLACEMENT_RANGE, DISPLACEMENT_RANGE, 3))
               for _ in range(repeats)]
-    t_first = first_call(single, inputs[0])
-    it = iter(inputs * 2)
-    t_single = median_time(lambda: single(next(it)), repeats=repeats)
-    rows = {"single": {"compile_s": t_first - t_single, "median_ms": 1e3 * t_single,
-                       "ratio_to_tension_solve": t_single / tension_single_s}}
+    rows = {}
+    for name, fn in (("end_to_end", lambda d: solve(d)[0]),
+                     ("compiled", lambda d: compiled(d).tip_position), ("single", single)):
+        t_first = first_call(fn, inputs[0])
+        it = iter(inputs * 2)
+        t_single = median_time(lambda fn=fn: fn(next(it)), repeats=repeats)
+        rows[name] = {"compile_s": t_first - t_single, "median_ms": 1e3 * t_single,
+                      "ratio_to_tension_solve": t_single / tension_single_s}
     for n in sizes:
         batch = jnp.asarray(rng.uniform(-DISPLACEMENT_RANGE, DISPLACEMENT_RANGE, (n, 3)))
         t_first = first_call(batched, batch)
@@ -105,11 +111,14 @@ def displacement_rows(sizes, repeats, rng, tension_single_s) -> dict:
 
 
 def print_displacement_rows(rows, sizes) -> None:
-    single = rows["single"]
     print(f"displacement statics (E_t A_t = {DISPLACEMENT_STIFFNESS:g} N, |Δ| <= "
-          f"{1e3 * DISPLACEMENT_RANGE:g} mm), single (jit): median {single['median_ms']:.3f} ms "
-          f"= {single['ratio_to_tension_solve']:.1f} x the tension solve, compile "
-          f"{single['compile_s']:.1f} s")
+          f"{1e3 * DISPLACEMENT_RANGE:g} mm), beside the jitted tension solve:")
+    for name, label in (("end_to_end", "single (public API)"),
+                        ("compiled", "single (cr.compile_statics_displacement, a call)"),
+                        ("single", "single (jit)")):
+        row = rows[name]
+        print(f"  {label}: median {row['median_ms']:.3f} ms = "
+              f"{row['ratio_to_tension_solve']:.1f} x, compile {row['compile_s']:.1f} s")
     for n in sizes:
         row = rows[f"batch_{n}"]
         print(f"  batch {n}: {row['per_second']:.0f} eq/s (compile {row['compile_s']:.1f} s); "

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 
 from ._broyden import MAX_RESTARTS, line_search, matvec
 from ._options import StaticsSolver
-from ._residual import angle_scale, forward_difference_jacobian
+from ._residual import angle_scale
 from ._solution import CONVERGED, INVALID_INPUT, NON_FINITE, RESTART_LIMIT, STEP_LIMIT
 from ._stretch import (
     complementarity_slopes,
@@ -51,14 +51,16 @@ def tension_model(x0, robot, s, load, iterations):
     1e-7 rad of bend or twist, 1e-6 N) at T0 and T0 + 1 N e_j are accurate enough: C + 1
     Jacobians from (C + 1)(m + 1) residuals in one vectorised evaluation."""
     n, c = robot.n_coordinates, robot.n_cables
-    unit = jnp.concatenate([jnp.zeros((1, c)), jnp.eye(c)])
-    points = jnp.concatenate([jnp.broadcast_to(x0[:n], (c + 1, n)), x0[n:] + unit], axis=1)
+    m = n + c
     h = jnp.concatenate([1e-7 * angle_scale(robot).reshape(n), jnp.full(c, 1e-6)])
-
-    def residual(x):
-        return smooth_residual(x, robot, s, load, iterations)
-
-    jacs = jax.vmap(lambda x: forward_difference_jacobian(residual, x, residual(x), h))(points)
+    # Row (i, 0) is the base point i (T0, then T0 + 1 N e_j), row (i, 1 + k) it plus h_k e_k.
+    bases = jnp.concatenate([jnp.broadcast_to(x0[:n], (c + 1, n)),
+                             x0[n:] + jnp.concatenate([jnp.zeros((1, c)), jnp.eye(c)])], 1)
+    steps = jnp.concatenate([jnp.zeros((1, m)), jnp.diag(h)])
+    points = (bases[:, None, :] + steps[None]).reshape(-1, m)
+    values = jax.vmap(lambda x: smooth_residual(x, robot, s, load, iterations))(points)
+    values = values.reshape(c + 1, m + 1, m)
+    jacs = jnp.swapaxes((values[:, 1:] - values[:, :1]) / h[None, :, None], 1, 2)
     return jacs[0], jacs[1:] - jacs[0]
 
 
