@@ -31,8 +31,9 @@ from .._validation import (
     check_friction_iterations,
     check_tensions,
 )
+from ._broyden import MAX_RESTARTS
 from ._displacement_solution import DisplacementSolution
-from ._joint_newton import joint_quasi_newton
+from ._joint_newton import joint_quasi_newton, tension_model
 from ._options import StaticsSolver, resolve_solver
 from ._plausibility import implausible_shape
 from ._solution import (
@@ -49,6 +50,9 @@ from ._stretch import GAP_STIFFNESS, displacement_equations, joint_residual
 
 #: Steps of the quasi-Newton solve before the continuation fallback takes over.
 FIRST_PHASE_STEPS = 50
+#: Failed line searches of the quasi-Newton solve before the continuation fallback takes over
+#: (each rebuilds the exact Jacobian, which a whole batch pays for).
+FIRST_PHASE_RESTARTS = 3
 #: Quasi-Newton steps one stage of the continuation fallback may take.
 STAGE_STEPS = 30
 #: The first step of the displacement fraction in the continuation, and the smallest.
@@ -94,7 +98,9 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
         # leaves the rest of `max_steps` to it (near a fold the quasi-Newton steps crawl).
         budget = (jnp.minimum(solver.max_steps, FIRST_PHASE_STEPS) if solver.continuation
                   else solver.max_steps)
-        first = joint_quasi_newton(x0, frozen, iterations, solver, invalid, budget)
+        restarts = FIRST_PHASE_RESTARTS if solver.continuation else MAX_RESTARTS
+        first = joint_quasi_newton(x0, frozen, iterations, solver, invalid, budget,
+                                   max_restarts=restarts)[:4]
     x_raw, res, k, status = first
     fraction = jnp.ones(())
     if phases != QUASI_NEWTON:
@@ -149,26 +155,32 @@ def displacement_continuation(x_start, params, iterations, solver, active, max_s
     load continuation: the last equilibrium found, at displacement fraction `fraction`.
     """
     robot, displacements, pretension, s, load = params
+    # One Jacobian model for every stage (at the start: under `vmap` from straight, shared by
+    # the batch), and the secant correction carried from each equilibrium to the next stage:
+    # a stage costs its steps, however many members of a batch run it.
+    model = tension_model(x_start, robot, s, load, iterations)
 
     def stage(p):
-        alpha, x_acc, step, steps, done, gave_up, res = p
+        alpha, x_acc, step, steps, done, gave_up, res, correction = p
         target = jnp.minimum(alpha + step, 1.0)
         scaled = (robot, target * displacements, pretension, s, load)
-        x, res_t, k, status = joint_quasi_newton(x_acc, scaled, iterations, solver, ~active,
-                                            jnp.minimum(STAGE_STEPS, max_steps - steps))
+        x, res_t, k, status, corrected = joint_quasi_newton(
+            x_acc, scaled, iterations, solver, ~active,
+            jnp.minimum(STAGE_STEPS, max_steps - steps), model=model, correction=correction)
         ok = status == CONVERGED
         return (jnp.where(ok, target, alpha), jnp.where(ok, x, x_acc),
                 jnp.where(ok, jnp.minimum(2.0 * step, 1.0 - target), 0.5 * step), steps + k,
                 ok & (target >= 1.0), ~ok & (0.5 * step < MIN_LOAD_STEP),
-                jnp.where(ok, res_t, res))
+                jnp.where(ok, res_t, res), jnp.where(ok, corrected, correction))
 
     def going(p):
-        _, _, _, steps, done, gave_up, _ = p
+        _, _, _, steps, done, gave_up, _, _ = p
         return active & ~done & ~gave_up & (steps < max_steps)
 
     start = (jnp.zeros(()), x_start, jnp.asarray(FIRST_LOAD_STEP), jnp.zeros((), jnp.int32),
-             jnp.asarray(False), jnp.asarray(False), jnp.asarray(jnp.inf))
-    alpha, x, _, steps, done, gave_up, res = jax.lax.while_loop(going, stage, start)
+             jnp.asarray(False), jnp.asarray(False), jnp.asarray(jnp.inf),
+             jnp.zeros_like(model[0]))
+    alpha, x, _, steps, done, gave_up, res, _ = jax.lax.while_loop(going, stage, start)
     status = jnp.select([done, gave_up], [CONVERGED, CONTINUATION_FAILED], STEP_LIMIT)
     return x, res, steps, status, alpha
 

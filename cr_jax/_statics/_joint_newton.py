@@ -45,30 +45,42 @@ FIRST_DAMPING, LEAST_DAMPING = 1e-6, 1e-9
 
 def tension_model(x0, robot, s, load, iterations):
     """∂G/∂x at the pose of x0 as an affine function of the tensions: `(J0 (m, m), D (C, m,
-    m))` with ∂G/∂x(q0, T) ≈ J0 + Σ_j (T_j − T0_j) D_j (exact for the equilibrium rows, whose
-    forces are linear in the applied tensions at a fixed pose, and to first order in the
+    m), T0 (C,))` with ∂G/∂x(q0, T) ≈ J0 + Σ_j (T_j − T0_j) D_j (exact for the equilibrium
+    rows, whose forces are linear in the applied tensions at a fixed pose, and to first order in the
     tendon compliance for λ). It seeds Broyden's method, so forward differences (steps of
     1e-7 rad of bend or twist, 1e-6 N) at T0 and T0 + 1 N e_j are accurate enough: C + 1
     Jacobians from (C + 1)(m + 1) residuals in one vectorised evaluation."""
     n, c = robot.n_coordinates, robot.n_cables
-    m = n + c
-    h = jnp.concatenate([1e-7 * angle_scale(robot).reshape(n), jnp.full(c, 1e-6)])
-    # Row (i, 0) is the base point i (T0, then T0 + 1 N e_j), row (i, 1 + k) it plus h_k e_k.
     bases = jnp.concatenate([jnp.broadcast_to(x0[:n], (c + 1, n)),
                              x0[n:] + jnp.concatenate([jnp.zeros((1, c)), jnp.eye(c)])], 1)
+    jacs = smooth_jacobians(bases, robot, s, load, iterations)
+    return jacs[0], jacs[1:] - jacs[0], x0[n:]
+
+
+def smooth_jacobians(points, robot, s, load, iterations):
+    """∂G/∂x (P, m, m) of `smooth_residual` at points (P, m) by forward differences (steps of
+    1e-7 rad of bend or twist, 1e-6 N): P (m + 1) residuals in one vectorised evaluation."""
+    n, c = robot.n_coordinates, robot.n_cables
+    m = n + c
+    h = jnp.concatenate([1e-7 * angle_scale(robot).reshape(n), jnp.full(c, 1e-6)])
+    # Row (i, 0) is point i, row (i, 1 + k) it plus h_k e_k.
     steps = jnp.concatenate([jnp.zeros((1, m)), jnp.diag(h)])
-    points = (bases[:, None, :] + steps[None]).reshape(-1, m)
-    values = jax.vmap(lambda x: smooth_residual(x, robot, s, load, iterations))(points)
-    values = values.reshape(c + 1, m + 1, m)
-    jacs = jnp.swapaxes((values[:, 1:] - values[:, :1]) / h[None, :, None], 1, 2)
-    return jacs[0], jacs[1:] - jacs[0]
+    shifted = (points[:, None, :] + steps[None]).reshape(-1, m)
+    values = jax.vmap(lambda x: smooth_residual(x, robot, s, load, iterations))(shifted)
+    values = values.reshape(points.shape[0], m + 1, m)
+    return jnp.swapaxes((values[:, 1:] - values[:, :1]) / h[None, :, None], 1, 2)
 
 
-def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps):
-    """The solve of the module docstring from x0 (3N + C,), of at most `max_steps` steps;
-    `skip` (a traced bool) takes no step (a member of a batch with invalid input).
+def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_steps, *,
+                       model=None, correction=None, max_restarts=MAX_RESTARTS):
+    """The solve of the module docstring from x0 (3N + C,), of at most `max_steps` steps and
+    `max_restarts` failed line searches; `skip` (a traced bool) takes no step (a member of a
+    batch with invalid input). `model`: a `tension_model` to use (default: at x0);
+    `correction` (m, m): the secant correction to start from (default 0), e.g. the one a
+    previous solve of a nearby problem ended with.
 
-    **Returns:** `(x, residual () N m, steps (), status ())` with the codes of `_solution.py`.
+    **Returns:** `(x, residual () N m, steps (), status (), correction (m, m))` with the codes
+    of `_solution.py`.
     """
     robot, displacements, pretension, s, load = params
     n = robot.n_coordinates
@@ -90,8 +102,7 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
 
     # At the default start (straight, with the pre-tension) the model depends on neither the
     # displacements nor the pre-tension: under `vmap` over those, one for the whole batch.
-    jac0, slopes = tension_model(x0, robot, s, load, iterations)
-    t0 = x0[n:]
+    jac0, slopes, t0 = tension_model(x0, robot, s, load, iterations) if model is None else model
 
     def model(x):
         return jac0 + jnp.sum((x[n:] - t0)[:, None, None] * slopes, axis=0)
@@ -122,27 +133,20 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
                                    (jnp.where(jnp.isfinite(newton), newton, 0.0), damping > 0))
         return dx
 
-    def refresh(carry):
-        # The exact Jacobian of G at x, one forward-mode column per trip of this loop itself:
-        # a loop nested in it would be loop-invariant here (x does not change), and XLA would
-        # hoist it out, into every step, needed or not.
-        state, jac, j = carry
-        x, z, correction, k, ok, _, restarts, damping = state
-        _, col = jax.jvp(lambda y: smooth_residual(y, robot, s, load, iterations), (x,),
-                         (jnp.zeros(scale.size).at[j].set(1.0),))
-        jac = jac.at[:, j].set(col)
-        done = j == scale.size - 1
-        correction = jnp.where(done, jac - model(x), correction)
-        return (x, z, correction, k, ok, ~done, restarts, damping), jac, jnp.where(done, 0, j + 1)
+    def refresh(state):
+        # A new Jacobian of G at x. The barrier ties x to the loop's carry: computed from the
+        # loop-invariant x alone, XLA would hoist it out of this loop, into every step.
+        x, _ = jax.lax.optimization_barrier((state[0], state[5]))
+        jac = smooth_jacobians(x[None], robot, s, load, iterations)[0]
+        return (state[0], state[1], jac - model(x), *state[3:5], False, *state[6:])
 
     def active(state):
         _, z, _, k, ok, _, restarts, _ = state
-        return ((~ok) & (k < max_steps) & (restarts <= MAX_RESTARTS)
+        return ((~ok) & (k < max_steps) & (restarts <= max_restarts)
                 & jnp.all(jnp.isfinite(z)) & ~skip)
 
     def step(state):
-        state, _, _ = jax.lax.while_loop(lambda c: c[0][5], refresh,
-                                         (state, jnp.zeros((scale.size, scale.size)), 0))
+        state = jax.lax.while_loop(lambda c: c[5], refresh, state)
         x, z, jac_g, k, _, _, restarts, damping = state
         dx = newton_step(x, z, jac_g, damping)
         biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
@@ -162,14 +166,15 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
 
     z0 = evaluate(x0)
     _, ok0, _ = measure(x0, z0)
-    state = (x0, z0, jnp.zeros_like(jac0), 0, ok0, jnp.asarray(False), 0, jnp.zeros(()))
-    x, z, _, k, ok, _, restarts, _ = jax.lax.while_loop(active, step, state)
+    correction = jnp.zeros_like(jac0) if correction is None else correction
+    state = (x0, z0, correction, 0, ok0, jnp.asarray(False), 0, jnp.zeros(()))
+    x, z, correction, k, ok, _, restarts, _ = jax.lax.while_loop(active, step, state)
     res, _, _ = measure(x, z)
     finite = jnp.all(jnp.isfinite(z))
-    failed = jnp.where(restarts > MAX_RESTARTS, RESTART_LIMIT, STEP_LIMIT)
+    failed = jnp.where(restarts > max_restarts, RESTART_LIMIT, STEP_LIMIT)
     status = jnp.where(ok, CONVERGED, jnp.where(finite, failed, NON_FINITE))
     status = jnp.where(skip, INVALID_INPUT, status)
-    return x, jnp.where(skip, jnp.inf, res), k, status
+    return x, jnp.where(skip, jnp.inf, res), k, status, correction
 
 
 def secant_update(jac, ds, dg):
