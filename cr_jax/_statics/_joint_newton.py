@@ -107,32 +107,6 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
     def model(x):
         return jac0 + jnp.sum((x[n:] - t0)[:, None, None] * slopes, axis=0)
 
-    def newton_step(x, z, jac_g, damping):
-        # The Jacobian of F: G's rows for Q, and for ψ its slopes times those of (T, g).
-        m = scale.size
-        jac_g = model(x) + jac_g
-        slope_t, slope_g = complementarity_slopes(x[n:], free_length - z[m + n:])
-        rows = jnp.eye(m)[n:] * slope_t[:, None] - slope_g[:, None] * jac_g[n:]
-        jac = jnp.concatenate([jac_g[:n], rows])
-        r = z[:m]
-        newton = -jnp.linalg.solve(jac, r)
-
-        def damped(c):
-            # Levenberg–Marquardt on the scaled Js = diag(scale) J: (JsᵀJs + λ diag(JsᵀJs))
-            # dx = −Jsᵀ diag(scale) r; a loop of at most one trip, so that under `vmap` it
-            # is computed only while some member is damped.
-            scaled = jac * scale[:, None]
-            normal = scaled.T @ scaled
-            diag = jnp.diag(normal)
-            lam = jnp.maximum(damping, LEAST_DAMPING)
-            step = -jnp.linalg.solve(normal + lam * jnp.diag(diag + 1e-12 * jnp.max(diag)),
-                                     scaled.T @ (scale * r))
-            return jnp.where(jnp.isfinite(step), step, 0.0), False
-
-        dx, _ = jax.lax.while_loop(lambda c: c[1], damped,
-                                   (jnp.where(jnp.isfinite(newton), newton, 0.0), damping > 0))
-        return dx
-
     def refresh(state):
         # A new Jacobian of G at x. The barrier ties x to the loop's carry: computed from the
         # loop-invariant x alone, XLA would hoist it out of this loop, into every step.
@@ -148,7 +122,9 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
     def step(state):
         state = jax.lax.while_loop(lambda c: c[5], refresh, state)
         x, z, jac_g, k, _, _, restarts, damping = state
-        dx = newton_step(x, z, jac_g, damping)
+        m = scale.size
+        gap = free_length - z[m + n:]
+        dx = newton_direction(model(x) + jac_g, x[n:], gap, z[:m], scale, damping)
         biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
         dx = dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
         alpha, z_new, good = line_search(evaluate, measure, x, z, dx)
@@ -175,6 +151,32 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
     status = jnp.where(ok, CONVERGED, jnp.where(finite, failed, NON_FINITE))
     status = jnp.where(skip, INVALID_INPUT, status)
     return x, jnp.where(skip, jnp.inf, res), k, status, correction
+
+
+def newton_direction(jac_g, tensions, gap, r, scale, damping):
+    """The step (m,) for the joint residual r (m,) from the Jacobian of G (m, m): that of F
+    is G's rows for Q, and for ψ its slopes at (T (C,), g (C,) m) times those of (T, g).
+    With `damping` > 0 a Levenberg–Marquardt step instead, on the scaled Js = diag(scale) J:
+    (JsᵀJs + λ diag(JsᵀJs)) dx = −Jsᵀ diag(scale) r."""
+    m, c = r.shape[0], tensions.shape[0]
+    slope_t, slope_g = complementarity_slopes(tensions, gap)
+    rows = jnp.eye(m)[m - c:] * slope_t[:, None] - slope_g[:, None] * jac_g[m - c:]
+    jac = jnp.concatenate([jac_g[:m - c], rows])
+    newton = -jnp.linalg.solve(jac, r)
+
+    def damped(carry):
+        # A loop of at most one trip: under `vmap` computed only while some member is damped.
+        scaled = jac * scale[:, None]
+        normal = scaled.T @ scaled
+        diag = jnp.diag(normal)
+        lam = jnp.maximum(damping, LEAST_DAMPING)
+        step = -jnp.linalg.solve(normal + lam * jnp.diag(diag + 1e-12 * jnp.max(diag)),
+                                 scaled.T @ (scale * r))
+        return jnp.where(jnp.isfinite(step), step, 0.0), False
+
+    dx, _ = jax.lax.while_loop(lambda c: c[1], damped,
+                               (jnp.where(jnp.isfinite(newton), newton, 0.0), damping > 0))
+    return dx
 
 
 def secant_update(jac, ds, dg):
