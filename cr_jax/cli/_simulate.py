@@ -56,7 +56,7 @@ from ._common import (
     warn,
     write_or_fail,
 )
-from ._statics import DISPLACEMENT_UNITS
+from ._statics import DISPLACEMENT_UNITS, add_displacement_options
 
 HELP = ("simulate the motion after a step in the cable tensions or motor displacements "
         "(Kane's equations, diffrax)")
@@ -73,11 +73,7 @@ def configure(p: argparse.ArgumentParser) -> None:
                         help="how far each motor pulls its cable in at the base (negative = "
                              "paid out), in --units, as a step at t = 0; needs a robot file "
                              "with a finite tendon_stiffness")
-    p.add_argument("--units", choices=tuple(DISPLACEMENT_UNITS), default="m",
-                   help="unit of --displacements (default m)")
-    p.add_argument("--pretension", metavar="T", type=float, default=None,
-                   help="with --displacements: the tension of every cable at the straight "
-                        "robot at zero displacement, N (default 0)")
+    add_displacement_options(p)
     p.add_argument("--duration", metavar="S", type=float, required=True,
                    help="simulated time, s")
     p.add_argument("--initial", choices=("equilibrium", "straight"), default="equilibrium",

@@ -44,6 +44,15 @@ HELP = "static equilibrium for given cable tensions or displacements"
 DISPLACEMENT_UNITS = {"m": 1.0, "mm": 1e-3}
 
 
+def add_displacement_options(p: argparse.ArgumentParser) -> None:
+    """`--units` and `--pretension`, the options of `--displacements` (statics, simulate)."""
+    p.add_argument("--units", choices=tuple(DISPLACEMENT_UNITS), default="m",
+                   help="unit of --displacements (default m)")
+    p.add_argument("--pretension", metavar="T", type=float, default=None,
+                   help="with --displacements: the tension of every cable at the straight "
+                        "robot at zero displacement, N (default 0)")
+
+
 def configure(p: argparse.ArgumentParser) -> None:
     """Add the `statics` arguments to a parser."""
     inputs = p.add_mutually_exclusive_group(required=True)
@@ -52,11 +61,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     inputs.add_argument("--displacements", metavar="D", type=float, nargs="+",
                         help="how far each cable is pulled in at the base (one per cable; "
                              "negative = paid out), in --units; the tensions are solved for")
-    p.add_argument("--units", choices=tuple(DISPLACEMENT_UNITS), default="m",
-                   help="unit of --displacements (default m)")
-    p.add_argument("--pretension", metavar="T", type=float, default=None,
-                   help="with --displacements: the tension of every cable at the straight "
-                        "robot at zero displacement, N (default 0)")
+    add_displacement_options(p)
     p.add_argument(
         "--friction", choices=("none", "loading", "unloading"), default="loading",
         help="cable-disk friction bound: loading (s = -1, tension falls toward the tip; default), "
