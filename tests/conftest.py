@@ -7,10 +7,8 @@
   2 cores), later runs reuse it. `CR_JAX_CACHE_DIR=""` disables it.
 - A few cheap robot fixtures. Expensive, compiled objects live in `helpers.py` at module level so
   that every test module shares one compiled version.
-- The suite runs on two pytest-xdist workers (pyproject's addopts), one module at a time per
-  worker (`--dist loadgroup`). Modules that reuse each other's compiled programs in one process
-  are one group (`SHARED_COMPILATIONS`), so they stay in one worker: the notebooks run the
-  identification on the same kernels as the identification and CLI fit tests.
+- The suite runs on two pytest-xdist workers (pyproject's addopts), one whole module at a time per
+  worker (`--dist loadfile`), so module fixtures and their compiled programs stay together.
 """
 
 from __future__ import annotations
@@ -31,17 +29,6 @@ sys.path.insert(0, str(pathlib.Path(__file__).parent))
 import cr_jax  # noqa: E402
 
 cr_jax.enable_compilation_cache()
-
-#: Test modules that must share a worker (and so its compiled programs): module -> group.
-SHARED_COMPILATIONS = dict.fromkeys(
-    ("test_notebooks", "test_identify", "test_identify_mocap", "test_cli_workflows"),
-    "identification")
-
-
-def pytest_collection_modifyitems(config, items):
-    for item in items:
-        module = item.module.__name__
-        item.add_marker(pytest.mark.xdist_group(SHARED_COMPILATIONS.get(module, module)))
 
 
 @pytest.fixture(scope="session")
