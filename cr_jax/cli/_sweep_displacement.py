@@ -87,8 +87,9 @@ def run_displacement(args, robot, info, k, out, plot) -> int:
         print(f"robot: {info['source']} ({robot.n_disks} disks, {robot.n_cables} cables)")
         print(f"displaced cable {args.cable} from {args.start:g} to {args.stop:g} {units}, "
               f"friction {args.friction}: {len(result)} equilibria, {int(conv.sum())} converged")
+        slack_last = ", ".join(str(int(j) + 1) for j in np.flatnonzero(slack[-1])) or "none"
         print(f"last: tensions {', '.join(f'{t:.4g}' for t in np.asarray(result.tensions)[-1])}"
-              f" N, slack cables {[j + 1 for j in np.flatnonzero(slack[-1])] or 'none'}; tip x "
+              f" N, slack cables {slack_last}; tip x "
               f"= {tip[0]:.3f} mm, y = {tip[1]:.3f} mm, z = {tip[2]:.3f} mm")
         print(f"csv: {out}" + ("" if plot is None else f"; plot: {plot}"))
     failed = int((~conv).sum())
