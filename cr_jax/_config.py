@@ -4,6 +4,12 @@
   loses the equilibria and the energy balance, so importing cr_jax turns on `jax_enable_x64`.
 - `enable_compilation_cache`: JAX's persistent compilation cache, used by the command line so
   that a second run of a command starts faster.
+- `XLA_CPU_FLAGS`: XLA:CPU settings that importing cr_jax adds to `$XLA_FLAGS` (before JAX
+  starts its CPU backend; `CR_JAX_XLA_FLAGS=0` leaves `$XLA_FLAGS` alone). jaxlib 0.10 hands
+  small reductions (the 3x3 multiply-and-sum products of `_model/_vec3.py`) to YNNPACK
+  library fusions, which cost far more than the loops XLA emits itself: without them a
+  jitted statics solve of the paper robot took 0.35 ms instead of 0.83 ms, and a batched
+  statics residual 2.9 instead of 5.8 µs per member (`scripts/bench_statics.py`, 2026-12-17).
 """
 
 from __future__ import annotations
@@ -14,6 +20,31 @@ import pathlib
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+#: Added to `$XLA_FLAGS` at import (see the module docstring): no YNNPACK library fusions.
+XLA_CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=",)
+#: Environment variable that, set to "0", keeps cr_jax from touching `$XLA_FLAGS`.
+XLA_FLAGS_ENV = "CR_JAX_XLA_FLAGS"
+
+
+def add_xla_cpu_flags() -> None:
+    """Append `XLA_CPU_FLAGS` to `$XLA_FLAGS` unless the user set that flag (or opted out).
+
+    XLA reads `$XLA_FLAGS` when JAX first creates a backend, so this acts only if no JAX
+    computation ran before cr_jax was imported. The flag exists in the jaxlib versions
+    pyproject.toml admits (0.10.x); XLA stops the process on an unknown flag, so other
+    versions are left alone."""
+    if os.environ.get(XLA_FLAGS_ENV, "1").strip() == "0":
+        return
+    if not jax.__version_info__[:2] == (0, 10):
+        return
+    flags = os.environ.get("XLA_FLAGS", "")
+    missing = [f for f in XLA_CPU_FLAGS if f.split("=")[0] not in flags]
+    if missing:
+        os.environ["XLA_FLAGS"] = " ".join([flags, *missing]).strip()
+
+
+add_xla_cpu_flags()
 
 __version__ = "0.1.0"
 

@@ -8,7 +8,10 @@
 - A few cheap robot fixtures. Expensive, compiled objects live in `helpers.py` at module level so
   that every test module shares one compiled version.
 - The suite runs on two pytest-xdist workers (pyproject's addopts), one whole module at a time per
-  worker (`--dist loadfile`), so module fixtures and their compiled programs stay together.
+  worker (`--dist loadfile`), so module fixtures and their compiled programs stay together. The
+  modules are handed out heaviest first (`HEAVY_MODULES`, with `--no-loadscope-reorder`; xdist's
+  own order is by number of tests, which left two 1-minute modules for the end of a cold run):
+  longest-first keeps both workers busy until the end.
 """
 
 from __future__ import annotations
@@ -29,6 +32,36 @@ sys.path.insert(0, str(pathlib.Path(__file__).parent))
 import cr_jax  # noqa: E402
 
 cr_jax.enable_compilation_cache()
+
+#: Test modules by their cost in a cold run, heaviest first (seconds summed over the module's
+#: tests, `--durations=0`, 2026-12-16, machine shared: relative costs only); the rest follow in
+#: collection order.
+HEAVY_MODULES = (
+    "test_dynamics_batch.py",  # 223 s: reverse and forward mode through diffrax
+    "test_identify_history.py",  # 197
+    "test_statics.py",  # 196
+    "test_compiled_statics.py",  # 143
+    "test_kane.py",  # 141
+    "test_displacement_statics.py",  # 140
+    "test_sharding.py",  # 131: one subprocess that compiles its programs anew
+    "test_stiction.py",  # 123
+    "test_cli_workflows.py",  # 123
+    "test_derivatives.py",  # 109
+    "test_dynamics.py",  # 101
+    "test_rosenbrock.py",  # 101
+    "test_displacement_dynamics.py",  # 89
+    "test_notebooks.py",  # 81
+    "test_displacement_sweep.py",  # 65
+    "test_paper_dynamics.py",  # 61
+    "test_identify.py",  # 57
+    "test_statics_convergence.py",  # 51
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the heavy modules first (stable: tests keep their order inside a module)."""
+    rank = {name: k for k, name in enumerate(HEAVY_MODULES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 
 
 @pytest.fixture(scope="session")
