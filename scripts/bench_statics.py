@@ -272,14 +272,16 @@ def main(argv=None) -> int:
           f"{os.cpu_count()} CPUs, jax {jax.__version__}")
     single = results["single_solve"]
     print(f"single solve (public API): median {single['median_ms']:.3f} ms, "
-          f"compile {single['compile_s']:.2f} s   [target <= 0.5 ms, compile <= 5 s]")
+          f"compile {single['compile_s']:.2f} s   [target <= 0.3 ms, compile <= 5 s]")
     comp = results["single_solve_compiled"]
     print(f"single solve (cr.compile_statics(robot), then a call): median "
-          f"{comp['median_ms']:.3f} ms, compile {comp['compile_s']:.2f} s   [target <= 0.3 ms]")
+          f"{comp['median_ms']:.3f} ms, compile {comp['compile_s']:.2f} s")
+    print(f"single solve, jitted: median {results['tip_jacobian']['solve_same_jit_ms']:.3f} ms"
+          f"   [target <= 0.2 ms]")
     tj = results["tip_jacobian"]
     print(f"tip Jacobian dtip/dT (jit): median {tj['median_ms']:.3f} ms = "
           f"{tj['ratio_to_solve']:.2f} x one jitted solve ({tj['solve_same_jit_ms']:.3f} ms), "
-          f"compile {tj['compile_s']:.2f} s")
+          f"compile {tj['compile_s']:.2f} s   [target <= 1.5 x]")
     bs = results["baseline_dense_newton_single"]
     print(f"baseline dense-Jacobian Newton, single: {bs['median_ms']:.3f} ms "
           f"({bs['ratio_to_solve_jit']:.1f} x ours)")
@@ -290,7 +292,7 @@ def main(argv=None) -> int:
               f"{row['tip_jacobian']['per_second']:.0f} /s, baseline "
               f"{row['baseline_dense_newton']['per_second']:.0f} eq/s "
               f"-> {row['speedup_vs_baseline']:.1f} x; all converged: {row['all_converged']}"
-              f"   [target >= 20000 eq/s]")
+              f"   [target >= 25000 eq/s]")
         print(f"  the same without the continuation fallback (StaticsSolver(continuation="
               f"False)): {row['solve_without_fallback']['per_second']:.0f} eq/s")
     print_displacement_rows(results["displacement"], sizes)
