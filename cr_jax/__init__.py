@@ -13,7 +13,9 @@ The layout, bottom to top (each layer imports only from the ones below it):
 `_plots` -> `_paper` -> `cli`. This file is the whole public API.
 """
 
+from ._config import XLA_CPU_FLAGS as XLA_CPU_FLAGS
 from ._config import __version__ as __version__
+from ._config import add_xla_cpu_flags as add_xla_cpu_flags
 from ._config import enable_compilation_cache as enable_compilation_cache
 
 # -- the robot and its model --------------------------------------------------------------------

@@ -1,0 +1,110 @@
+"""The XLA:CPU flags cr_jax adds at import (`cr.XLA_CPU_FLAGS`) against none, in one run.
+
+Each setting runs in its own process (XLA reads `$XLA_FLAGS` once, when the backend starts),
+`CR_JAX_XLA_FLAGS=1` (cr_jax's default) and `=0` taking turns, `--rounds` times each, so that a
+change of load hits both alike. Each process reports, for the paper robot (median after
+compile; compile time = first call minus a warm call):
+
+- a jitted `solve_statics` (5, 1, 0.5 N, loading friction) and its compile time;
+- a batch of 1,000 random solves under `vmap` (equilibria/s);
+- the statics residual `generalized_forces` under `vmap`, B = 1,024, in a `fori_loop` (µs per
+  member);
+- `accelerations` at B = 1 and 256 in a `fori_loop` (µs per member).
+
+    python scripts/bench_xla_flags.py [--rounds 2] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+
+def median_time(fn, *args, repeats):
+    import jax
+
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def loop_per_member(fn, x, evaluations=40):
+    """µs per member of `fn` (vmapped over x's leading axis) inside a fori_loop."""
+    import jax
+
+    run = jax.jit(lambda c: jax.lax.fori_loop(0, evaluations, lambda i, y: y + 1e-12 * fn(y), c))
+    jax.block_until_ready(run(x))
+    return 1e6 * median_time(run, x, repeats=5) / evaluations / x.shape[0]
+
+
+def child() -> dict:
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import cr_jax as cr
+
+    robot = cr.paper_robot()
+    n = robot.n_disks
+    out = {"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")}
+    tensions = jnp.array([5.0, 1.0, 0.5])
+    solve = jax.jit(lambda t: cr.solve_statics(robot, t, throw=False).q)
+    first = median_time(solve, tensions, repeats=1)
+    out["jitted_solve_ms"] = 1e3 * median_time(solve, tensions, repeats=200)
+    out["jitted_compile_s"] = first - out["jitted_solve_ms"] / 1e3
+    batch = jnp.asarray(np.random.default_rng(0).uniform(0.0, 10.0, (1000, 3)))
+    solve_batch = jax.jit(jax.vmap(lambda t: cr.solve_statics(robot, t, throw=False).q))
+    jax.block_until_ready(solve_batch(batch))
+    out["batch_1000_eq_per_s"] = 1000 / median_time(solve_batch, batch, repeats=5)
+    q = 0.3 * jnp.ones((1024, n, 3)) * (1 + 0.01 * jnp.arange(1024)[:, None, None])
+    residual = jax.vmap(lambda x: cr.generalized_forces(robot, x, tensions, friction="loading"))
+    out["residual_us_per_member_B1024"] = loop_per_member(residual, q)
+    qd = 0.1 * jnp.ones((n, 3))
+    model = cr.ModelOptions(damping=True)
+    acc = jax.vmap(lambda x: cr.accelerations(robot, x, qd, jnp.array([5.0, 0.0, 0.0]), model))
+    for b in (1, 256):
+        out[f"accelerations_us_per_member_B{b}"] = loop_per_member(acc, q[:b])
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--json")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(child()))
+        return 0
+    runs = {"1": [], "0": []}
+    for _ in range(args.rounds):
+        for setting in ("1", "0"):
+            env = dict(os.environ, CR_JAX_XLA_FLAGS=setting)
+            env.pop("XLA_FLAGS", None)
+            done = subprocess.run([sys.executable, __file__, "--child"], env=env, text=True,
+                                  capture_output=True, check=True)
+            runs[setting].append(json.loads(done.stdout.strip().splitlines()[-1]))
+            print(f"CR_JAX_XLA_FLAGS={setting}: {runs[setting][-1]}", flush=True)
+    keys = [k for k in runs["1"][0] if k != "XLA_FLAGS"]
+    print(f"\n{'quantity':36s} {'with the flags':>16s} {'without':>16s}  (median of "
+          f"{args.rounds} processes each; {os.cpu_count()} CPUs)")
+    for k in keys:
+        with_flags = statistics.median(r[k] for r in runs["1"])
+        without = statistics.median(r[k] for r in runs["0"])
+        print(f"{k:36s} {with_flags:16.3f} {without:16.3f}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(runs, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
