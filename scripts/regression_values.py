@@ -7,7 +7,11 @@ code's layout changes no number.
 `--check` prints, for every quantity, the largest difference relative to the quantity's own
 scale (max |new - old| / max |old|) and exits 1 if any exceeds `--rtol` (default 1e-12) or an
 integer (iteration or step count) differs. The reference was saved before the architecture
-refactor (issue 8). It covers statics (three friction modes, iterated friction, an external load,
+refactor (issue 8) and saved again on 2026-12-17, when cr_jax began to turn off XLA:CPU's YNNPACK
+fusions (`cr.XLA_CPU_FLAGS`). That change rounds the model differently at ~1e-13 relative
+(statics, Kane's terms and modes agreed to 1e-12), which moved the adaptive step counts of the
+friction runs by a few steps and their trajectories within tolerance.
+It covers statics (three friction modes, iterated friction, an external load,
 a two-segment robot), sweeps, continuation, the tip and parameter Jacobians, inverse statics,
 identification, modal analysis, Kane's terms, the dynamics (explicit and implicit solvers,
 smooth friction, batches) and derivatives through the dynamics.
