@@ -7,9 +7,9 @@
 - `XLA_CPU_FLAGS`: XLA:CPU settings that importing cr_jax adds to `$XLA_FLAGS` (before JAX
   starts its CPU backend; `CR_JAX_XLA_FLAGS=0` leaves `$XLA_FLAGS` alone). jaxlib 0.10 hands
   small reductions (the 3x3 multiply-and-sum products of `_model/_vec3.py`) to YNNPACK
-  library fusions, which cost far more than the loops XLA emits itself: without them a
-  jitted statics solve of the paper robot took 0.35 ms instead of 0.83 ms, and a batched
-  statics residual 2.9 instead of 5.8 µs per member (`scripts/bench_statics.py`, 2026-12-17).
+  library fusions, which on these tiny shapes cost more than the loops XLA emits itself: a
+  batch of 1,000 statics solves ran at 13,300-19,000 equilibria/s without them against
+  7,500-9,700 with them, single solves alike (`scripts/bench_xla_flags.py`, 2026-12-17).
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ compile; compile time = first call minus a warm call):
 - a batch of 1,000 random solves under `vmap` (equilibria/s);
 - the statics residual `generalized_forces` under `vmap`, B = 1,024, in a `fori_loop` (µs per
   member);
-- `accelerations` at B = 1 and 256 in a `fori_loop` (µs per member).
+- `accelerations` at B = 1 and 256 in a `fori_loop` (µs per member);
+- one `simulate` of 1 s, 5 N on cable 1, ROS34PW2 at a fixed 1 ms step (s of wall time).
 
     python scripts/bench_xla_flags.py [--rounds 2] [--json FILE]
 """
@@ -72,6 +73,14 @@ def child() -> dict:
     acc = jax.vmap(lambda x: cr.accelerations(robot, x, qd, jnp.array([5.0, 0.0, 0.0]), model))
     for b in (1, 256):
         out[f"accelerations_us_per_member_B{b}"] = loop_per_member(acc, q[:b])
+    import diffrax
+
+    fixed = cr.Integrator(solver="ros34pw2", dt0=1e-3,
+                          stepsize_controller=diffrax.ConstantStepSize())
+    step = jnp.array([5.0, 0.0, 0.0])
+    simulate = lambda: cr.simulate(robot, step, 1.0, integrator=fixed).q  # noqa: E731
+    jax.block_until_ready(simulate())
+    out["simulate_ros_1ms_1s_wall_s"] = median_time(simulate, repeats=7)
     return out
 
 

@@ -3,8 +3,10 @@
 - float64 everywhere (cr_jax also turns it on at import; we set it before anything is traced).
 - `tests/` is put on sys.path so test modules can `import helpers`.
 - The CLI's persistent XLA compilation cache is switched on for the whole session (the CLI tests
-  would switch it on anyway, midway): a first run on a machine compiles everything (~14 min on
-  2 cores with 2 workers, 2026-12-16), later runs reuse it. `CR_JAX_CACHE_DIR=""` disables it.
+  would switch it on anyway, midway): a first run on a machine compiles everything, and the two
+  workers share what either compiled (a fresh clone's `.ci/run` with an empty cache folder: 694
+  passed in 809 s, 2026-12-17, over the project's 10-minute aim); later runs reuse it.
+  `CR_JAX_CACHE_DIR=""` disables it.
 - A few cheap robot fixtures. Expensive, compiled objects live in `helpers.py` at module level so
   that every test module shares one compiled version.
 - The suite runs on two pytest-xdist workers (pyproject's addopts), one whole module at a time per
