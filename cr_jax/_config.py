@@ -36,7 +36,7 @@ def add_xla_cpu_flags() -> None:
     versions are left alone."""
     if os.environ.get(XLA_FLAGS_ENV, "1").strip() == "0":
         return
-    if not jax.__version_info__[:2] == (0, 10):
+    if jax.__version_info__[:2] != (0, 10):
         return
     flags = os.environ.get("XLA_FLAGS", "")
     missing = [f for f in XLA_CPU_FLAGS if f.split("=")[0] not in flags]

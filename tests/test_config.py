@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import jax
 import jax.numpy as jnp
 import pytest
@@ -16,8 +18,6 @@ ON_JAX_0_10 = jax.__version_info__[:2] == (0, 10)
 def test_small_reductions_compile_to_xla_loops_not_library_fusions():
     # The 3x3 multiply-and-sum products of the model: with the flag in effect (added when
     # cr_jax was imported, before the CPU backend started) XLA emits its own loops for them.
-    import os
-
     assert FLAG in os.environ.get("XLA_FLAGS", "")
     x = jnp.ones((64, 3, 3))
     text = jax.jit(lambda a: jnp.sum(a[..., :, :, None] * a[..., None, :, :], -2)).lower(
@@ -29,8 +29,6 @@ def test_flags_added_once_and_never_over_the_users(monkeypatch):
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     monkeypatch.delenv("CR_JAX_XLA_FLAGS", raising=False)
     cr_jax.add_xla_cpu_flags()
-    import os
-
     added = os.environ.get("XLA_FLAGS", "")
     if not ON_JAX_0_10:
         assert added == ""  # XLA stops on unknown flags: other versions are left alone
