@@ -67,12 +67,12 @@ _DDA_COEF = [(-1) ** (k + 2) * (k + 2) * (k + 1) / math.factorial(2 * k + 6)
              for k in range(SERIES_TERMS)]
 
 
-def arc_second_derivatives(theta2: jax.Array) -> tuple[jax.Array, jax.Array]:
+def arc_second_derivatives(theta2: jax.Array, coefficients=None) -> tuple[jax.Array, jax.Array]:
     """b' = db/dθ² = (a − 3b)/(2θ²) and a'' = d²a/d(θ²)² = (s' − 4a')/(2θ²) with s' = (b − a)/2,
     entire in θ² (series below `SERIES_SWITCH_THETA2`, closed forms above, "double where" as in
-    `arc_coefficients`)."""
+    `arc_coefficients`). `coefficients`: `arc_coefficients(theta2)` if the caller has them."""
     small = theta2 < SERIES_SWITCH_THETA2
-    s, a, b, da = arc_coefficients(theta2)
+    s, a, b, da = arc_coefficients(theta2) if coefficients is None else coefficients
     t2 = jnp.where(small, 1.0, theta2)
     db_big = (a - 3.0 * b) / (2.0 * t2)
     dda_big = (0.5 * (b - a) - 4.0 * da) / (2.0 * t2)

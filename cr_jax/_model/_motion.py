@@ -41,8 +41,8 @@ def local_rates(q, qd, length, w_lcl, dp_lcl):
     wx, wy = -L * gamma, L * beta
     wxd, wyd = -L * gd, L * bd
     theta2 = wx * wx + wy * wy
-    s, a, b, da = arc_coefficients(theta2)
-    db, dda = arc_second_derivatives(theta2)
+    s, a, b, da = coefficients = arc_coefficients(theta2)
+    db, dda = arc_second_derivatives(theta2, coefficients)
     c = wx * wxd + wy * wyd
     wd2 = wxd * wxd + wyd * wyd
     w_rel = v3.matvec(w_lcl, qd)

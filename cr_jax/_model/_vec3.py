@@ -19,14 +19,15 @@ def dot(a: jax.Array, b: jax.Array) -> jax.Array:
 
 def cross(a: jax.Array, b: jax.Array) -> jax.Array:
     """a × b, (..., 3) x (..., 3) -> (..., 3)."""
-    return jnp.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        -1,
-    )
+    a0, a1, a2 = _components(a)
+    b0, b1, b2 = _components(b)
+    return jnp.concatenate([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _components(v: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    # The components as (..., 1) slices: one traced operation each (indexing adds a squeeze,
+    # stacking a reshape per component), which keeps the graphs of the derivatives small.
+    return tuple(jax.lax.slice_in_dim(v, i, i + 1, axis=-1) for i in range(3))
 
 
 def matvec(m: jax.Array, v: jax.Array) -> jax.Array:
