@@ -239,14 +239,16 @@ def test_paper_torsion_moments_are_not_conservative(small_robot):
                                rtol=1e-12)
     np.testing.assert_allclose(_paper_torsion_forces(robot, twist)[:, :2], 0.0, atol=1e-18)
     bent = twist.at[:, 0].set(10.0).at[:, 1].set(jnp.array([0.0, 3.0, -4.0, 2.0]))
-    jac = jax.jacfwd(_paper_torsion_forces, argnums=1)(robot, bent).reshape(3 * n, 3 * n)
+    # jit: one compilation instead of one per eager operation.
+    jac = jax.jit(jax.jacfwd(_paper_torsion_forces, argnums=1))(robot, bent).reshape(3 * n, 3 * n)
     # Compare in radian units of the coordinates (L0 β, L0 γ, ε), where a gradient field has a
     # symmetric Jacobian.
     scale = jnp.stack([robot.segment_length, robot.segment_length, jnp.ones(n)], -1).reshape(-1)
     jac = jac / scale[:, None] / scale[None, :]
     asymmetry = float(jnp.max(jnp.abs(jac - jac.T)) / jnp.max(jnp.abs(jac)))
     assert asymmetry > 1e-2, asymmetry
-    elastic = jax.jacfwd(cr_jax.elastic_forces, argnums=1)(robot, bent).reshape(3 * n, 3 * n)
+    elastic = jax.jit(jax.jacfwd(cr_jax.elastic_forces, argnums=1))(robot, bent)
+    elastic = elastic.reshape(3 * n, 3 * n)
     elastic = elastic / scale[:, None] / scale[None, :]
     assert float(jnp.max(jnp.abs(elastic - elastic.T))) == 0.0
     kin = cr_jax.forward_kinematics(bent, robot.segment_length)

@@ -292,14 +292,14 @@ def test_local_rates_match_forward_mode():
         _, _, w, dp = local_transform(x, length)
         return jnp.einsum("nab,nb->na", w, qd), jnp.einsum("nab,nb->na", dp, qd)
 
-    primal, tangent = jax.jvp(local, (q,), (qd,))
+    primal, tangent = jax.jit(lambda x, dx: jax.jvp(local, (x,), (dx,)))(q, qd)
     # Each subsegment alone (a one-subsegment chain: its proximal frame is the base frame), so
     # chain_motion returns exactly its local rates: ω = w q̇, ṗ, α⁰ and p̈⁰.
     def alone(qi, qdi, li):
         _, vel, omega, acc0, alpha0 = chain_motion(qi[None], qdi[None], li[None])
         return omega[0], vel[0], alpha0[0], acc0[0]
 
-    got = jax.vmap(alone)(q, qd, length)
+    got = jax.jit(jax.vmap(alone))(q, qd, length)
     for g, want in zip(got, primal + tangent):
         np.testing.assert_allclose(np.asarray(g), np.asarray(want), rtol=1e-12,
                                    atol=1e-12 * float(jnp.max(jnp.abs(want))))
@@ -319,9 +319,17 @@ def test_chain_motion_matches_nested_forward_mode(robot):
     def rates(x):
         return jax.jvp(pose, (x,), (qd,))
 
-    ((p, rot), (dp, drot)), (_, (ddp, ddrot)) = jax.jvp(rates, (q,), (qd,))
-    kin, vel, omega, acc0, alpha0 = cr_jax.chain_motion(q, qd, length)
-    ref_kin = cr_jax.forward_kinematics(q, length)
+    @jax.jit  # one compilation instead of one per eager operation
+    def both(q, qd):
+        ref_kin = cr_jax.forward_kinematics(q, length)
+        motion = cr_jax.chain_motion(q, qd, length)
+        v, w = cr_jax.partial_velocities(ref_kin)
+        masses = (cr_jax.mass_matrix_from(robot, ref_kin, v, w),
+                  cr_jax.mass_matrix_composite(robot, motion[0]))
+        return jax.jvp(rates, (q,), (qd,)), motion, ref_kin, masses
+
+    (((p, rot), (dp, drot)), (_, (ddp, ddrot))), motion, ref_kin, (m_ref, m) = both(q, qd)
+    kin, vel, omega, acc0, alpha0 = motion
     for a, b in zip(jax.tree_util.tree_leaves(kin), jax.tree_util.tree_leaves(ref_kin)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-15)
     tol = dict(rtol=1e-11)
@@ -333,9 +341,6 @@ def test_chain_motion_matches_nested_forward_mode(robot):
     np.testing.assert_allclose(np.asarray(alpha0),
                                np.asarray(vee(jnp.einsum("nab,ncb->nac", ddrot, rot))),
                                atol=1e-10, **tol)
-    v, w = cr_jax.partial_velocities(ref_kin)
-    m_ref = cr_jax.mass_matrix_from(robot, ref_kin, v, w)
-    m = cr_jax.mass_matrix_composite(robot, kin)
     np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-12,
                                atol=1e-13 * float(jnp.max(jnp.abs(m_ref))))
     np.testing.assert_array_equal(np.asarray(m), np.asarray(m.T))

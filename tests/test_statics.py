@@ -349,7 +349,7 @@ def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
 
     length = robot.segment_length
     per_radian = jnp.stack([length, length, jnp.ones_like(length)], -1)  # q -> rad of bend/twist
-    grad = jax.grad(potential)(sol.q) / per_radian  # N m per radian
+    grad = jax.jit(jax.grad(potential))(sol.q) / per_radian  # N m per radian (jit: one compile)
     # The out-of-plane force must have moved the tip sideways, and Π must be flat there to the
     # solver tolerance (1e-10 N m per radian, ~1e-8 of the 1e-2 N m load moments).
     assert float(sol.tip_position[1]) > 1e-3

@@ -158,8 +158,9 @@ def _equilibrium_jvp(max_iterations, primals, tangents):
     return (x, residual, iterations), (d_x, jnp.zeros_like(residual), no_tangent)
 
 
-@eqx.filter_jit
-def _march(robot: Robot, tensions, q0, zeta0, max_iterations: int):
+def march(robot: Robot, tensions, q0, zeta0, max_iterations: int):
+    """The rows after the first: (q (K, N, 3), ζ (K, N-1, C), residual (K,), iterations (K,))
+    for tensions (K, C) from row 0's (q0, ζ0), one Newton solve per row in a `lax.scan`."""
     n = robot.n_disks
     scale = angle_scale(robot)
 
@@ -174,6 +175,32 @@ def _march(robot: Robot, tensions, q0, zeta0, max_iterations: int):
 
     _, (q, zeta, residual, iterations) = jax.lax.scan(step, (q0, zeta0), tensions)
     return q, zeta, residual, iterations
+
+
+@eqx.filter_jit
+def _history_from_start(robot: Robot, tensions, s0, q_start, start_converged,
+                        max_iterations: int) -> HistorySolution:
+    # Everything after row 0's `solve_statics`, as one compiled program (eagerly, each small
+    # operation would compile on its own: ~100 compilations on a first call).
+    zeta0 = friction_state_from_factor(robot, s0, q_start, tensions[0])
+    q, zeta, residual, iterations = march(robot, tensions[1:], q_start, zeta0, max_iterations)
+    q = jnp.concatenate([q_start[None], q])
+    zeta = jnp.concatenate([zeta0[None], zeta])
+    residual = jnp.concatenate([jnp.zeros((1,)), residual])
+    iterations = jnp.concatenate([jnp.zeros((1,), jnp.int32), iterations])
+
+    def observe(qk, zk, tk):
+        beta = presliding_scale(robot, contact_angles_at(robot, qk), tk)
+        positions = forward_kinematics(qk, robot.segment_length).positions[1:]
+        return positions, stiction_factor(robot, zk, beta)
+
+    positions, factors = jax.vmap(observe)(q, zeta, tensions)
+    converged = (residual <= HISTORY_TOLERANCE) & jnp.all(jnp.isfinite(q), axis=(1, 2))
+    converged = converged.at[0].set(start_converged)
+    return HistorySolution(tensions=tensions, q=q, disk_positions=positions,
+                           tip_position=positions[:, -1], friction_factor=factors,
+                           friction_state=zeta, residual=residual, iterations=iterations,
+                           converged=converged)
 
 
 def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=None,
@@ -202,23 +229,5 @@ def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=N
     check_positive_int("max_iterations", max_iterations)
     s0 = friction_sign(robot, "none" if initial_friction is None else initial_friction)
     start = solve_statics(robot, t[0], friction=s0, q0=q0)
-    zeta0 = friction_state_from_factor(robot, s0, start.q, jnp.asarray(t[0]))
-    q, zeta, residual, iterations = _march(robot, jnp.asarray(t[1:]), start.q, zeta0,
-                                           int(max_iterations))
-    q = jnp.concatenate([start.q[None], q])
-    zeta = jnp.concatenate([zeta0[None], zeta])
-    residual = jnp.concatenate([jnp.zeros((1,)), residual])
-    iterations = jnp.concatenate([jnp.zeros((1,), jnp.int32), iterations])
-
-    def observe(qk, zk, tk):
-        beta = presliding_scale(robot, contact_angles_at(robot, qk), tk)
-        positions = forward_kinematics(qk, robot.segment_length).positions[1:]
-        return positions, stiction_factor(robot, zk, beta)
-
-    positions, factors = jax.vmap(observe)(q, zeta, jnp.asarray(t))
-    converged = (residual <= HISTORY_TOLERANCE) & jnp.all(jnp.isfinite(q), axis=(1, 2))
-    converged = converged.at[0].set(start.converged)
-    return HistorySolution(tensions=jnp.asarray(t), q=q, disk_positions=positions,
-                           tip_position=positions[:, -1], friction_factor=factors,
-                           friction_state=zeta, residual=residual, iterations=iterations,
-                           converged=converged)
+    return _history_from_start(robot, jnp.asarray(t), jnp.asarray(s0), start.q, start.converged,
+                               int(max_iterations))
