@@ -59,10 +59,11 @@ def local_position(q: jax.Array, length: jax.Array) -> jax.Array:
     return jnp.stack([l2a * beta, l2a * gamma, length * s], -1)
 
 
-def local_transform(q: jax.Array, length: jax.Array):
+def local_transform(q: jax.Array, length: jax.Array, coefficients=None):
     """Local pose of each subsegment and its derivatives with respect to its own coordinates.
 
-    **Arguments:** `q` (N, 3) [(β, γ, ε)], `length` (N,) m.
+    **Arguments:** `q` (N, 3) [(β, γ, ε)], `length` (N,) m; `coefficients`: the
+    `arc_coefficients` of θ² = L0²(β² + γ²) (`arc_angle_squared`) if the caller has them.
 
     **Returns:** `(R, p, w, dp)`: rotations R_lcl (N, 3, 3); positions p_lcl (N, 3) m; local
     partial angular velocities `w` (N, 3, 3) with `w[i, :, c]` = vee(∂R_lcl/∂q_c R_lclᵀ) in frame
@@ -73,7 +74,7 @@ def local_transform(q: jax.Array, length: jax.Array):
     # Rotation vector w = L (-γ, β, 0); everything below is written out in its components.
     wx, wy = -L * gamma, L * beta
     theta2 = wx * wx + wy * wy
-    s, a, b, da = arc_coefficients(theta2)
+    s, a, b, da = arc_coefficients(theta2) if coefficients is None else coefficients
     zero = jnp.zeros_like(beta)
     # exp(hat(w)) = I + s W + a W², with W² = w wᵀ - θ² I.
     e0 = jnp.stack([1 - a * wy * wy, a * wx * wy, -s * wy], -1)
@@ -97,6 +98,12 @@ def local_transform(q: jax.Array, length: jax.Array):
     dp = _columns(jnp.stack([dxb, dxg, dzb], -1), jnp.stack([dxg, dyg, dzg], -1),
                   jnp.stack([zero, zero, zero], -1))
     return rot, pos, w_partial, dp
+
+
+def arc_angle_squared(q: jax.Array, length: jax.Array) -> jax.Array:
+    """θ² (N,) of each subsegment's arc, θ = L0 √(β² + γ²) rad (as `local_transform` has it)."""
+    wx, wy = -length * q[..., 1], length * q[..., 0]
+    return wx * wx + wy * wy
 
 
 class Kinematics(eqx.Module):

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from . import _vec3 as v3
 from ._arcs import arc_coefficients, arc_second_derivatives
-from ._kinematics import Kinematics, local_transform, partial_velocities
+from ._kinematics import Kinematics, arc_angle_squared, local_transform, partial_velocities
 from ._robot import Robot
 
 
@@ -23,7 +23,7 @@ def shift_down(x: jax.Array) -> jax.Array:
     return jnp.concatenate([jnp.zeros_like(x[:1]), x[:-1]], axis=0)
 
 
-def local_rates(q, qd, length, w_lcl, dp_lcl):
+def local_rates(q, qd, length, w_lcl, dp_lcl, coefficients=None):
     """Rates of each subsegment's own arc along q̇, in its proximal frame, (N, 3) each:
     ω_rel = w q̇, ṗ_lcl = (∂p_lcl/∂q) q̇, and their derivatives at q̈ = 0, ω̇⁰_rel and p̈⁰_lcl.
 
@@ -33,7 +33,8 @@ def local_rates(q, qd, length, w_lcl, dp_lcl):
     p_lcl = L0 (a w_y, −a w_x, s): ṗ = L0 (ȧ w_y + a ẇ_y, −ȧ w_x − a ẇ_x, ṡ),
     p̈⁰ = L0 (ä w_y + 2ȧ ẇ_y, −ä w_x − 2ȧ ẇ_x, s̈), ȧ = 2c a', ä = 4c² a'' + 2|ẇ|² a',
     s' = (b − a)/2, s'' = (b' − a')/2. (Hand-written: forward mode through `local_transform`
-    costs ~4x the transform itself on XLA:CPU.)
+    costs ~4x the transform itself on XLA:CPU.) `coefficients`: the `arc_coefficients` of θ²
+    if the caller has them (`chain_motion` shares them with `local_transform`).
     """
     beta, gamma = q[..., 0], q[..., 1]
     bd, gd, ed = qd[..., 0], qd[..., 1], qd[..., 2]
@@ -41,7 +42,9 @@ def local_rates(q, qd, length, w_lcl, dp_lcl):
     wx, wy = -L * gamma, L * beta
     wxd, wyd = -L * gd, L * bd
     theta2 = wx * wx + wy * wy
-    s, a, b, da = coefficients = arc_coefficients(theta2)
+    if coefficients is None:
+        coefficients = arc_coefficients(theta2)
+    s, a, b, da = coefficients
     db, dda = arc_second_derivatives(theta2, coefficients)
     c = wx * wxd + wy * wyd
     wd2 = wxd * wxd + wyd * wyd
@@ -83,8 +86,9 @@ def chain_motion(q: jax.Array, qd: jax.Array, length: jax.Array):
     differentiating the serial product of rotations, which was most of the cost of `kane_state`.
     """
 
-    rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(q, length)
-    w_rel, p_rel, dw_rel, dp_rel = local_rates(q, qd, length, w_lcl, dp_lcl)
+    coefficients = arc_coefficients(arc_angle_squared(q, length))  # shared by both
+    rot_lcl, pos_lcl, w_lcl, dp_lcl = local_transform(q, length, coefficients)
+    w_rel, p_rel, dw_rel, dp_rel = local_rates(q, qd, length, w_lcl, dp_lcl, coefficients)
     n = q.shape[0]
     # Prefix products R_i = R_lcl,1 ⋯ R_lcl,i in ceil(log2 N) batched steps (Hillis–Steele:
     # P_i <- P_{i-d} P_i), not N - 1 dependent 3x3 products: fewer, larger kernels.
