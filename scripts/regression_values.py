@@ -10,7 +10,11 @@ integer (iteration or step count) differs. The reference was saved before the ar
 refactor (issue 8) and saved again on 2026-12-17, when cr_jax began to turn off XLA:CPU's YNNPACK
 fusions (`cr.XLA_CPU_FLAGS`). That change rounds the model differently at ~1e-13 relative
 (statics, Kane's terms and modes agreed to 1e-12), which moved the adaptive step counts of the
-friction runs by a few steps and their trajectories within tolerance.
+friction runs by a few steps and their trajectories within tolerance. It was saved a third
+time later that day, when the vector field's traced graph was made smaller with the same
+arithmetic (`cross` from slices, arc coefficients computed once): XLA fuses it differently,
+every other number stayed bit for bit, and the batch of friction runs moved by 35 adaptive
+steps (tip 1e-8 relative) and a frictionless run by 1.4e-12 relative.
 It covers statics (three friction modes, iterated friction, an external load,
 a two-segment robot), sweeps, continuation, the tip and parameter Jacobians, inverse statics,
 identification, modal analysis, Kane's terms, the dynamics (explicit and implicit solvers,
