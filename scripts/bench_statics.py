@@ -15,12 +15,15 @@ autodiff Jacobian at every step (8 fixed steps, the same residual).
     python scripts/bench_statics.py --scaling [--json FILE]   # N = 4..64 disks, C = 3..12 cables
     python scripts/bench_statics.py --tiny                    # a smoke run: 3 repeats, batch 20
 
-Median times are after compilation. Compile time is the first call minus one warm call.
+Median times are after compilation; the four single-call rows (public API, compiled solver,
+jitted solve, tip Jacobian) are measured in alternating rounds (`interleaved_medians`).
+Compile time is the first call minus one warm call.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import statistics
@@ -42,6 +45,18 @@ def median_time(fn, *args, repeats: int) -> float:
         jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - t)
     return statistics.median(times)
+
+
+def interleaved_medians(cases: dict, calls: int, rounds: int = 10) -> dict:
+    """Median call time (s) of each zero-argument callable in `cases`, measured in `rounds`
+    rounds that take turns (`calls` calls per case and round): the median of the rounds'
+    medians. On this 2-core machine a single pass of one case after another varied ~2x
+    from run to run; alternating rounds give the same ratios run after run."""
+    per_round = {name: [] for name in cases}
+    for _ in range(rounds):
+        for name, fn in cases.items():
+            per_round[name].append(median_time(fn, repeats=calls))
+    return {name: statistics.median(v) for name, v in per_round.items()}
 
 
 def first_call(fn, *args) -> float:
@@ -189,29 +204,27 @@ def main(argv=None) -> int:
 
     # -- single solve through the public API ------------------------------------------------
     tensions = [jnp.asarray(rng.uniform(0, 10, 3)) for _ in range(repeats)]
-    t_first = first_call(lambda t: cr.solve_statics(robot, t).q, tensions[0])
-    it = iter(tensions * 2)
-    t_single = median_time(lambda: cr.solve_statics(robot, next(it)).q, repeats=repeats)
-    results["single_solve"] = {"compile_s": t_first - t_single, "median_ms": 1e3 * t_single}
-    compiled = cr.compile_statics(robot)
-    t_first = first_call(lambda t: compiled(t).q, tensions[0])
-    it = iter(tensions * 2)
-    t_compiled = median_time(lambda: compiled(next(it)).q, repeats=repeats)
-    results["single_solve_compiled"] = {"compile_s": t_first - t_compiled,
-                                        "median_ms": 1e3 * t_compiled}
-
-    # -- tip Jacobian d(tip)/dT by implicit differentiation --------------------------------
+    # -- the tip Jacobian d(tip)/dT by implicit differentiation beside the same solve jitted --
     def tip(t):
         return cr.solve_statics(robot, t, throw=False).tip_position
 
+    compiled = cr.compile_statics(robot)
     jac_tip = jax.jit(jax.jacfwd(tip))
-    t_first = first_call(jac_tip, tensions[0])
-    it = iter(tensions * 2)
-    t_jac = median_time(lambda: jac_tip(next(it)), repeats=repeats)
     solve_jit = jax.jit(tip)
-    solve_jit(tensions[0]).block_until_ready()
-    it = iter(tensions * 2)
-    t_solve_jit = median_time(lambda: solve_jit(next(it)), repeats=repeats)
+    singles = {"public": lambda t: cr.solve_statics(robot, t).q,
+               "compiled": lambda t: compiled(t).q, "jacobian": jac_tip, "jitted": solve_jit}
+    firsts = {name: first_call(fn, tensions[0]) for name, fn in singles.items()}
+    cycles = {name: itertools.cycle(tensions) for name in singles}
+    medians = interleaved_medians(
+        {name: (lambda fn=fn, c=cycles[name]: fn(next(c))) for name, fn in singles.items()},
+        calls=repeats, rounds=3 if repeats < 20 else 10)
+    t_single, t_compiled = medians["public"], medians["compiled"]
+    t_jac, t_solve_jit = medians["jacobian"], medians["jitted"]
+    results["single_solve"] = {"compile_s": firsts["public"] - t_single,
+                               "median_ms": 1e3 * t_single}
+    results["single_solve_compiled"] = {"compile_s": firsts["compiled"] - t_compiled,
+                                        "median_ms": 1e3 * t_compiled}
+    t_first = firsts["jacobian"]
     results["tip_jacobian"] = {
         "compile_s": t_first - t_jac, "median_ms": 1e3 * t_jac,
         "solve_same_jit_ms": 1e3 * t_solve_jit, "ratio_to_solve": t_jac / t_solve_jit,

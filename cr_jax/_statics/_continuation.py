@@ -23,6 +23,7 @@ when the quasi-Newton solve failed (under `vmap`, only while some member of the 
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -114,6 +115,42 @@ def load_continuation(params, iterations, solver: StaticsSolver, active, max_ste
     status = jnp.select([out.folded, out.done, out.gave_up],
                         [IMPLAUSIBLE_SHAPE, CONVERGED, CONTINUATION_FAILED], STEP_LIMIT)
     return q, jnp.max(jnp.abs(r_full)), out.steps, status, out.alpha_acc
+
+
+@functools.cache
+def _gated(iterations):
+    # The custom_vmap of `gated_load_continuation` for one static `iterations`.
+    def plain(params, solver, active, max_steps):
+        return load_continuation(params, iterations, solver, active, max_steps)
+
+    def skipped(run):
+        # What a skipped continuation returns (never used: the caller keeps its first result).
+        return jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(run))
+
+    @jax.custom_batching.custom_vmap
+    def gated(params, solver, active, max_steps):
+        run = lambda: plain(params, solver, active, max_steps)  # noqa: E731
+        return jax.lax.cond(active, run, lambda: skipped(run))
+
+    @gated.def_vmap
+    def _batched(axis_size, in_batched, params, solver, active, max_steps):
+        axes = jax.tree_util.tree_map(lambda b: 0 if b else None, tuple(in_batched))
+        run = lambda: jax.vmap(plain, in_axes=axes, axis_size=axis_size)(  # noqa: E731
+            params, solver, active, max_steps)
+        needed = jnp.any(active) if in_batched[2] else active
+        out = jax.lax.cond(needed, run, lambda: skipped(run))
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
+    return gated
+
+
+def gated_load_continuation(params, iterations, solver: StaticsSolver, active, max_steps):
+    """`load_continuation`, run only if `active`: under `vmap` only if some member of the batch
+    is (one `lax.cond` on the whole batch, through `custom_vmap`; a plain `cond` would become a
+    select that runs it always). Members that are not active get zeros, which the caller
+    discards. Saves the continuation's setup and its state's copies where no member needs it:
+    ~10 % of a batch of 1,000 easy solves."""
+    return _gated(iterations)(params, solver, active, max_steps)
 
 
 class _LoadPath:

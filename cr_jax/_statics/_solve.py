@@ -28,7 +28,7 @@ from .._validation import (
     check_tensions,
 )
 from ._broyden import quasi_newton
-from ._continuation import load_continuation
+from ._continuation import gated_load_continuation
 from ._implicit import implicit_solution
 from ._options import StaticsSolver, resolve_solver
 from ._plausibility import implausible_shape
@@ -123,8 +123,8 @@ def _fallback(params, iterations, solver, first, always):
         status = _flag_implausible(robot, forward_kinematics(q, robot.segment_length), solver,
                                    status)
         retry = retry & (status != CONVERGED)
-    q_c, res_c, k_c, status_c, fraction = load_continuation(params, iterations, solver, retry,
-                                                            solver.max_steps - k)
+    q_c, res_c, k_c, status_c, fraction = gated_load_continuation(params, iterations, solver,
+                                                                  retry, solver.max_steps - k)
     pick = lambda new, old: jnp.where(retry, new, old)  # noqa: E731
     return (pick(q_c, q), pick(res_c, res), k + k_c, pick(status_c, status),
             pick(fraction, 1.0))
