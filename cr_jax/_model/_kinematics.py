@@ -73,7 +73,7 @@ def local_transform(q: jax.Array, length: jax.Array, coefficients=None):
     L = length
     # Rotation vector w = L (-γ, β, 0); everything below is written out in its components.
     wx, wy = -L * gamma, L * beta
-    theta2 = wx * wx + wy * wy
+    theta2 = arc_angle_squared(q, L)
     s, a, b, da = arc_coefficients(theta2) if coefficients is None else coefficients
     zero = jnp.zeros_like(beta)
     # exp(hat(w)) = I + s W + a W², with W² = w wᵀ - θ² I.

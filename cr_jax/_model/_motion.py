@@ -41,7 +41,7 @@ def local_rates(q, qd, length, w_lcl, dp_lcl, coefficients=None):
     L = length
     wx, wy = -L * gamma, L * beta
     wxd, wyd = -L * gd, L * bd
-    theta2 = wx * wx + wy * wy
+    theta2 = arc_angle_squared(q, L)
     if coefficients is None:
         coefficients = arc_coefficients(theta2)
     s, a, b, da = coefficients
