@@ -38,7 +38,7 @@ def test_same_equilibria_as_solve_statics():
 
 
 def test_falls_back_and_reports_like_solve_statics():
-    # Six steps: the quasi-Newton solve stops, the continuation converges within the rest.
+    # A step limit of six, which the quasi-Newton solve of 10 N just meets (as solve_statics).
     short = cr_jax.compile_statics(ROBOT, solver=cr_jax.StaticsSolver(max_steps=6),
                                    throw=False)
     sol = short((10.0, 0.0, 0.0))

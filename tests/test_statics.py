@@ -217,8 +217,7 @@ def test_non_convergence_raises_or_reports_status(paper_robot):
     # the quasi-Newton solve left, none here.
     sol = solve((10.0, 0.0, 0.0), max_steps=1, throw=False)
     assert (int(sol.status), int(sol.num_steps), float(sol.load_fraction)) == (1, 1, 1.0)
-    # With 6 steps the quasi-Newton solve stops, and the continuation takes over: from straight,
-    # a trust-region Newton step on the full load converges within the 6 (status 0).
+    # With 6 steps the quasi-Newton solve converges (status 0) within the limit.
     sol = solve((10.0, 0.0, 0.0), max_steps=6, throw=False)
     assert int(sol.status) == 0 and int(sol.num_steps) <= 6
     assert q_distance(sol.q, solve((10.0, 0.0, 0.0)).q, paper_robot) < 1e-9

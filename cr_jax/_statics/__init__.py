@@ -2,11 +2,11 @@
 derivatives.
 
 `_options` (StaticsSolver) -> `_solution` (StaticsSolution, status codes) -> `_residual` (Q and
-its scale) -> `_broyden` (quasi-Newton), `_continuation` (its fallback: load continuation with a
-trust-region Newton corrector), `_plausibility` (disk collisions) and `_implicit` (implicit
-JVP) -> `_solve` (solve_statics) -> `_compiled` (compile_statics: a fixed robot's solve as a
-compiled callable), `_history` (solve_statics_history: a tension sequence with the contacts'
-friction carried along). Displacement control: `_stretch` (cable stretch and slack
+its scale) -> `_broyden` (quasi-Newton), `_plausibility` (disk collisions) -> `_load_path` (the
+quasi-Newton solve with its fallback, load continuation from straight, in one loop) and
+`_implicit` (implicit JVP) -> `_solve` (solve_statics) -> `_compiled` (compile_statics: a fixed
+robot's solve as a compiled callable), `_history` (solve_statics_history: a tension sequence with
+the contacts' friction carried along). Displacement control: `_stretch` (cable stretch and slack
 complementarity) -> `_displacement_solution`, `_joint_newton` (its quasi-Newton solve) ->
 `_displacement` (solve_statics_displacement) -> `_compiled` (compile_statics_displacement).
 """

@@ -60,9 +60,8 @@ class StaticsSolver(eqx.Module):
       reports `status` 1.
     - `max_step` rad: the largest change of bend or twist of any subsegment in one step, > 0.
     - `continuation`: when the quasi-Newton solve fails, solve again by load continuation from
-      the straight robot with a trust-region Newton corrector and the exact Jacobian (True, the
-      default; it has the steps the quasi-Newton solve left of `max_steps`), or report the
-      failure at once (False).
+      the straight robot, each stage a quasi-Newton solve (True, the default; it has the steps
+      the quasi-Newton solve left of `max_steps`), or report the failure at once (False).
       A failed continuation reports `status` 5 and the load fraction it reached.
     - `min_hole_gap` (1): a converged shape in which consecutive holes of a cable are closer
       than this fraction of the subsegment length (neighbouring disks would collide), or whose

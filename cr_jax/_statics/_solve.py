@@ -28,14 +28,13 @@ from .._validation import (
     check_tensions,
 )
 from ._broyden import quasi_newton
-from ._continuation import gated_load_continuation
 from ._implicit import implicit_solution
+from ._load_path import path_solve
 from ._options import StaticsSolver, resolve_solver
 from ._plausibility import implausible_shape
 from ._solution import (
     CONVERGED,
     IMPLAUSIBLE_SHAPE,
-    INVALID_INPUT,
     NON_FINITE,
     RESTART_LIMIT,
     STEP_LIMIT,
@@ -79,18 +78,15 @@ def solve_program(robot, tensions, s, load, q0, iterations, solver, phases):
     if straight:
         q0 = jnp.zeros((robot.n_disks, 3))
     frozen = jax.lax.stop_gradient((q0, params))
-    if phases == CONTINUATION:
-        first = (q0, jnp.inf, 0, jnp.where(invalid, INVALID_INPUT, STEP_LIMIT))
+    if phases == QUASI_NEWTON:
+        q_raw, res, k, status = quasi_newton(*frozen, iterations, solver, straight, invalid)
+        fraction = jnp.ones(())
     else:
-        first = quasi_newton(*frozen, iterations, solver, straight, invalid)
-    q_raw, res, k, status = first
-    fraction = jnp.ones(())
-    if phases != QUASI_NEWTON:
-        q_raw, res, k, status, fraction = _fallback(frozen[1], iterations, solver, first,
-                                                    phases == CONTINUATION)
+        q_raw, res, k, status, fraction = path_solve(*frozen, iterations, solver, straight,
+                                                     invalid, phases == CONTINUATION)
     q = implicit_solution(q_raw, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
-    if phases == QUASI_NEWTON:  # (the fallback has checked its shapes)
+    if phases == QUASI_NEWTON:  # (the path solve has checked its shapes)
         status = _flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
     _, _, seg = cable_state(robot, kin, tensions, s, iterations)
     return StaticsSolution(
@@ -109,25 +105,6 @@ def _flag_implausible(robot, kin, solver, status):
     # A converged shape that fails the plausibility check gets status IMPLAUSIBLE_SHAPE.
     implausible = implausible_shape(robot, kin, solver.min_hole_gap)
     return jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status)
-
-
-def _fallback(params, iterations, solver, first, always):
-    # The load continuation for whatever the quasi-Newton solve did not converge, or converged
-    # to an implausible shape (quasi-Newton steps can jump to a distant, folded solution; the
-    # continuation follows the loading path from straight); never for invalid input. Under
-    # `vmap` its loop runs only while some member needs it.
-    q, res, k, status = first
-    robot = params[0]
-    retry = (status != INVALID_INPUT) & (k < solver.max_steps)
-    if not always:
-        status = _flag_implausible(robot, forward_kinematics(q, robot.segment_length), solver,
-                                   status)
-        retry = retry & (status != CONVERGED)
-    q_c, res_c, k_c, status_c, fraction = gated_load_continuation(params, iterations, solver,
-                                                                  retry, solver.max_steps - k)
-    pick = lambda new, old: jnp.where(retry, new, old)  # noqa: E731
-    return (pick(q_c, q), pick(res_c, res), k + k_c, pick(status_c, status),
-            pick(fraction, 1.0))
 
 
 # Every argument is a pytree of arrays (the robot's routing and `solver.continuation` are
