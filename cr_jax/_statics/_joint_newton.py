@@ -120,14 +120,20 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
                 & jnp.all(jnp.isfinite(z)) & ~skip)
 
     def step(state):
-        state = jax.lax.while_loop(lambda c: c[5], refresh, state)
+        # Under `vmap` the step runs for every member while any is active; one that is not
+        # rebuilds no Jacobian and tries no step (else it would keep the batch's loops going).
+        live = active(state)
+        state = jax.lax.while_loop(lambda c: c[5], refresh,
+                                   (*state[:5], state[5] & live, *state[6:]))
         x, z, jac_g, k, _, _, restarts, damping = state
         m = scale.size
         gap = free_length - z[m + n:]
         dx = newton_direction(model(x) + jac_g, x[n:], gap, z[:m], scale, damping)
         biggest = jnp.max(jnp.abs(dx[:n] / scale[:n]))  # rad of bend or twist
         dx = dx * jnp.minimum(1.0, solver.max_step / jnp.maximum(biggest, 1e-300))
-        alpha, z_new, good = line_search(evaluate, measure, x, z, dx)
+        dx = jnp.where(live, dx, 0.0)
+        alpha, z_new, good = line_search(evaluate, measure, x, z, dx, ~live)
+        good = good & live
         ds = alpha * dx
         predicted = model(x + ds)
         jac_g = secant_update(predicted + jac_g, ds, z_new[scale.size:] - z[scale.size:])
