@@ -241,6 +241,7 @@ def iterate_until_done(problem: Problem, it: Iterate, halt) -> Iterate:
     the point and relinearises there. The relinearisation sits in a `while_loop`, so under
     `vmap` it costs nothing unless some member of the batch needs it."""
     solver = problem.solver
+    halt = jnp.asarray(halt, bool)
 
     def relinearise(it):
         # The barrier ties q to the loop's carry: computed from the loop-invariant q alone,
