@@ -5,8 +5,8 @@
 - The CLI's persistent XLA compilation cache is switched on for the whole session (the CLI tests
   would switch it on anyway, midway): a first run on a machine compiles everything, and the two
   workers share what either compiled (a fresh clone's `.ci/run` with an empty cache folder: 694
-  passed in 653 s, 2026-12-17, still over the project's 10-minute aim; compilation is 85 % of
-  it); later runs reuse it.
+  passed in 679 s and 686 s, 2026-12-17 06:00–07:00, still over the project's 10-minute aim;
+  compilation is ~85 % of it, mostly of the dynamics programs); later runs reuse it.
   `CR_JAX_CACHE_DIR=""` disables it.
 - A few cheap robot fixtures. Expensive, compiled objects live in `helpers.py` at module level so
   that every test module shares one compiled version.
