@@ -35,11 +35,10 @@ from ._broyden import MAX_RESTARTS
 from ._displacement_solution import DisplacementSolution
 from ._joint_newton import joint_quasi_newton, tension_model
 from ._options import StaticsSolver, resolve_solver
-from ._plausibility import implausible_shape
+from ._plausibility import flag_implausible
 from ._solution import (
     CONTINUATION_FAILED,
     CONVERGED,
-    IMPLAUSIBLE_SHAPE,
     INVALID_INPUT,
     STEP_LIMIT,
     StaticsSolution,
@@ -110,7 +109,7 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
     q, tensions = x[:n].reshape(robot.n_disks, 3), x[n:]
     _, _, seg, gap, elongation = displacement_equations(q, tensions, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
-    status = _flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
+    status = flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
     statics = StaticsSolution(q=q, disk_positions=kin.positions[1:],
                               disk_rotations=kin.rotations[1:], segment_tensions=seg,
                               residual=res, num_steps=k, status=status, load_fraction=fraction)
@@ -121,10 +120,6 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
                                 elongation=elongation)
 
 
-def _flag_implausible(robot, kin, solver, status):
-    implausible = implausible_shape(robot, kin, solver.min_hole_gap)
-    return jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status)
-
 
 def _fallback(x_start, params, iterations, solver, first, always):
     # The continuation for a quasi-Newton solve that failed (or, `always`, from the start);
@@ -134,7 +129,7 @@ def _fallback(x_start, params, iterations, solver, first, always):
     if not always:
         robot = params[0]
         q = x[:robot.n_coordinates].reshape(robot.n_disks, 3)
-        status = _flag_implausible(robot, forward_kinematics(q, robot.segment_length), solver,
+        status = flag_implausible(robot, forward_kinematics(q, robot.segment_length), solver,
                                    status)
         retry = retry & (status != CONVERGED)
     x_c, res_c, k_c, status_c, fraction = displacement_continuation(

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model import Kinematics, Robot, cable_segments
+from ._solution import CONVERGED, IMPLAUSIBLE_SHAPE
 
 
 def implausible_shape(robot: Robot, kin: Kinematics, min_hole_gap) -> jax.Array:
@@ -33,3 +34,10 @@ def implausible_shape(robot: Robot, kin: Kinematics, min_hole_gap) -> jax.Array:
     apart = np.abs(index[:, None] - index[None, :]) >= 2  # static: non-neighbours
     crossed = jnp.any(apart & (gap2 < (0.5 * jnp.min(length)) ** 2))
     return collide | crossed
+
+
+def flag_implausible(robot: Robot, kin: Kinematics, solver, status) -> jax.Array:
+    """`status`, with a converged shape that fails `implausible_shape` (at
+    `solver.min_hole_gap`) turned into `IMPLAUSIBLE_SHAPE`."""
+    implausible = implausible_shape(robot, kin, solver.min_hole_gap)
+    return jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status)

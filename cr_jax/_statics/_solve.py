@@ -31,9 +31,8 @@ from ._broyden import quasi_newton
 from ._implicit import implicit_solution
 from ._load_path import path_solve
 from ._options import StaticsSolver, resolve_solver
-from ._plausibility import implausible_shape
+from ._plausibility import flag_implausible
 from ._solution import (
-    CONVERGED,
     IMPLAUSIBLE_SHAPE,
     NON_FINITE,
     RESTART_LIMIT,
@@ -87,7 +86,7 @@ def solve_program(robot, tensions, s, load, q0, iterations, solver, phases):
     q = implicit_solution(q_raw, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
     if phases == QUASI_NEWTON:  # (the path solve has checked its shapes)
-        status = _flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
+        status = flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
     _, _, seg = cable_state(robot, kin, tensions, s, iterations)
     return StaticsSolution(
         q=q,
@@ -100,11 +99,6 @@ def solve_program(robot, tensions, s, load, q0, iterations, solver, phases):
         load_fraction=fraction,
     )
 
-
-def _flag_implausible(robot, kin, solver, status):
-    # A converged shape that fails the plausibility check gets status IMPLAUSIBLE_SHAPE.
-    implausible = implausible_shape(robot, kin, solver.min_hole_gap)
-    return jnp.where((status == CONVERGED) & implausible, IMPLAUSIBLE_SHAPE, status)
 
 
 # Every argument is a pytree of arrays (the robot's routing and `solver.continuation` are
