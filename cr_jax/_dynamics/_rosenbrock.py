@@ -43,6 +43,8 @@ from __future__ import annotations
 from typing import ClassVar
 
 import diffrax
+import equinox as eqx
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -97,6 +99,19 @@ def transformed_coefficients():
 
 _A, _C, _M, _M_EMBEDDED, _NODES = transformed_coefficients()
 
+# The evaluations of a step after f0 (`KaneRosenbrock.step`): index j, the point y0 + a_j · u,
+# the right-hand side term c_j · u / h and the time node of stages 2-4, then f1 at
+# y1 = y0 + m · u and t1 (its c_j is unused: there is no fifth stage).
+_EVALUATION_ROWS = (
+    np.arange(1, 5),
+    np.concatenate([_A[1:], _M[None]]),
+    np.concatenate([_C[1:], np.zeros((1, 4))]),
+    np.concatenate([_NODES[1:], [1.0]]),
+)
+
+# One compiled call (as `vector_field`): traced and transformed once per program.
+_newton_blocks = eqx.filter_jit(newton_blocks)
+
 
 class StageSystem:
     """The factorised stage matrix I/(hγ) − J at one step, solving for scaled right-hand
@@ -108,7 +123,7 @@ class StageSystem:
         # equations (with the same approximate Jacobian), and nothing of `newton_blocks`
         # enters the derivative program.
         mass, damp, coupling = jax.lax.stop_gradient(
-            newton_blocks(robot, q, qd, tensions, model, zeta))
+            _newton_blocks(robot, q, qd, tensions, model, zeta))
         n3 = mass.shape[0]
         self.n3 = n3
         self.step_gamma = step_gamma
@@ -167,11 +182,13 @@ class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
         return 3
 
     def init(self, terms, t0, t1, y0, args):
-        return terms.vf(t0, y0, args)
+        # (first step, f(t0, y0)): the first step evaluates f0 itself, so that `init` adds no
+        # copy of the vector field to the program.
+        return jnp.asarray(True), jnp.zeros_like(y0)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         robot, drive, model = args
-        f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
+        first_step, f_last = solver_state
         h = t1 - t0
         q, qd, extra = unpack_state(robot, y0)
         zeta, _ = split_extras(robot, model, extra)
@@ -179,24 +196,30 @@ class KaneRosenbrock(diffrax.AbstractAdaptiveSolver):
         tendon = (tendon_matrices(robot, drive, model, t0, q, qd, zeta)
                   if isinstance(drive, DisplacementDrive) else None)
         system = StageSystem(robot, q, qd, zeta, tensions, model, GAMMA * h, tendon)
-        first = system.solve(f0)
-        stages = jnp.zeros((4,) + y0.shape, y0.dtype).at[0].set(first)
+        # f0 is the last evaluation of the step before (FSAL) unless this is the first step
+        # or one after a jump of the inputs; under `vmap` it is evaluated if any member needs
+        # it (as in diffrax's Runge-Kutta solvers), and the others keep theirs.
+        fresh = first_step | made_jump
+        f0 = jax.lax.cond(eqxi.unvmap_any(fresh),
+                          lambda: jnp.where(fresh, terms.vf(t0, y0, args), f_last),
+                          lambda: f_last)
+        stages = jnp.zeros((5,) + y0.shape, y0.dtype).at[0].set(system.solve(f0))
 
-        def stage(stages, coefficients):
-            # Stages 2-4 as one loop body: one copy of the vector field in the program
-            # instead of three (compile time), at no measurable cost per step.
-            i, a_row, c_row, node = coefficients
-            f = terms.vf(t0 + node * h, y0 + a_row @ stages, args)
-            return stages.at[i].set(system.solve(f + (c_row / h) @ stages)), None
+        def evaluation(stages, row):
+            # Stages 2-4 and f1 at the new state as one loop body: with f0's, two copies of
+            # the vector field in the program instead of four (compile time). The last
+            # round's solve fills the unused slot 4.
+            j, a_row, c_row, node = row
+            point = y0 + a_row @ stages[:4]
+            f = terms.vf(jnp.where(j == 4, t1, t0 + node * h), point, args)
+            return stages.at[j].set(system.solve(f + (c_row / h) @ stages[:4])), (f, point)
 
-        rows = (jnp.arange(1, 4), jnp.asarray(_A[1:]), jnp.asarray(_C[1:]),
-                jnp.asarray(_NODES[1:]))
-        stages, _ = jax.lax.scan(stage, stages, rows)
-        y1 = y0 + jnp.asarray(_M) @ stages
+        stages, (fs, points) = jax.lax.scan(evaluation, stages, _EVALUATION_ROWS)
+        stages = stages[:4]
+        y1, f1 = points[3], fs[3]  # y0 + m · u and f(t1, y1)
         error = jnp.asarray(_M - _M_EMBEDDED) @ stages
-        f1 = terms.vf(t1, y1, args)
         dense_info = dict(y0=y0, y1=y1, k0=h * f0, k1=h * f1)
-        return y1, error, dense_info, f1, diffrax.RESULTS.successful
+        return y1, error, dense_info, (jnp.asarray(False), f1), diffrax.RESULTS.successful
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)

@@ -11,6 +11,7 @@ is the heat only, so with the "stiction" law it leaves out the presliding energy
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -62,9 +63,15 @@ def unpack_state(robot: Robot, y):
     return q, qd, y[6 * n :]
 
 
+@eqx.filter_jit
 def vector_field(t, y, args):
     """dy/dt of the scaled state; `args` = (robot, drive, model): the drive is a
     `TensionProfile` or a `DisplacementDrive` (`_tendon`), the model a `ModelOptions`.
+
+    A compiled function, so that inside a traced program (a solver's stages, an adjoint's
+    recomputation, its linearisation and transpose) it is one call whose jaxpr JAX traces
+    and transforms once and then takes from its caches: the lowering of the Tsit5 gradient
+    of `tip_trajectory_fn` fell from 24.6 to 9.2 s with it.
 
     For a displacement run the first accumulator is the motor's work and the second adds the
     power the tendons take in and do not pass on (the samples subtract their stored energy
@@ -91,6 +98,7 @@ def vector_field(t, y, args):
     return jnp.concatenate(parts)
 
 
+@eqx.filter_jit
 def approximate_jacobian(t, y, args):
     """Approximate ∂f/∂y (len(y), len(y)) of `vector_field` in the scaled state (see
     `jacobian_blocks`): [[0, I, 0], [S A_q S⁻¹, S A_q̇ S⁻¹, 0], [0, 0, 0]] (the presliding
