@@ -15,6 +15,11 @@ time later that day, when the vector field's traced graph was made smaller with 
 arithmetic (`cross` from slices, arc coefficients computed once): XLA fuses it differently,
 every other number stayed bit for bit, and the batch of friction runs moved by 35 adaptive
 steps (tip 1e-8 relative) and a frictionless run by 1.4e-12 relative.
+It was saved a fourth time on 2026-12-17, when the vector field became one compiled call
+inside the integrators' programs: Tsit5, ROS34PW2, the batch, the gradients and every static
+quantity stayed bit for bit (gradients within 2e-14), and only the Kvaerno5 run moved, from 216
+to 226 adaptive steps (its tip error against Tsit5 at rtol 1e-11 is 1.5e-4 mm now, 4.1e-4 mm
+before).
 It covers statics (three friction modes, iterated friction, an external load,
 a two-segment robot), sweeps, continuation, the tip and parameter Jacobians, inverse statics,
 identification, modal analysis, Kane's terms, the dynamics (explicit and implicit solvers,
