@@ -1,11 +1,19 @@
 """Running a batched (vmapped, compiled) function over a large batch in equal chunks, with a
 text progress bar on stderr. Shared by the statics sweeps, the derivative kernel and the
-batched dynamics."""
+batched dynamics.
+
+On one CPU device the chunks run several at a time, one per core, from a pool of threads:
+XLA:CPU runs a small batched program of this package mostly on one core (its kernels are
+too small to split), so one chunk after another leaves the other cores idle. Two programs in
+flight must not both wait on XLA's thread pool, which is why the batched factorizations of
+the model run member by member (`_model/_linalg.py`)."""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -70,13 +78,57 @@ def batch_sharding():
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
-def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: str = "sweep"):
+def default_workers() -> int:
+    """How many chunks run at once: the cores this process may use when JAX computes on a
+    single CPU device, else 1 (several devices share each chunk instead: `batch_sharding`)."""
+    if jax.default_backend() != "cpu" or len(jax.local_devices()) > 1:
+        return 1
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def map_chunks(fn, pieces: list, workers: int | None = None, done=None) -> list:
+    """`[fn(piece) for piece in pieces]` with every result's arrays as numpy, up to `workers`
+    (default `default_workers()`) at once in threads; `done(k)` is called in order as piece
+    k's result is ready (a progress bar). A compiled `fn` is compiled once even when the
+    first pieces start together: the threads share JAX's compilation cache."""
+    workers = default_workers() if workers is None else check_positive_int("workers", workers)
+
+    def run(piece):
+        return jax.tree_util.tree_map(np.asarray, fn(piece))
+
+    results = []
+    if workers == 1 or len(pieces) == 1:
+        for k, piece in enumerate(pieces):
+            results.append(run(piece))
+            if done is not None:
+                done(k)
+        return results
+    with ThreadPoolExecutor(min(workers, len(pieces))) as pool:
+        futures = [pool.submit(run, piece) for piece in pieces]
+        try:
+            for k, future in enumerate(futures):
+                results.append(future.result())
+                if done is not None:
+                    done(k)
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+    return results
+
+
+def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: str = "sweep",
+                workers: int | None = None):
     """Apply a batched function `fn(chunk (chunk_size, ...)) -> pytree` over `batch` (B, ...)
     in equal chunks (the last one padded by repeating the last row), then concatenate and trim.
 
     Equal chunk shapes mean one compilation for any B; results come back as numpy arrays. With
     several local devices each chunk is split across them (`batch_sharding`; `chunk_size` is
-    rounded up to a multiple of the device count).
+    rounded up to a multiple of the device count); on one CPU device up to `workers` chunks
+    run at once (`map_chunks`).
     """
     chunk_size = check_positive_int("chunk_size", chunk_size)
     sharding = batch_sharding()
@@ -86,13 +138,16 @@ def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: st
     n = batch.shape[0]
     n_chunks = -(-n // chunk_size)
     bar = Progress(n, label, progress_enabled(progress, n))
-    parts = []
+    pieces = []
     for k in range(n_chunks):
         piece = batch[k * chunk_size:(k + 1) * chunk_size]
         if piece.shape[0] < chunk_size:
             pad = np.repeat(piece[-1:], chunk_size - piece.shape[0], axis=0)
             piece = np.concatenate([piece, pad])
-        out = fn(jnp.asarray(piece) if sharding is None else jax.device_put(piece, sharding))
-        parts.append(jax.tree_util.tree_map(np.asarray, out))
-        bar.update(min((k + 1) * chunk_size, n))
+        pieces.append(piece)
+
+    def run(piece):
+        return fn(jnp.asarray(piece) if sharding is None else jax.device_put(piece, sharding))
+
+    parts = map_chunks(run, pieces, workers, lambda k: bar.update(min((k + 1) * chunk_size, n)))
     return concatenate(parts, n)

@@ -1,19 +1,24 @@
 """Benchmark of batched dynamics and of derivatives through the dynamics (paper robot).
 
     python scripts/bench_dynamics_batch.py [--profiles 256] [--duration 1.0]
-                                           [--chunks 16,64,256] [--sequential 4]
+                                           [--chunks 16,64,256] [--workers 1,2]
+                                           [--sequential 4]
                                            [--integrator tsit5|ros34pw2] [--ros-step 1e-3]
                                            [--mujoco-step 8e-4] [--threads 2]
-                                           [--grad-duration 1.0] [--json FILE]
+                                           [--grad-duration 1.0] [--check-error 3]
+                                           [--json FILE]
 
 1. `simulate_batch` over `--profiles` random step profiles from the zero-tension equilibrium
    (each a step of U(0, 5) N in cable 1 or cable 2, the other cables slack), `--duration` s
    each, friction ("sat") and damping, outputs at 100 Hz, with `--integrator`: Tsit5 at rtol
    1e-6, or ROS34PW2 at the fixed step `--ros-step` (1 ms: ~0.1 mm tip error on the 5 N
    step, `bench_work_precision.py`): simulated seconds per wall second after compilation,
-   for each chunk size (compile time separately: first call on one chunk minus a warm call)
+   for each chunk size and number of `workers` (chunks at once, one per core; compile time
+   separately: first call on one chunk per worker minus a warm call)
    [target >= 100 sim-s/s]. Beside it, the MuJoCo peer: `mujoco.rollout` of the same
    profiles on `to_mjcf(robot)` (RK4 at `--mujoco-step`, `--threads` threads; 0 to skip).
+   The tip error of `--check-error` members (the largest step in each cable first) against
+   Tsit5 at rtol 1e-10 [target <= 0.5 mm].
 2. the same profiles one `simulate` at a time: `--sequential` of them, extrapolated to the
    batch (ratio batched / sequential).
 3. the gradient of the tip x0 at t = T (`--grad-duration`) with respect to the three step
@@ -65,31 +70,55 @@ def random_steps(robot, n, seed=0):
     return t
 
 
-def bench_batch(robot, tensions, duration, chunks, integrator):
+def bench_batch(robot, tensions, duration, chunks, integrator, workers_list):
     n = tensions.shape[0]
     rows = {}
     for chunk in chunks:
         chunk = min(chunk, n)
+        for workers in workers_list:
 
-        def run(t, chunk=chunk):
-            return cr.simulate_batch(robot, t, duration, chunk_size=chunk, progress=False,
-                                     integrator=integrator, **OPTIONS)
+            def run(t, chunk=chunk, workers=workers):
+                return cr.simulate_batch(robot, t, duration, chunk_size=chunk, progress=False,
+                                         workers=workers, integrator=integrator, **OPTIONS)
 
-        first, _ = timed(run, tensions[:chunk])
-        warm_one, _ = timed(run, tensions[:chunk])
-        wall, res = timed(run, tensions)
-        steps = np.asarray(res.num_steps)
-        rows[chunk] = {
-            "compile_s": first - warm_one, "wall_s": wall,
-            "sim_seconds_per_second": n * duration / wall,
-            "all_success": bool(res.all_success), "steps_min": int(steps.min()),
-            "steps_max": int(steps.max()), "steps_mean": float(steps.mean()),
-        }
-        print(f"simulate_batch {n} x {duration:g} s, chunk {chunk}: {wall:.1f} s wall = "
-              f"{n * duration / wall:.2f} simulated s per s; compile {first - warm_one:.1f} s; "
-              f"steps {steps.min()}-{steps.max()} (mean {steps.mean():.0f}); all successful "
-              f"{res.all_success}   [target >= 100]", flush=True)
-    return rows
+            # One chunk per worker: the shape of every chunk of the full batch.
+            first_batch = tensions[:min(n, chunk * workers)]
+            first, _ = timed(run, first_batch)
+            warm_one, _ = timed(run, first_batch)
+            wall, res = timed(run, tensions)
+            last = res
+            steps = np.asarray(res.num_steps)
+            rows[f"{chunk}x{workers}"] = {
+                "chunk": chunk, "workers": workers,
+                "compile_s": first - warm_one, "wall_s": wall,
+                "sim_seconds_per_second": n * duration / wall,
+                "all_success": bool(res.all_success), "steps_min": int(steps.min()),
+                "steps_max": int(steps.max()), "steps_mean": float(steps.mean()),
+            }
+            print(f"simulate_batch {n} x {duration:g} s, chunk {chunk}, {workers} worker(s): "
+                  f"{wall:.1f} s wall = {n * duration / wall:.2f} simulated s per s; compile "
+                  f"{first - warm_one:.1f} s; steps {steps.min()}-{steps.max()} (mean "
+                  f"{steps.mean():.0f}); all successful {res.all_success}   [target >= 100]",
+                  flush=True)
+    return rows, last
+
+
+def batch_error(robot, tensions, duration, batch_result, count):
+    """Largest tip error (m) over the output samples of `count` members of the batch (the
+    largest step in each cable first, then the next largest) against Tsit5 at rtol 1e-10."""
+    order = np.argsort(-tensions.max(axis=1))
+    picks = list(dict.fromkeys([int(order[np.argmax(tensions[order, c] > 0)])
+                                for c in range(tensions.shape[1]) if np.any(tensions[:, c] > 0)]
+                               + [int(i) for i in order]))[:count]
+    tight = cr.Integrator(rtol=1e-10, atol=1e-13, max_steps=200_000)
+    errors = []
+    for i in picks:
+        ref = cr.simulate(robot, tensions[i], duration, integrator=tight, **OPTIONS)
+        tip = np.asarray(batch_result.tip_position[i])
+        errors.append(float(np.max(np.linalg.norm(tip - np.asarray(ref.tip_position), axis=-1))))
+    print(f"tip error of {len(picks)} members (the largest steps) against Tsit5 rtol 1e-10: "
+          f"max {1e3 * max(errors):.3f} mm   [target <= 0.5 mm]", flush=True)
+    return {"members": picks, "tip_error_m": errors, "max_tip_error_m": max(errors)}
 
 
 def bench_mujoco(robot, tensions, duration, timestep, threads):
@@ -188,6 +217,9 @@ def main(argv=None) -> int:
     parser.add_argument("--profiles", type=int, default=256)
     parser.add_argument("--duration", type=float, default=1.0, help="s per profile")
     parser.add_argument("--chunks", default="16,64,256", help="chunk sizes, comma-separated")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    parser.add_argument("--workers", default=f"1,{cores}",
+                        help="simulate_batch workers (chunks at once), comma-separated")
     parser.add_argument("--sequential", type=int, default=4,
                         help="single simulations timed for the sequential extrapolation")
     parser.add_argument("--grad-duration", type=float, default=1.0,
@@ -196,6 +228,8 @@ def main(argv=None) -> int:
     parser.add_argument("--ros-step", type=float, default=1e-3, help="s, for ros34pw2")
     parser.add_argument("--mujoco-step", type=float, default=8e-4, help="s (RK4)")
     parser.add_argument("--threads", type=int, default=2, help="MuJoCo threads (0: skip)")
+    parser.add_argument("--check-error", type=int, default=3,
+                        help="members checked against a tight solution (0 to skip)")
     parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
     robot = cr.paper_robot()
@@ -207,7 +241,12 @@ def main(argv=None) -> int:
     tensions = random_steps(robot, args.profiles)
     chunks = [int(c) for c in args.chunks.split(",") if c]
     integrator = integrator_for(args.integrator, args.ros_step)
-    results["batch"] = bench_batch(robot, tensions, args.duration, chunks, integrator)
+    workers = sorted({int(w) for w in args.workers.split(",") if w})
+    results["batch"], last = bench_batch(robot, tensions, args.duration, chunks, integrator,
+                                         workers)
+    if args.check_error > 0:
+        results["batch_error"] = batch_error(robot, tensions, args.duration, last,
+                                             args.check_error)
     if args.threads > 0:
         results["mujoco"] = bench_mujoco(robot, tensions, args.duration, args.mujoco_step,
                                          args.threads)

@@ -3,7 +3,8 @@
 Reports, in one run: compile time; median warm single-solve time (`solve_statics`, and a call of
 `compile_statics(robot)`); batched throughput with vmap for
 1,000 and 10,000 tension vectors (also without the load-continuation fallback, to show what it
-costs when no member needs it); a path of 1,000 tensions by `continuation` (warm starts) beside
+costs when no member needs it, and by `sweep_statics` in chunks of 256 with one worker and
+with one per core); a path of 1,000 tensions by `continuation` (warm starts) beside
 `sweep_statics`; the same for the tip Jacobian with respect to the tensions
 (implicit differentiation); displacement-controlled statics (`solve_statics_displacement`,
 tendons of E_t A_t = 2e4 N, displacements of -1..1 mm: a single solve through the public API,
@@ -36,6 +37,8 @@ import numpy as np
 
 import cr_jax as cr
 from cr_jax import friction_sign
+
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 def median_time(fn, *args, repeats: int) -> float:
@@ -259,6 +262,14 @@ def main(argv=None) -> int:
             t_first = first_call(fn, batch)
             t_med = median_time(fn, batch, repeats=3 if n >= 10000 else 5)
             row[name] = {"compile_s": t_first - t_med, "median_s": t_med, "per_second": n / t_med}
+        # `sweep_statics`: chunks of 256, one after another and one per core at once.
+        for workers in sorted({1, CORES}):
+            def sweep(b, workers=workers):
+                return cr.sweep_statics(robot, b, workers=workers, progress=False).q
+            t_first = first_call(sweep, np.asarray(batch))
+            t_med = median_time(sweep, np.asarray(batch), repeats=3 if n >= 10000 else 5)
+            row[f"sweep_workers_{workers}"] = {"compile_s": t_first - t_med, "median_s": t_med,
+                                               "per_second": n / t_med}
         _, status = batched(batch)
         row["all_converged"] = bool(np.all(np.asarray(status) == 0))
         row["speedup_vs_baseline"] = row["baseline_dense_newton"]["median_s"] / row["solve"][
@@ -308,6 +319,9 @@ def main(argv=None) -> int:
               f"   [target >= 25000 eq/s]")
         print(f"  the same without the continuation fallback (StaticsSolver(continuation="
               f"False)): {row['solve_without_fallback']['per_second']:.0f} eq/s")
+        sweeps = ", ".join(f"{k.split('_')[-1]} worker(s) {v['per_second']:.0f} eq/s"
+                           for k, v in row.items() if k.startswith("sweep_workers_"))
+        print(f"  sweep_statics (chunks of 256): {sweeps}   [target >= 25000 eq/s]")
     print_displacement_rows(results["displacement"], sizes)
     pr = results["path_1000"]
     print(f"path of {path_length:,} tensions (cable 1, 0-10 N): continuation (warm starts) "

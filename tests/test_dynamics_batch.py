@@ -76,6 +76,12 @@ def test_batch_matches_single_simulations(robot3, const_batch):
                                   integrator=cr_jax.Integrator(rtol=1e-7))
     np.testing.assert_array_equal(again.q, res.q)
     np.testing.assert_array_equal(again.num_steps, res.num_steps)
+    # Chunks one after the other or two at once (threads): the same batch, bit for bit.
+    for workers in (1, 2):
+        by = cr_jax.simulate_batch(robot3, AMPLITUDES, ts=BATCH_TS, rtol=1e-7, chunk_size=2,
+                                   workers=workers, progress=False)
+        np.testing.assert_array_equal(by.q, res.q)
+        np.testing.assert_array_equal(by.num_steps, res.num_steps)
 
 
 def test_batch_step_physics(const_batch):
@@ -151,6 +157,8 @@ def test_batch_bad_batched_profiles(robot3):
         cr_jax.simulate_batch(robot3, bad, 0.01)
     with pytest.raises(ValueError, match="chunk_size"):
         cr_jax.simulate_batch(robot3, step, 0.01, chunk_size=0)
+    with pytest.raises(ValueError, match="workers"):
+        cr_jax.simulate_batch(robot3, step, 0.01, workers=0)
     with pytest.raises(ValueError, match="duration"):
         cr_jax.simulate_batch(robot3, step, -1.0)
     with pytest.raises(ValueError, match="adjoint"):

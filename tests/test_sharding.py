@@ -1,7 +1,8 @@
 """Sweeps and `simulate_batch` split their batch across all local devices (`jax.sharding`, a
 1-D mesh over the batch axis). Tested on CPU with two forced host devices, in a subprocess (the
 device count is fixed when jax starts): the sharded sweep must equal one `vmap` on one device,
-the sharded `simulate_batch` the single runs."""
+the sharded `simulate_batch` the single runs, and batched factorizations running on both
+devices at once must finish (they did not with LAPACK's batched kernels)."""
 
 from __future__ import annotations
 
@@ -56,6 +57,30 @@ SCRIPT = textwrap.dedent("""
         single = cr.simulate(small, t, 0.02, **options)
         np.testing.assert_allclose(batch.q[i], np.asarray(single.q), rtol=1e-10, atol=1e-14)
     print("sharded simulate_batch == single runs")
+
+    # Batched factorizations and solves on both devices at once: a loop of `accelerations`
+    # (Cholesky of the mass matrix, triangular solves) and batched statics solves (an LU
+    # inverse). LAPACK's batched kernels (jaxlib 0.10) wait on XLA's thread pool, and two
+    # programs doing so at once stopped this program for good; cr_jax's run one matrix at a
+    # time (`_model/_linalg.py`).
+    P = jax.sharding.PartitionSpec
+    mesh = jax.sharding.Mesh(np.array(jax.devices()), ("b",))
+    rng = np.random.default_rng(1)
+    paper = cr.paper_robot()  # 24 x 24 matrices: the hang needs kernels of some size
+    qs, ts = rng.normal(size=(256, 8, 3)), rng.uniform(0.0, 5.0, (256, 3))
+    def loop(q, t):
+        acc = jax.vmap(lambda q, v, t: cr.accelerations(paper, q, v, t))
+        v = jax.lax.fori_loop(0, 300, lambda i, v: v + 1e-6 * acc(q, v, t), q)
+        sol = jax.vmap(lambda t: cr.solve_statics(paper, t, throw=False))(t)
+        return v, sol.q
+    in_specs = (P("b"), P("b"))
+    sharded = jax.jit(jax.shard_map(loop, mesh=mesh, in_specs=in_specs, out_specs=P("b"),
+                                    check_vma=False))
+    # Half the batch per device is vectorised differently (other rounding, ~1e-16 per
+    # operation, over 300 steps and ~10 quasi-Newton steps): equal to 1e-9 relative.
+    for got, want in zip(sharded(qs, ts), jax.jit(loop)(qs, ts)):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-12)
+    print("factorizations on two devices at once finish")
 """)
 
 
@@ -67,3 +92,4 @@ def test_batches_sharded_over_two_devices_equal_one_device():
     assert out.returncode == 0, out.stderr[-3000:]
     assert "sharded sweep == one device" in out.stdout
     assert "sharded simulate_batch == single runs" in out.stdout
+    assert "factorizations on two devices at once finish" in out.stdout

@@ -61,6 +61,11 @@ def test_batched_sweep_matches_single_solves():
     # The per-equilibrium accessor returns a proper StaticsSolution.
     one = result.solution(137)
     np.testing.assert_allclose(np.asarray(one.tip_position), np.asarray(result.tip_position[137]))
+    # Its two chunks one after the other give the same sweep, bit for bit, as at once.
+    for workers in (1, 2):
+        again = cr_jax.sweep_statics(ROBOT, tensions, friction="loading", workers=workers)
+        np.testing.assert_array_equal(again.q, result.q)
+        np.testing.assert_array_equal(again.num_steps, result.num_steps)
 
 
 def test_progress_bar_is_written_to_stderr(capsys):
@@ -192,6 +197,7 @@ def test_sweep_csv_is_a_valid_measurement_file(tmp_path):
         (dict(tensions=[[1.0, 0.0, 0.0]], friction="sliding"), "friction"),
         (dict(tensions=[[1.0, 0.0, 0.0]], friction=2.0), r"\[-1, 1\]"),
         (dict(tensions=[[1.0, 0.0, 0.0]], chunk_size=0), "chunk_size"),
+        (dict(tensions=[[1.0, 0.0, 0.0]], workers=0), "workers"),
         (dict(tensions=[[1.0, 0.0, 0.0]], friction_iterations=0), "friction_iterations"),
     ],
 )

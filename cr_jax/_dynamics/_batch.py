@@ -22,9 +22,8 @@ import math
 
 import equinox as eqx
 import jax
-import numpy as np
 
-from .._batching import Progress, batch_sharding
+from .._batching import Progress, batch_sharding, concatenate, default_workers, map_chunks
 from .._model import ModelOptions, Robot
 from .._validation import any_tracer, check_positive_int
 from ._options import DERIVATIVE_DT0, Integrator
@@ -59,6 +58,7 @@ def simulate_batch(
     model: ModelOptions | None = None,
     integrator: Integrator | None = None,
     chunk_size: int = DEFAULT_CHUNK,
+    workers: int | None = None,
     progress: bool | None = None,
     **legacy,
 ) -> BatchSimulationResult:
@@ -74,8 +74,12 @@ def simulate_batch(
       for any B). With several local devices (GPUs, or `XLA_FLAGS=
       --xla_force_host_platform_device_count=K` on CPU) each chunk is split evenly across
       them (`jax.sharding`, a 1-D mesh over the batch; `chunk_size` is rounded up to a
-      multiple of the device count). `progress`: progress bar on stderr (default: for >= 20
-      simulated seconds).
+      multiple of the device count).
+    - `workers`: chunks run at once on a single CPU device, one per core (default: the cores
+      this process may use; 1 on GPUs and with several devices). A batch smaller than
+      `workers * chunk_size` is cut into `workers` equal chunks. The results do not depend
+      on it: every member's arithmetic is its own.
+    - `progress`: progress bar on stderr (default: for >= 20 simulated seconds).
 
     Under `jax.jit`/`vmap`/`grad` (traced profiles, robot or load) the whole batch is one
     `vmap` without chunks or value checks (`dt0` then defaults to `DERIVATIVE_DT0`); read
@@ -91,6 +95,9 @@ def simulate_batch(
     if not traced:  # all checks before the (compiled) initial equilibrium
         check_batch_values(batched, prep.times)
         chunk = min(check_positive_int("chunk_size", chunk_size), b)
+        workers = default_workers() if workers is None else check_positive_int("workers", workers)
+        if workers > 1 and b < workers * chunk:  # a chunk for each worker
+            chunk = -(-b // workers)
         if sharding is not None:  # each chunk split evenly across the local devices
             chunk = -(-chunk // sharding.mesh.size) * sharding.mesh.size
     q0, qd0 = initial_traceable(robot, initial)
@@ -107,13 +114,13 @@ def simulate_batch(
     enabled = (b * (prep.t1 - prep.t0) >= PROGRESS_THRESHOLD) if progress is None \
         else bool(progress)
     bar = Progress(b, "simulate_batch", enabled)
-    parts = []
-    for k in range(math.ceil(b / chunk)):
-        piece = chunk_of(batched, k * chunk, chunk)
+
+    def run(piece):
         if sharding is not None:
             piece = jax.tree_util.tree_map(
                 lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, piece)
-        out = _run_batch_jit(robot, piece, prep.model, y0, prep.times, jump_ts, prep.settings)
-        parts.append(jax.tree_util.tree_map(np.asarray, out))
-        bar.update(min((k + 1) * chunk, b))
-    return as_batch_result(jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:b], *parts))
+        return _run_batch_jit(robot, piece, prep.model, y0, prep.times, jump_ts, prep.settings)
+
+    pieces = [chunk_of(batched, k * chunk, chunk) for k in range(math.ceil(b / chunk))]
+    parts = map_chunks(run, pieces, workers, lambda k: bar.update(min((k + 1) * chunk, b)))
+    return as_batch_result(concatenate(parts, b))

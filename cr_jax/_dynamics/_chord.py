@@ -6,12 +6,14 @@ comes from `_diffrax_adapter`."""
 from __future__ import annotations
 
 import diffrax
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import lineax as lx
 import numpy as np
 import optimistix as optx
 
+from .._model import lu_factor, lu_solve
 from ._diffrax_adapter import VeryChordState, check_compatibility, chord_state, stage_equation
 from ._state import approximate_jacobian
 
@@ -74,3 +76,28 @@ class KaneChord(diffrax.VeryChord):
         linsolve_fail = state.result != optx.RESULTS.successful
         result = optx.RESULTS.where(linsolve_fail, state.result, result)
         return terminate | linsolve_fail, result
+
+
+class MemberLU(lx.AbstractLinearSolver):
+    """lineax's `LU` for a square matrix on flat vectors, with `lu_factor` and `lu_solve`:
+    one matrix at a time under `vmap`, so that batch chunks in flight at once never wait on
+    XLA's thread pool (see `_model/_linalg.py`)."""
+
+    def init(self, operator, options):
+        del options
+        return lu_factor(operator.as_matrix()), eqxi.Static(False)
+
+    def compute(self, state, vector, options):
+        del options
+        factor, transposed = state
+        return lu_solve(factor, vector, transpose=transposed.value), lx.RESULTS.successful, {}
+
+    def transpose(self, state, options):
+        factor, transposed = state
+        return (factor, eqxi.Static(not transposed.value)), {}
+
+    def conj(self, state, options):
+        return state, {}  # real matrices
+
+    def assume_full_rank(self):
+        return True

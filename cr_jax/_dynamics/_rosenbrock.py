@@ -49,7 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import newton_blocks
+from .._model import lu_factor, lu_solve, newton_blocks
 from ._state import split_extras, state_scale, unpack_state
 from ._tendon import DisplacementDrive, applied_tensions, tendon_matrices
 
@@ -143,7 +143,7 @@ class StageSystem:
             matrix = matrix + step_gamma * self.tendon
             if tendon_damping is not None:
                 matrix = matrix + tendon_damping
-        self.factor = jax.scipy.linalg.lu_factor(matrix)
+        self.factor = lu_factor(matrix)
 
     def solve(self, r):
         n3, sc, hg = self.n3, self.scale, self.step_gamma
@@ -152,12 +152,12 @@ class StageSystem:
         if self.tendon is not None:
             rhs = rhs - hg * (self.tendon @ r_q)
         if self.coupling is None:
-            u_v = jax.scipy.linalg.lu_solve(self.factor, rhs)
+            u_v = lu_solve(self.factor, rhs)
             u_e = hg * r_e
         else:  # ζ first among the extras: (M/hγ + C + hγ(K + K_p)) u_v = ... + hγ B r_ζ
             shape = self.coupling.gain.shape
             r_z = r_e[: shape[0] * shape[1]].reshape(shape)
-            u_v = jax.scipy.linalg.lu_solve(self.factor, rhs + hg * self.coupling.force(r_z))
+            u_v = lu_solve(self.factor, rhs + hg * self.coupling.force(r_z))
             u_z = hg * (r_z + self.coupling.rate(u_v))
             u_e = jnp.concatenate([u_z.reshape(-1), hg * r_e[r_z.size :]])
         u_q = hg * (r_q + u_v)

@@ -29,9 +29,8 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 
-from ._chord import KaneChord
+from ._chord import KaneChord, MemberLU
 from ._diffrax_adapter import StderrProgressMeter
 from ._options import DEFAULT_RTOL, IMPLICIT, JACOBIANS, SOLVERS, Integrator
 from ._rosenbrock import KaneRosenbrock
@@ -42,7 +41,8 @@ def make_solver(solver, jacobian: str = "approximate") -> diffrax.AbstractSolver
     """A diffrax solver from a name in `SOLVERS` (or pass a solver instance through).
 
     Implicit solvers get `KaneChord` (`jacobian="approximate"`) or diffrax's default
-    `VeryChord` with the exact forward-mode Jacobian (`"exact"`).
+    `VeryChord` with the exact forward-mode Jacobian (`"exact"`), both solving with
+    `MemberLU`.
     """
     if isinstance(solver, diffrax.AbstractSolver):
         return solver
@@ -52,10 +52,10 @@ def make_solver(solver, jacobian: str = "approximate") -> diffrax.AbstractSolver
     if jacobian not in JACOBIANS:
         raise ValueError(f"jacobian must be 'approximate' or 'exact', got {jacobian!r}")
     cls = SOLVERS[solver]
-    if solver in IMPLICIT and jacobian == "approximate":
-        root_finder = diffrax.with_stepsize_controller_tols(KaneChord)(
-            linear_solver=lx.LU())
-        return cls(root_finder=root_finder)
+    if solver in IMPLICIT:
+        chord = KaneChord if jacobian == "approximate" else diffrax.VeryChord
+        return cls(root_finder=diffrax.with_stepsize_controller_tols(chord)(
+            linear_solver=MemberLU()))
     return cls()
 
 

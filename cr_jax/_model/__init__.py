@@ -61,6 +61,12 @@ from ._kinematics import hat as hat
 from ._kinematics import local_transform as local_transform
 from ._kinematics import partial_velocities as partial_velocities
 from ._kinematics import vee as vee
+from ._linalg import cholesky_solve as cholesky_solve
+from ._linalg import cholesky_upper as cholesky_upper
+from ._linalg import inverse as inverse
+from ._linalg import lu_factor as lu_factor
+from ._linalg import lu_solve as lu_solve
+from ._linalg import solve as solve
 from ._motion import chain_motion as chain_motion
 from ._motion import disk_velocities as disk_velocities
 from ._newton_blocks import PreslidingCoupling as PreslidingCoupling

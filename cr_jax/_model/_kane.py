@@ -56,6 +56,7 @@ from ._kinematics import (
     generalized_forces_from_wrenches,
     vee,
 )
+from ._linalg import cholesky_solve, cholesky_upper
 from ._motion import chain_motion, disk_velocities, segment_rates_from
 from ._options import ModelOptions, model_options
 from ._robot import Robot
@@ -118,7 +119,7 @@ class KaneState(eqx.Module):
 @jax.custom_jvp
 def spd_solve(a: jax.Array, b: jax.Array) -> jax.Array:
     """x = a⁻¹ b for symmetric positive definite a (n, n) and b (n,), by Cholesky."""
-    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b)
+    return cholesky_solve(cholesky_upper(a), b)
 
 
 @spd_solve.defjvp
@@ -129,9 +130,9 @@ def _spd_solve_jvp(primals, tangents):
     # with many right-hand sides.
     a, b = primals
     da, db = tangents
-    factor = jax.scipy.linalg.cho_factor(a)
-    x = jax.scipy.linalg.cho_solve(factor, b)
-    return x, jax.scipy.linalg.cho_solve(factor, db - da @ x)
+    factor = cholesky_upper(a)
+    x = cholesky_solve(factor, b)
+    return x, cholesky_solve(factor, db - da @ x)
 
 
 def damping_forces(robot: Robot, qd: jax.Array) -> jax.Array:

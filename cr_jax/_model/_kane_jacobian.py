@@ -19,6 +19,7 @@ from ._kinematics import (
     partial_velocities,
     vee,
 )
+from ._linalg import cholesky_solve, cholesky_upper
 from ._options import ModelOptions, model_options
 from ._robot import Robot
 
@@ -152,8 +153,8 @@ def jacobian_blocks(
         return generalized_forces_from_wrenches(kx, forces, moments) - robot.stiffness * x
 
     stiff = -jax.jacfwd(static_force)(q).reshape(n3, n3)
-    factor = jax.scipy.linalg.cho_factor(mass)
-    a_q = -jax.scipy.linalg.cho_solve(factor, stiff)
-    a_qd = -jax.scipy.linalg.cho_solve(factor, damp)
+    factor = cholesky_upper(mass)
+    a_q = -cholesky_solve(factor, stiff)
+    a_qd = -cholesky_solve(factor, damp)
     return a_q, a_qd
 

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._model import inverse
 from ._options import StaticsSolver
 from ._residual import angle_scale, forward_difference_jacobian, statics_residual
 from ._solution import (
@@ -162,7 +163,7 @@ class Problem:
 
     def safe_inverse(self, jac):
         """J⁻¹; a singular J (exact bifurcation points) falls back to the elastic part, −K⁻¹."""
-        inv = jnp.linalg.inv(jac)
+        inv = inverse(jax.lax.stop_gradient(jac))
         return jnp.where(jnp.all(jnp.isfinite(inv)), inv, -jnp.diag(1.0 / self.stiff))
 
     def linearise(self, q, alpha):

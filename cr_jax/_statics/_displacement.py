@@ -22,7 +22,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import ExternalLoad, Robot, check_robot, forward_kinematics, friction_sign
+from .._model import (
+    ExternalLoad,
+    Robot,
+    check_robot,
+    forward_kinematics,
+    friction_sign,
+    lu_factor,
+    lu_solve,
+)
 from .._validation import (
     any_tracer,
     as_float64,
@@ -72,8 +80,8 @@ def _implicit_root_jvp(iterations, primals, tangents):
     _, dparams = tangents
     jac = jax.jacfwd(lambda x: joint_residual(x, params, iterations))(x_star)
     _, rhs = jax.jvp(lambda p: joint_residual(x_star, p, iterations), (params,), (dparams,))
-    factor = jax.scipy.linalg.lu_factor(jax.lax.stop_gradient(jac))
-    return x_star, -jax.scipy.linalg.lu_solve(factor, rhs)
+    factor = lu_factor(jax.lax.stop_gradient(jac))
+    return x_star, -lu_solve(factor, rhs)
 
 
 def displacement_program(robot, displacements, pretension, s, load, q0, t0, iterations,

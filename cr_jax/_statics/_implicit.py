@@ -10,6 +10,7 @@ from functools import partial
 
 import jax
 
+from .._model import lu_factor, lu_solve
 from ._residual import angle_scale, forward_difference_jacobian, statics_residual
 
 #: Iterative-refinement steps of the implicit derivative (see `implicit_solution_jvp`).
@@ -40,11 +41,11 @@ def implicit_solution_jvp(iterations, primals, tangents):
 
     x_star = q_star.reshape(-1)
     jac_fd = forward_difference_jacobian(residual, x_star, residual(x_star), h)
-    factor = jax.scipy.linalg.lu_factor(jax.lax.stop_gradient(jac_fd))
+    factor = lu_factor(jax.lax.stop_gradient(jac_fd))
     _, rhs = jax.jvp(lambda p: statics_residual(q_star, p, iterations), (params,), (dparams,))
     rhs = rhs.reshape(-1)
-    dq = -jax.scipy.linalg.lu_solve(factor, rhs)
+    dq = -lu_solve(factor, rhs)
     for _ in range(IMPLICIT_REFINEMENTS):
         _, j_dq = jax.jvp(residual, (x_star,), (dq,))
-        dq = dq - jax.scipy.linalg.lu_solve(factor, rhs + j_dq)
+        dq = dq - lu_solve(factor, rhs + j_dq)
     return q_star, dq.reshape(shape)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .._model import solve
 from ._broyden import MAX_RESTARTS, line_search, matvec
 from ._options import StaticsSolver
 from ._residual import angle_scale
@@ -168,7 +169,7 @@ def newton_direction(jac_g, tensions, gap, r, scale, damping):
     slope_t, slope_g = complementarity_slopes(tensions, gap)
     rows = jnp.eye(m)[m - c:] * slope_t[:, None] - slope_g[:, None] * jac_g[m - c:]
     jac = jnp.concatenate([jac_g[:m - c], rows])
-    newton = -jnp.linalg.solve(jac, r)
+    newton = -solve(jac, r)
 
     def damped(carry):
         # A loop of at most one trip: under `vmap` computed only while some member is damped.
@@ -176,8 +177,8 @@ def newton_direction(jac_g, tensions, gap, r, scale, damping):
         normal = scaled.T @ scaled
         diag = jnp.diag(normal)
         lam = jnp.maximum(damping, LEAST_DAMPING)
-        step = -jnp.linalg.solve(normal + lam * jnp.diag(diag + 1e-12 * jnp.max(diag)),
-                                 scaled.T @ (scale * r))
+        step = -solve(normal + lam * jnp.diag(diag + 1e-12 * jnp.max(diag)),
+                      scaled.T @ (scale * r))
         return jnp.where(jnp.isfinite(step), step, 0.0), False
 
     dx, _ = jax.lax.while_loop(lambda c: c[1], damped,

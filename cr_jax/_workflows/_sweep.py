@@ -134,7 +134,8 @@ _solve_batch_compiled = eqx.filter_jit(_solve_batch)
 _solve_displacement_batch_compiled = eqx.filter_jit(_solve_displacement_batch)
 
 
-def _batch_solve(solve, compiled, check, robot, inputs, s, options, chunk_size, progress):
+def _batch_solve(solve, compiled, check, robot, inputs, s, options, chunk_size, progress,
+                 workers):
     """A sweep's `solve(robot, inputs (B, C), s, *options)`: one `vmap` when anything is
     traced, else the batch `check`ed and solved by `compiled` (the same, jitted) in chunks.
 
@@ -147,14 +148,14 @@ def _batch_solve(solve, compiled, check, robot, inputs, s, options, chunk_size, 
     x = check(robot, inputs)
     s_arr = jnp.asarray(s, dtype=jnp.float64)
     sol = chunked_map(lambda chunk: compiled(robot, chunk, s_arr, *options), x, chunk_size,
-                      progress, "sweep")
+                      progress, "sweep", workers)
     return x, sol, np.full(x.shape[0], float(np.mean(np.asarray(s))))
 
 
 def sweep_statics(
     robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
     load: ExternalLoad | None = None, solver: StaticsSolver | None = None,
-    chunk_size: int = DEFAULT_CHUNK, progress: bool | None = None,
+    chunk_size: int = DEFAULT_CHUNK, workers: int | None = None, progress: bool | None = None,
 ) -> SweepResult:
     """Independent static equilibria for a batch of tensions (B, C) N, each from the straight pose.
 
@@ -165,6 +166,9 @@ def sweep_statics(
     - `friction_iterations`, `load`, `solver` (a `StaticsSolver`): as in `solve_statics`,
       shared by the batch.
     - `chunk_size`: equilibria per `vmap` call (memory ~ chunk_size; one compilation per size).
+    - `workers`: chunks solved at once on a single CPU device, one per core (default: the
+      cores this process may use; 1 on GPUs and with several devices); the results do not
+      depend on it.
     - `progress`: progress bar on stderr (default: for B >= 20,000).
 
     Under `jax.jit`/`vmap`/`grad` (traced tensions, robot or load) the whole batch is one
@@ -176,14 +180,14 @@ def sweep_statics(
     options = (load, check_friction_iterations(friction_iterations), resolve_solver(solver))
     t, sol, s = _batch_solve(_solve_batch, _solve_batch_compiled, check_tension_batch, robot,
                              tensions, friction_sign(robot, friction), options, chunk_size,
-                             progress)
+                             progress, workers)
     return SweepResult(t, s, sol)
 
 
 def sweep_statics_displacement(
     robot: Robot, displacements, *, friction="loading", friction_iterations: int | None = None,
     pretension=None, load: ExternalLoad | None = None, solver: StaticsSolver | None = None,
-    chunk_size: int = DEFAULT_CHUNK, progress: bool | None = None,
+    chunk_size: int = DEFAULT_CHUNK, workers: int | None = None, progress: bool | None = None,
 ) -> SweepResult:
     """Independent displacement-controlled equilibria for a batch of base displacements
     (B, C) m (positive = pulled in), each from the straight pose with the pre-tension: the
@@ -191,7 +195,8 @@ def sweep_statics_displacement(
 
     **Arguments:** `friction`, `friction_iterations`, `pretension` (None, a scalar or (C,) N),
     `load`, `solver`: as in `solve_statics_displacement`, shared by the batch; `chunk_size`,
-    `progress`: as in `sweep_statics` (chunks are split across local devices the same way).
+    `workers`, `progress`: as in `sweep_statics` (chunks are split across local devices the
+    same way).
 
     **Returns:** a `SweepResult` with `displacements` (B, C) m, the solved `tensions` (B, C) N,
     `slack`, `gap`, `elongation` (B, C) and, per row, `q`, `status`, `num_steps`, ...
@@ -203,14 +208,15 @@ def sweep_statics_displacement(
                pretension_argument(robot, pretension))
     d, sol, s = _batch_solve(_solve_displacement_batch, _solve_displacement_batch_compiled,
                              check_displacement_batch, robot, displacements,
-                             friction_sign(robot, friction), options, chunk_size, progress)
+                             friction_sign(robot, friction), options, chunk_size, progress,
+                             workers)
     return SweepResult(sol.tensions, s, sol, d)
 
 
 def sweep_grid(robot: Robot, *values, **kwargs) -> tuple[SweepResult, tuple[int, ...]]:
     """`sweep_statics` over `tension_grid(*values)` (one array of tensions per cable, N);
     `kwargs` go to `sweep_statics` (`friction`, `friction_iterations`, `load`, `solver`,
-    `chunk_size`, `progress`).
+    `chunk_size`, `workers`, `progress`).
 
     **Returns:** `(result, grid_shape)`; reshape any field with
     `field.reshape(grid_shape + field.shape[1:])`.
