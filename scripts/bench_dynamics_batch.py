@@ -4,7 +4,7 @@
                                            [--chunks 16,64,256] [--workers 1,2]
                                            [--sequential 4]
                                            [--integrator tsit5|ros34pw2] [--ros-step 1e-3]
-                                           [--mujoco-step 8e-4] [--threads 2]
+                                           [--mujoco-step 5e-4] [--threads 2]
                                            [--grad-duration 1.0] [--check-error 3]
                                            [--json FILE]
 
@@ -144,12 +144,16 @@ def bench_mujoco(robot, tensions, duration, timestep, threads):
     with rollout.Rollout(nthread=threads) as runner:
         runner.rollout(model, data, states[:1], control[:1], nstep=nstep)  # warm the pool
         t0 = time.perf_counter()
-        runner.rollout(model, data, states, control, nstep=nstep)
+        out, _ = runner.rollout(model, data, states, control, nstep=nstep)
         wall = time.perf_counter() - t0
+    # MuJoCo resets a diverging simulation (time back to 0) and goes on, with a warning but no
+    # NaN: count the runs whose clock ends short of the duration (the state's first entry).
+    unstable = int(np.sum(out[:, -1, 0] < nstep * timestep - 0.5 * timestep))
     print(f"MuJoCo rollout {n} x {duration:g} s, RK4 dt {timestep:g}, {threads} threads: "
-          f"{wall:.2f} s wall = {n * duration / wall:.1f} simulated s per s", flush=True)
+          f"{wall:.2f} s wall = {n * duration / wall:.1f} simulated s per s; unstable runs "
+          f"reset by MuJoCo: {unstable}", flush=True)
     return {"wall_s": wall, "sim_seconds_per_second": n * duration / wall,
-            "timestep": timestep, "threads": threads}
+            "timestep": timestep, "threads": threads, "unstable": unstable}
 
 
 def bench_sequential(robot, tensions, duration, count, integrator):
@@ -226,7 +230,8 @@ def main(argv=None) -> int:
                         help="T of the gradient benchmark, s (0 to skip)")
     parser.add_argument("--integrator", default="tsit5", choices=("tsit5", "ros34pw2"))
     parser.add_argument("--ros-step", type=float, default=1e-3, help="s, for ros34pw2")
-    parser.add_argument("--mujoco-step", type=float, default=8e-4, help="s (RK4)")
+    # RK4 at 8e-4 s is unstable for this robot (its 604 Hz mode; README, Export to MuJoCo).
+    parser.add_argument("--mujoco-step", type=float, default=5e-4, help="s (RK4)")
     parser.add_argument("--threads", type=int, default=2, help="MuJoCo threads (0: skip)")
     parser.add_argument("--check-error", type=int, default=3,
                         help="members checked against a tight solution (0 to skip)")
