@@ -48,13 +48,16 @@ def test_a_batch_equals_its_members_bit_for_bit():
 def test_derivatives_under_vmap_agree_in_both_modes():
     weights = RNG.normal(size=(B, 3, 3))
 
+    @jax.jit
     def loss(scale):  # a weighted sum of the accelerations (rad/s² · m⁻¹-like units)
         return jnp.sum(weights * jax.vmap(accelerations)(Q * scale[:, None, None], QD, T))
 
     scale = jnp.linspace(0.5, 1.5, B)
-    rev = jax.grad(loss)(scale)
-    fwd = jax.jacfwd(loss)(scale)
+    rev = jax.jit(jax.grad(loss))(scale)
+    fwd = jax.jit(jax.jacfwd(loss))(scale)
     eps = 1e-6
+    # Central differences of the compiled loss (compiled once; eager calls of the batched
+    # model would dispatch op by op).
     fd = np.array([(loss(scale.at[k].add(eps)) - loss(scale.at[k].add(-eps))) / (2 * eps)
                    for k in range(B)])
     np.testing.assert_allclose(rev, fd, rtol=1e-6, atol=1e-9 * np.max(np.abs(fd)))
