@@ -125,6 +125,7 @@ from ._dynamics import (
     output_times as output_times,
     simulate as simulate,
     simulate_batch as simulate_batch,
+    simulate_batch_displacement as simulate_batch_displacement,
     simulate_displacement as simulate_displacement,
     stack_profiles as stack_profiles,
     tip_trajectory_fn as tip_trajectory_fn,

@@ -135,6 +135,59 @@ def test_bad_input_is_a_one_line_error(rob, displacements, fragment):
     assert "\n" not in str(err.value)
 
 
+def test_batch_equals_single_runs(damped):
+    """`simulate_batch_displacement`: each member is the `simulate_displacement` of its
+    profile (the same adaptive steps, to rounding), as a list of ramps in one chunk; cable 3
+    of the first member goes slack, as in the single run; the (B, C) array form is a batch of
+    constant displacements."""
+    rob, first = damped
+    other = np.array([0.0, 5e-4, 0.0])
+    ts = np.linspace(0.0, DURATION, round(DURATION * RATE) + 1)
+    options = dict(ts=ts, pretension=PRETENSION, model=MODEL, integrator=INTEGRATOR)
+    batch = cr.simulate_batch_displacement(
+        rob, [cr.RampDisplacement(PULL, RAMP), cr.RampDisplacement(other, RAMP)],
+        chunk_size=2, workers=1, **options)
+    assert batch.all_success and np.asarray(batch.q).shape == (2, len(ts), 3, 3)
+    second = cr.simulate_displacement(rob, cr.RampDisplacement(other, RAMP), **options)
+    for k, single in enumerate((first, second)):
+        member = batch.member(k)
+        scale = np.abs(np.asarray(single.q)).max()
+        np.testing.assert_allclose(np.asarray(member.q), np.asarray(single.q), rtol=0,
+                                   atol=1e-8 * scale)
+        np.testing.assert_allclose(np.asarray(member.applied_tensions),
+                                   np.asarray(single.applied_tensions), rtol=0, atol=1e-8)
+        np.testing.assert_array_equal(np.asarray(member.slack), np.asarray(single.slack))
+        assert abs(int(batch.num_steps[k]) - int(single.num_steps)) <= 0.01 * int(
+            single.num_steps)
+    assert np.asarray(batch.slack[0, -1]).tolist() == [False, False, True]
+    # Constant displacements as a (B, C) array, held from t = 0: cable 1 pulled in by member 0
+    # only (by 1 mm: ~20 N through the 2e3 N tendon at t = 0, before the robot bends), while
+    # member 1 starts at its pre-tension there.
+    constant = np.stack([PULL, other])
+    by_array = cr.simulate_batch_displacement(rob, constant, chunk_size=2, workers=1,
+                                              **dict(options, ts=ts[:5]))
+    assert by_array.all_success
+    np.testing.assert_array_equal(np.asarray(by_array.displacements[:, -1]), constant)
+    cable_1 = np.asarray(by_array.applied_tensions[:, :, 0])
+    assert cable_1[0, 0] > 10.0 and abs(cable_1[1, 0] - PRETENSION) < 0.1
+
+
+@pytest.mark.parametrize("rob, profiles, fragment", [
+    (cr.paper_robot(n_disks=3), [PULL], "simulate_batch_displacement: cable"),
+    (robot(), [cr.StepTension([1.0, 0.0, 0.0])], "DisplacementProfile"),
+    (robot(), np.array([PULL, [np.nan, 0.0, 0.0]]), "row 1 is not finite"),
+    (robot(), np.array([PULL, [0.0, 0.0, 1.0]]), r"profiles\[1\]: cable 3 .* whole rest length"),
+    (robot(), [cr.RampDisplacement(PULL, RAMP), cr.StepDisplacement(PULL)], "differs"),
+])
+def test_batch_bad_input_is_a_one_line_error(rob, profiles, fragment):
+    with pytest.raises(ValueError, match=fragment) as err:
+        cr.simulate_batch_displacement(rob, profiles, 0.01, model=MODEL)
+    assert "\n" not in str(err.value)
+    # and tension batches take no displacement profiles
+    with pytest.raises(ValueError, match="TensionProfile"):
+        cr.simulate_batch(robot(), [cr.RampDisplacement(PULL, RAMP)], 0.01)
+
+
 def test_displacement_profiles_take_both_signs_and_tension_profiles_do_not():
     step = cr.StepDisplacement([-1e-3, 0.0, 2e-3], time=0.1)
     np.testing.assert_array_equal(np.asarray(step(0.2)), [-1e-3, 0.0, 2e-3])

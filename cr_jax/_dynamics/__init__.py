@@ -15,6 +15,7 @@ the entry points); the entry points `_simulate`, `_simulate_displacement`, `_bat
 
 from ._batch import DEFAULT_CHUNK as DEFAULT_CHUNK
 from ._batch import simulate_batch as simulate_batch
+from ._batch import simulate_batch_displacement as simulate_batch_displacement
 from ._chord import KaneChord as KaneChord
 from ._options import DEFAULT_SOLVER as DEFAULT_SOLVER
 from ._options import DERIVATIVE_DT0 as DERIVATIVE_DT0

@@ -1,4 +1,5 @@
-"""Dynamics over batches of tension profiles: `simulate_batch`.
+"""Dynamics over batches of input profiles: `simulate_batch` (tensions) and
+`simulate_batch_displacement` (base displacements, as `simulate_displacement`).
 
 One `simulate` per profile of a batch, run by `vmap` over the traced inputs of the integration
 in chunks of `chunk_size` profiles (every chunk has the same shape, the last one is padded by
@@ -27,21 +28,40 @@ from .._batching import Progress, batch_sharding, concatenate, default_workers, 
 from .._model import ModelOptions, Robot
 from .._validation import any_tracer, check_positive_int
 from ._options import DERIVATIVE_DT0, Integrator
-from ._profile_batch import as_profile_batch, batch_jump_times, check_batch_values, chunk_of
-from ._profiles import SampledTension
+from ._profile_batch import (
+    as_profile_batch,
+    batch_jump_times,
+    batch_values,
+    check_batch_values,
+    chunk_of,
+)
+from ._profiles import DISPLACEMENT, SampledProfile
 from ._results import BatchSimulationResult, as_batch_result
 from ._setup import initial_traceable, initial_vector, jump_times_between, prepare
 from ._simulate import run_simulation
+from ._simulate_displacement import (
+    check_below_rest,
+    check_extensible,
+    displacement_drive,
+    start_state,
+)
 from ._solve import solve_settings
+from ._tendon import DisplacementDrive
 
 DEFAULT_CHUNK = 32
 # Above this many simulated seconds (profiles x duration), or when asked, a progress bar.
 PROGRESS_THRESHOLD = 20.0
 
 
-def _run_batch(robot, profiles, model, y0, times, jump_ts, settings):
-    return jax.vmap(lambda p: run_simulation(robot, p, model, y0, times, jump_ts, settings))(
-        profiles)
+def _run_batch(robot, profiles, rest_lengths, model, y0, times, jump_ts, settings):
+    """One `run_simulation` per member of the batched profile (tensions; displacements with
+    the tendons' `rest_lengths` (C,) m, else None), under `vmap`."""
+    def one(profile):
+        drive = profile if rest_lengths is None else DisplacementDrive(
+            displacements=profile, rest_lengths=rest_lengths)
+        return run_simulation(robot, drive, model, y0, times, jump_ts, settings)
+
+    return jax.vmap(one)(profiles)
 
 
 _run_batch_jit = eqx.filter_jit(_run_batch)
@@ -91,35 +111,113 @@ def simulate_batch(
     prep = prepare("simulate_batch", robot, duration, ts, sample_rate, model, integrator, legacy)
     batched, b = as_profile_batch(robot, profiles)
     traced = any_tracer(batched, robot, prep.model, initial)
-    sharding = batch_sharding()
     if not traced:  # all checks before the (compiled) initial equilibrium
         check_batch_values(batched, prep.times)
-        chunk = min(check_positive_int("chunk_size", chunk_size), b)
-        workers = default_workers() if workers is None else check_positive_int("workers", workers)
-        if workers > 1 and b < workers * chunk:  # a chunk for each worker
-            chunk = -(-b // workers)
-        if sharding is not None:  # each chunk split evenly across the local devices
-            chunk = -(-chunk // sharding.mesh.size) * sharding.mesh.size
+        chunk, workers = _chunking(b, chunk_size, workers)
     q0, qd0 = initial_traceable(robot, initial)
     y0 = initial_vector(robot, q0, qd0, prep.model)
     if traced:
-        settings = prep.settings
-        if prep.integrator.dt0 is None:  # see DERIVATIVE_DT0: no NaN from the automatic dt0
-            settings = solve_settings(dataclasses.replace(prep.integrator, dt0=DERIVATIVE_DT0))
-        jump_ts = None if isinstance(batched, SampledTension) and any_tracer(batched.times) \
-            else jump_times_between(batch_jump_times(batched, b), prep.t0, prep.t1)
-        return as_batch_result(_run_batch(robot, batched, prep.model, y0, prep.times, jump_ts,
-                                          settings))
+        return _traced_batch(robot, batched, b, None, prep, y0)
+    return _chunked_batch("simulate_batch", robot, batched, b, None, prep, y0, chunk, workers,
+                          progress)
+
+
+def simulate_batch_displacement(
+    robot: Robot,
+    profiles,
+    duration: float | None = None,
+    *,
+    ts=None,
+    sample_rate: float = 1000.0,
+    initial="equilibrium",
+    pretension=None,
+    model: ModelOptions | None = None,
+    integrator: Integrator | None = None,
+    chunk_size: int = DEFAULT_CHUNK,
+    workers: int | None = None,
+    progress: bool | None = None,
+) -> BatchSimulationResult:
+    """`simulate_displacement` once per displacement profile of a batch (motors; same robot,
+    pre-tension and options for all), in chunks as `simulate_batch`.
+
+    **Arguments:**
+    - `profiles`: a (B, C) array of constant base displacements m (applied from t = 0), a list
+      of B displacement profiles of one type and the same static fields (`StepDisplacement`,
+      `RampDisplacement`, ...), or a batched one (every array leaf with a leading axis B;
+      `stack_profiles`). Finite; no cable pulled in by its whole
+      rest length (checked at the output times).
+    - `initial`, `pretension`: as in `simulate_displacement` (a `DisplacementSolution`, q or
+      (q, q̇) as well), shared by the batch.
+    - `duration`, `ts`, `sample_rate`, `model`, `integrator`, `chunk_size`, `workers`,
+      `progress`: as in `simulate_batch`.
+
+    The robot's cables must be extensible (`Robot(tendon_stiffness=...)`), as for
+    `simulate_displacement`. Under `jax.jit`/`vmap`/`grad` the whole batch is one `vmap` (as in
+    `simulate_batch`).
+
+    **Returns:** a `BatchSimulationResult` whose members are those of `simulate_displacement`
+    (`applied_tensions` are the tendons' base tensions, with `displacements`, `slack` and
+    `elongation`).
+    """
+    entry = "simulate_batch_displacement"
+    prep = prepare(entry, robot, duration, ts, sample_rate, model, integrator, {})
+    check_extensible(robot, entry)
+    batched, b = as_profile_batch(robot, profiles, DISPLACEMENT)
+    drive = displacement_drive(robot, batched, pretension)
+    traced = any_tracer(batched, robot, prep.model, initial, drive.rest_lengths)
+    if not traced:
+        check_batch_values(batched, prep.times, DISPLACEMENT)
+        check_below_rest(batch_values(batched, prep.times), prep.times, drive.rest_lengths,
+                         "profiles")
+        chunk, workers = _chunking(b, chunk_size, workers)
+    q0, qd0, _ = start_state(robot, initial, pretension)
+    y0 = initial_vector(robot, q0, qd0, prep.model)
+    if traced:
+        return _traced_batch(robot, batched, b, drive.rest_lengths, prep, y0)
+    return _chunked_batch(entry, robot, batched, b, drive.rest_lengths, prep, y0, chunk,
+                          workers, progress)
+
+
+def _chunking(b: int, chunk_size, workers) -> tuple[int, int]:
+    """(chunk size, workers) of a concrete batch of `b` members: a batch smaller than
+    `workers * chunk_size` is cut into `workers` chunks, and with several local devices the
+    chunk is a multiple of their number."""
+    chunk = min(check_positive_int("chunk_size", chunk_size), b)
+    workers = default_workers() if workers is None else check_positive_int("workers", workers)
+    if workers > 1 and b < workers * chunk:  # a chunk for each worker
+        chunk = -(-b // workers)
+    sharding = batch_sharding()
+    if sharding is not None:  # each chunk split evenly across the local devices
+        chunk = -(-chunk // sharding.mesh.size) * sharding.mesh.size
+    return chunk, workers
+
+
+def _traced_batch(robot, batched, b, rest_lengths, prep, y0) -> BatchSimulationResult:
+    """The whole batch as one traced `vmap` (under `jit`/`vmap`/`grad`)."""
+    settings = prep.settings
+    if prep.integrator.dt0 is None:  # see DERIVATIVE_DT0: no NaN from the automatic dt0
+        settings = solve_settings(dataclasses.replace(prep.integrator, dt0=DERIVATIVE_DT0))
+    jump_ts = None if isinstance(batched, SampledProfile) and any_tracer(batched.times) \
+        else jump_times_between(batch_jump_times(batched, b), prep.t0, prep.t1)
+    return as_batch_result(_run_batch(robot, batched, rest_lengths, prep.model, y0,
+                                      prep.times, jump_ts, settings))
+
+
+def _chunked_batch(entry, robot, batched, b, rest_lengths, prep, y0, chunk, workers,
+                   progress) -> BatchSimulationResult:
+    """The concrete batch in compiled chunks of `chunk` members, `workers` at once."""
     jump_ts = jump_times_between(batch_jump_times(batched, b), prep.t0, prep.t1)
     enabled = (b * (prep.t1 - prep.t0) >= PROGRESS_THRESHOLD) if progress is None \
         else bool(progress)
-    bar = Progress(b, "simulate_batch", enabled)
+    bar = Progress(b, entry, enabled)
+    sharding = batch_sharding()
 
     def run(piece):
         if sharding is not None:
             piece = jax.tree_util.tree_map(
                 lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, piece)
-        return _run_batch_jit(robot, piece, prep.model, y0, prep.times, jump_ts, prep.settings)
+        return _run_batch_jit(robot, piece, rest_lengths, prep.model, y0, prep.times,
+                              jump_ts, prep.settings)
 
     pieces = [chunk_of(batched, k * chunk, chunk) for k in range(math.ceil(b / chunk))]
     parts = map_chunks(run, pieces, workers, lambda k: bar.update(min((k + 1) * chunk, b)))

@@ -1,9 +1,11 @@
-"""Batches of tension profiles: one profile whose array leaves carry a leading batch axis B.
+"""Batches of input profiles (tensions, or displacements for `simulate_batch_displacement`):
+one profile whose array leaves carry a leading batch axis B.
 
 `simulate_batch` takes a (B, C) array of constant tensions, a list of profiles of one type and
-the same static fields, or such a batched profile; `as_profile_batch` turns any of them into the
-batched profile, `check_batch_values` checks every member at the boundary, `batch_jump_times`
-merges the members' jump times (every member steps onto all of them) and `chunk_of` cuts a
+the same static fields, or such a batched profile (`simulate_batch_displacement` the same of
+displacements); `as_profile_batch` turns any of them into the batched profile,
+`check_batch_values` checks every member at the boundary, `batch_jump_times` merges the
+members' jump times (every member steps onto all of them) and `chunk_of` cuts a
 fixed-size, padded chunk for one compiled `vmap`. `check_profile_values` is the same check for
 the one profile of `simulate` and `tip_trajectory_fn`.
 """
@@ -16,16 +18,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model import Robot
-from .._validation import any_tracer, check_tension_batch, is_tracer
+from .._validation import any_tracer, check_batch, is_tracer
 from ._profiles import (
     TENSION,
+    ConstantDisplacement,
     ConstantTension,
     InputKind,
     InputProfile,
+    RampDisplacement,
     RampTension,
     SampledProfile,
+    StepDisplacement,
     StepTension,
-    TensionProfile,
+    profile_classes,
 )
 
 #: Fields of the built-in profiles that hold the input values: checked to be >= 0 for tensions.
@@ -36,15 +41,21 @@ def _arrays(tree):
     return [x for x in jax.tree_util.tree_leaves(tree) if eqx.is_array(x)]
 
 
-def stack_profiles(profiles) -> TensionProfile:
+def stack_profiles(profiles) -> InputProfile:
     """One batched profile from a list of profiles of the same type and static fields (step
-    time, ramp start/duration, sample count): every array leaf gets a leading batch axis."""
+    time, ramp start/duration, sample count): every array leaf gets a leading batch axis.
+    Tension profiles (for `simulate_batch`) or displacement profiles (for
+    `simulate_batch_displacement`), all of the first one's kind."""
     profiles = list(profiles)
     if not profiles:
         raise ValueError("profiles: the batch is empty")
+    first = profiles[0]
+    base = profile_classes(first.kind)[0] if isinstance(first, InputProfile) else None
     for k, p in enumerate(profiles):
-        if not isinstance(p, TensionProfile):
-            raise ValueError(f"profiles[{k}]: expected a TensionProfile, got {type(p).__name__}")
+        if base is None or not isinstance(p, base):
+            expected = "a TensionProfile or DisplacementProfile" if base is None else \
+                f"a {base.__name__} (as profiles[0])"
+            raise ValueError(f"profiles[{k}]: expected {expected}, got {type(p).__name__}")
     ref = jax.tree_util.tree_structure(profiles[0])
     shapes0 = [np.shape(x) for x in jax.tree_util.tree_leaves(profiles[0])]
     for k, p in enumerate(profiles[1:], 1):
@@ -63,7 +74,7 @@ def stack_profiles(profiles) -> TensionProfile:
                                   *profiles)
 
 
-def _batch_size(profiles: TensionProfile) -> int:
+def _batch_size(profiles: InputProfile) -> int:
     leaves = _arrays(profiles)
     if not leaves:
         raise ValueError(f"profiles: {type(profiles).__name__} has no array leaves to batch "
@@ -77,25 +88,32 @@ def _batch_size(profiles: TensionProfile) -> int:
     return int(sizes.pop())
 
 
-def member_profile(profiles: TensionProfile, k: int) -> TensionProfile:
+def member_profile(profiles: InputProfile, k: int) -> InputProfile:
     """Profile `k` of a batched profile."""
     return jax.tree_util.tree_map(lambda x: x[k] if eqx.is_array(x) else x, profiles)
 
 
-def as_profile_batch(robot: Robot, profiles) -> tuple[TensionProfile, int]:
-    """(batched profile, B) from a (B, C) array, a list of profiles or a batched profile."""
-    if isinstance(profiles, TensionProfile):
+def as_profile_batch(robot: Robot, profiles, kind: InputKind = TENSION
+                     ) -> tuple[InputProfile, int]:
+    """(batched profile, B) from a (B, C) array, a list of profiles or a batched profile of
+    `kind` (tensions by default)."""
+    base, constant, _ = profile_classes(kind)
+    if isinstance(profiles, InputProfile):
         batched = profiles
-    elif isinstance(profiles, (list, tuple)) and profiles and all(
-            isinstance(p, TensionProfile) for p in profiles):
+    elif isinstance(profiles, (list, tuple)) and profiles and any(
+            isinstance(p, InputProfile) for p in profiles):
         batched = stack_profiles(profiles)
     else:
         if any_tracer(profiles):
             t = jnp.asarray(profiles, dtype=jnp.float64)
         else:
-            t = jnp.asarray(check_tension_batch(robot, profiles, "profiles"))
-        template = ConstantTension(np.zeros(robot.n_cables))
+            t = jnp.asarray(check_batch(robot, profiles, "profiles",
+                                        non_negative=kind.non_negative))
+        template = constant(np.zeros(robot.n_cables))
         batched = eqx.tree_at(lambda p: p.values, template, t)
+    if not isinstance(batched, base):
+        raise ValueError(f"profiles: expected {kind.quantity} ({base.__name__}s), got a "
+                         f"{type(batched).__name__}")
     b = _batch_size(batched)
     one = member_profile(batched, 0)
     if one.n_cables != robot.n_cables:
@@ -103,8 +121,8 @@ def as_profile_batch(robot: Robot, profiles) -> tuple[TensionProfile, int]:
                          f"{one.n_cables}")
     out = jax.eval_shape(one, jnp.zeros(()))
     if getattr(out, "shape", None) != (robot.n_cables,):
-        raise ValueError(f"profiles: a profile must return ({robot.n_cables},) tensions, got "
-                         f"{getattr(out, 'shape', type(out))}")
+        raise ValueError(f"profiles: a profile must return ({robot.n_cables},) "
+                         f"{kind.quantity}, got {getattr(out, 'shape', type(out))}")
     return batched, b
 
 
@@ -158,15 +176,21 @@ def _check_at_times(evaluate, times: jax.Array, label, kind: InputKind = TENSION
                          f"{rule}")
 
 
-def check_batch_values(batched: TensionProfile, times: jax.Array) -> None:
-    """Finite leaves; tension fields >= 0; sampled times increasing; the tensions at the output
-    times `times` (s) finite and >= 0 (covers custom profiles). Errors name the first bad
-    profile."""
+def check_batch_values(batched: InputProfile, times: jax.Array,
+                       kind: InputKind = TENSION) -> None:
+    """Finite leaves; tension fields >= 0 (for tensions); sampled times increasing; the values
+    at the output times `times` (s) finite (tensions also >= 0; covers custom profiles).
+    Errors name the first bad profile."""
     def label(k):
         return f"profiles[{k}]"
 
-    _check_leaves(batched, label)
-    _check_at_times(lambda ts: jax.vmap(lambda p: jax.vmap(p)(ts))(batched), times, label)
+    _check_leaves(batched, label, kind)
+    _check_at_times(lambda ts: batch_values(batched, ts), times, label, kind)
+
+
+def batch_values(batched: InputProfile, times: jax.Array) -> jax.Array:
+    """The values (B, T, C) of every member of a batched profile at the times (T,) s."""
+    return jax.vmap(lambda p: jax.vmap(p)(times))(batched)
 
 
 def check_profile_values(profile: InputProfile, times: jax.Array, name: str) -> None:
@@ -184,7 +208,7 @@ def check_profile_values(profile: InputProfile, times: jax.Array, name: str) -> 
     _check_at_times(lambda ts: jax.vmap(profile)(ts)[None], times, label, kind)
 
 
-def batch_jump_times(batched: TensionProfile, b: int) -> list[float] | set[float]:
+def batch_jump_times(batched: InputProfile, b: int) -> list[float] | set[float]:
     """The union of the jump times (s) of the `b` members, in any order."""
     if isinstance(batched, SampledProfile):
         return [float(t) for t in np.unique(np.asarray(batched.times).reshape(-1))]
@@ -197,12 +221,13 @@ def batch_jump_times(batched: TensionProfile, b: int) -> list[float] | set[float
 
 
 def _arrays_vary_jumps(batched) -> bool:
-    # Built-in profiles other than SampledTension keep their jump times in static fields
+    # Built-in profiles other than the sampled ones keep their jump times in static fields
     # (shared by the batch); a custom profile may compute them from its leaves.
-    return not isinstance(batched, (ConstantTension, StepTension, RampTension))
+    return not isinstance(batched, (ConstantTension, StepTension, RampTension,
+                                    ConstantDisplacement, StepDisplacement, RampDisplacement))
 
 
-def chunk_of(batched: TensionProfile, start: int, size: int) -> TensionProfile:
+def chunk_of(batched: InputProfile, start: int, size: int) -> InputProfile:
     """Members start .. start + size - 1 of a batched profile, padded to `size` members by
     repeating the last one (every chunk has one shape: one compilation)."""
     def piece(x):

@@ -307,6 +307,12 @@ _CLASSES = {TENSION: (TensionProfile, ConstantTension, FunctionTension),
             DISPLACEMENT: (DisplacementProfile, ConstantDisplacement, FunctionDisplacement)}
 
 
+def profile_classes(kind: InputKind) -> tuple[type, type, type]:
+    """(base, constant, function) profile classes of an input kind, e.g. (`TensionProfile`,
+    `ConstantTension`, `FunctionTension`)."""
+    return _CLASSES[kind]
+
+
 def as_input_profile(robot: Robot, values, kind: InputKind) -> InputProfile:
     """The profile of `kind` meant by an input argument: a profile of that kind (returned as
     is), a JAX-traceable callable t -> (C,) (a function profile) or constant values (C,); a

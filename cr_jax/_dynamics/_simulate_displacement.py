@@ -31,41 +31,54 @@ from ._tendon import DisplacementDrive, tendon_state
 ENTRY = "simulate_displacement"
 
 
-def check_extensible(robot: Robot) -> None:
+def check_extensible(robot: Robot, entry: str = ENTRY) -> None:
     """A one-line `ValueError` if a cable is inextensible (compliance 0): under position
-    control it is a kinematic constraint, not an ODE."""
+    control it is a kinematic constraint, not an ODE (`entry`: the caller, for the message)."""
     if any_tracer(robot.tendon_compliance):
         return
     rigid = np.flatnonzero(np.asarray(robot.tendon_compliance) == 0)
     if rigid.size:
         cables = ", ".join(str(j + 1) for j in rigid)
-        raise ValueError(f"{ENTRY}: cable(s) {cables} are inextensible (tendon_stiffness = "
+        raise ValueError(f"{entry}: cable(s) {cables} are inextensible (tendon_stiffness = "
                          "inf); a displacement-driven inextensible cable is a kinematic "
                          "constraint, not an ODE: give Robot(tendon_stiffness=E_t A_t) in N")
 
 
-def _check_below_rest(profile, times, rest) -> None:
-    """Every displacement at the output times leaves some cable inside the robot (Δ < Λ)."""
-    if any_tracer(profile, rest):
+def check_below_rest(values, times, rest, name: str = "displacements") -> None:
+    """Every displacement `values` (B, T, C) m at the output times (T,) s leaves some cable
+    inside the robot (Δ < Λ, the rest lengths (C,) m); `name` labels the member (B = 1: the
+    argument itself, else `name[k]`); None or traced values are not checked."""
+    if values is None or any_tracer(values, rest):
         return
-    over = np.asarray(jax.vmap(profile)(times)) >= np.asarray(rest)
+    over = np.asarray(values) >= np.asarray(rest)
     if np.any(over):
-        i, j = np.argwhere(over)[0]
-        raise ValueError(f"displacements: cable {j + 1} at t = {float(times[i]):g} s is pulled "
+        k, i, j = np.argwhere(over)[0]
+        label = name if over.shape[0] == 1 else f"{name}[{k}]"
+        raise ValueError(f"{label}: cable {j + 1} at t = {float(times[i]):g} s is pulled "
                          f"in by its whole rest length ({float(rest[j]):g} m)")
 
 
-def _start(robot, initial, pretension, drive, model, t0):
-    """(q0, q̇0, base tensions (C,) N) of the start: "equilibrium" is the frictionless
-    displacement equilibrium at zero input with the pre-tension (the tension run's
-    zero-tension equilibrium has slack or stretched cables here), at rest."""
+def start_state(robot, initial, pretension):
+    """(q0, q̇0, base tensions (C,) N, or None where they follow from the drive at the start):
+    "equilibrium" is the frictionless displacement equilibrium at zero input with the
+    pre-tension (the tension run's zero-tension equilibrium has slack or stretched cables
+    here), at rest."""
     if isinstance(initial, str) and initial == "equilibrium":
         initial = solve_statics_displacement(robot, jnp.zeros(robot.n_cables),
                                              friction="none", pretension=pretension)
     if isinstance(initial, DisplacementSolution):
         return initial.statics.q, jnp.zeros_like(initial.statics.q), initial.tensions
     q0, qd0 = initial_state(robot, initial)
-    return q0, qd0, tendon_state(robot, drive, model, t0, q0, qd0, None).tensions
+    return q0, qd0, None
+
+
+def displacement_drive(robot, profile, pretension) -> DisplacementDrive:
+    """The drive of a displacement run: `profile` and the rest lengths that the pre-tension
+    (C,) N sets (`rest_lengths`); a pretension of None is 0."""
+    _, pretension, *_ = displacement_arguments(robot, np.zeros(robot.n_cables), "none", None,
+                                               pretension, None)
+    return DisplacementDrive(displacements=profile, rest_lengths=rest_lengths(robot,
+                                                                               pretension))
 
 
 def simulate_displacement(
@@ -114,13 +127,13 @@ def simulate_displacement(
     prep = prepare(ENTRY, robot, duration, ts, sample_rate, model, integrator, {})
     check_extensible(robot)
     profile = checked_profile(robot, displacements, prep.times, "displacements", DISPLACEMENT)
-    _, pretension, *_ = displacement_arguments(robot, np.zeros(robot.n_cables), "none", None,
-                                               pretension, None)
-    drive = DisplacementDrive(displacements=profile, rest_lengths=rest_lengths(robot,
-                                                                               pretension))
-    _check_below_rest(profile, prep.times, drive.rest_lengths)
-    q0, qd0, tensions0 = _start(robot, initial, pretension, drive, prep.model,
-                                jnp.asarray(prep.t0))
+    drive = displacement_drive(robot, profile, pretension)
+    check_below_rest(None if any_tracer(profile) else jax.vmap(profile)(prep.times)[None],
+                     prep.times, drive.rest_lengths)
+    q0, qd0, tensions0 = start_state(robot, initial, pretension)
+    if tensions0 is None:
+        tensions0 = tendon_state(robot, drive, prep.model, jnp.asarray(prep.t0), q0, qd0,
+                                 None).tensions
     y0 = initial_vector(robot, q0, qd0, prep.model, tensions0, initial_friction)
     jump_ts = jump_times_between(drive.jump_times, prep.t0, prep.t1)
     result = run_simulation(robot, drive, prep.model, y0, prep.times, jump_ts, prep.settings,
