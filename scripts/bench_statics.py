@@ -16,8 +16,10 @@ autodiff Jacobian at every step (8 fixed steps, the same residual).
     python scripts/bench_statics.py --scaling [--json FILE]   # N = 4..64 disks, C = 3..12 cables
     python scripts/bench_statics.py --tiny                    # a smoke run: 3 repeats, batch 20
 
-Median times are after compilation; the four single-call rows (public API, compiled solver,
-jitted solve, tip Jacobian) are measured in alternating rounds (`interleaved_medians`).
+Median times are after compilation; the single-call rows (public API, compiled solver, jitted
+solve, tip Jacobian, and `SEQUENCE` solves one after another in one compiled call, which
+separates a solve's arithmetic from the launch of a program) are measured in alternating
+rounds (`interleaved_medians`).
 Compile time is the first call minus one warm call.
 """
 
@@ -38,6 +40,8 @@ import numpy as np
 import cr_jax as cr
 from cr_jax import friction_sign
 
+#: Solves one after another in one compiled call (the "in sequence" row).
+SEQUENCE = 10
 CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
@@ -214,10 +218,17 @@ def main(argv=None) -> int:
     compiled = cr.compile_statics(robot)
     jac_tip = jax.jit(jax.jacfwd(tip))
     solve_jit = jax.jit(tip)
+    # SEQUENCE solves one after another inside one compiled call (`lax.map`): the arithmetic
+    # of a solve without the launch of a program and the wait for its result.
+    in_sequence = jax.jit(lambda ts: jax.lax.map(tip, ts))
+    groups = [jnp.stack(tensions[k:k + SEQUENCE]) for k in
+              range(0, len(tensions) - SEQUENCE + 1, SEQUENCE)] or [jnp.stack(tensions)]
     singles = {"public": lambda t: cr.solve_statics(robot, t).q,
-               "compiled": lambda t: compiled(t).q, "jacobian": jac_tip, "jitted": solve_jit}
-    firsts = {name: first_call(fn, tensions[0]) for name, fn in singles.items()}
-    cycles = {name: itertools.cycle(tensions) for name in singles}
+               "compiled": lambda t: compiled(t).q, "jacobian": jac_tip, "jitted": solve_jit,
+               "sequence": in_sequence}
+    inputs = {name: tensions for name in singles} | {"sequence": groups}
+    firsts = {name: first_call(fn, inputs[name][0]) for name, fn in singles.items()}
+    cycles = {name: itertools.cycle(inputs[name]) for name in singles}
     medians = interleaved_medians(
         {name: (lambda fn=fn, c=cycles[name]: fn(next(c))) for name, fn in singles.items()},
         calls=repeats, rounds=3 if repeats < 20 else 10)
@@ -232,6 +243,10 @@ def main(argv=None) -> int:
         "compile_s": t_first - t_jac, "median_ms": 1e3 * t_jac,
         "solve_same_jit_ms": 1e3 * t_solve_jit, "ratio_to_solve": t_jac / t_solve_jit,
     }
+    per_solve = medians["sequence"] / groups[0].shape[0]
+    results["single_solve_in_sequence"] = {"per_solve_ms": 1e3 * per_solve,
+                                           "solves_per_call": int(groups[0].shape[0]),
+                                           "launch_and_wait_ms": 1e3 * (t_solve_jit - per_solve)}
 
     # -- batched -------------------------------------------------------------------------
     def solve_batch(t):
@@ -302,6 +317,10 @@ def main(argv=None) -> int:
           f"{comp['median_ms']:.3f} ms, compile {comp['compile_s']:.2f} s")
     print(f"single solve, jitted: median {results['tip_jacobian']['solve_same_jit_ms']:.3f} ms"
           f"   [target <= 0.2 ms]")
+    seq = results["single_solve_in_sequence"]
+    print(f"  the same, {seq['solves_per_call']} one after another in one compiled call: "
+          f"{seq['per_solve_ms']:.3f} ms per solve (so {seq['launch_and_wait_ms']:.3f} ms of a "
+          f"jitted call is launching the program and waiting for it)")
     tj = results["tip_jacobian"]
     print(f"tip Jacobian dtip/dT (jit): median {tj['median_ms']:.3f} ms = "
           f"{tj['ratio_to_solve']:.2f} x one jitted solve ({tj['solve_same_jit_ms']:.3f} ms), "

@@ -1,18 +1,23 @@
-"""The XLA:CPU flags cr_jax adds at import (`cr.XLA_CPU_FLAGS`) against none, in one run.
+"""Process-wide settings of JAX's CPU backend against their alternative, in one run:
+`--compare flags` (default), the XLA:CPU flags cr_jax adds at import (`cr.XLA_CPU_FLAGS`)
+against none; `--compare dispatch`, JAX's asynchronous dispatch of CPU programs (its default)
+against synchronous (`jax_cpu_enable_async_dispatch=False`).
 
-Each setting runs in its own process (XLA reads `$XLA_FLAGS` once, when the backend starts),
-`CR_JAX_XLA_FLAGS=1` (cr_jax's default) and `=0` taking turns, `--rounds` times each, so that a
-change of load hits both alike. Each process reports, for the paper robot (median after
-compile; compile time = first call minus a warm call):
+Each setting runs in its own process (XLA reads `$XLA_FLAGS`, and JAX the dispatch setting,
+once, when the backend starts), the two taking turns, `--rounds` times each, so that a change
+of load hits both alike. Each process reports, for the paper robot (median after compile;
+compile time = first call minus a warm call):
 
-- a jitted `solve_statics` (5, 1, 0.5 N, loading friction) and its compile time;
-- a batch of 1,000 random solves under `vmap` (equilibria/s);
+- a jitted `solve_statics` (5, 1, 0.5 N, loading friction) and its compile time; the same
+  solve end to end (`solve_statics` from Python) and as a `compile_statics` call;
+- a batch of 1,000 random solves under `vmap`, and by `sweep_statics` with two workers
+  (equilibria/s);
 - the statics residual `generalized_forces` under `vmap`, B = 1,024, in a `fori_loop` (µs per
   member);
 - `accelerations` at B = 1 and 256 in a `fori_loop` (µs per member);
 - one `simulate` of 1 s, 5 N on cable 1, ROS34PW2 at a fixed 1 ms step (s of wall time).
 
-    python scripts/bench_xla_flags.py [--rounds 2] [--json FILE]
+    python scripts/bench_xla_flags.py [--compare flags|dispatch] [--rounds 2] [--json FILE]
 """
 
 from __future__ import annotations
@@ -48,6 +53,9 @@ def loop_per_member(fn, x, evaluations=40):
 
 def child() -> dict:
     import jax
+
+    if os.environ.get(SYNC_ENV) == "1":  # before the CPU backend starts
+        jax.config.update("jax_cpu_enable_async_dispatch", False)
     import jax.numpy as jnp
     import numpy as np
 
@@ -61,10 +69,20 @@ def child() -> dict:
     first = median_time(solve, tensions, repeats=1)
     out["jitted_solve_ms"] = 1e3 * median_time(solve, tensions, repeats=200)
     out["jitted_compile_s"] = first - out["jitted_solve_ms"] / 1e3
+    public = lambda: cr.solve_statics(robot, tensions).q  # noqa: E731
+    jax.block_until_ready(public())
+    out["solve_statics_end_to_end_ms"] = 1e3 * median_time(public, repeats=200)
+    compiled = cr.compile_statics(robot)
+    jax.block_until_ready(compiled(tensions).q)
+    out["compile_statics_call_ms"] = 1e3 * median_time(lambda: compiled(tensions).q,
+                                                       repeats=200)
     batch = jnp.asarray(np.random.default_rng(0).uniform(0.0, 10.0, (1000, 3)))
     solve_batch = jax.jit(jax.vmap(lambda t: cr.solve_statics(robot, t, throw=False).q))
     jax.block_until_ready(solve_batch(batch))
     out["batch_1000_eq_per_s"] = 1000 / median_time(solve_batch, batch, repeats=5)
+    sweep = lambda: cr.sweep_statics(robot, np.asarray(batch), workers=2).q  # noqa: E731
+    jax.block_until_ready(sweep())
+    out["sweep_1000_two_workers_eq_per_s"] = 1000 / median_time(sweep, repeats=5)
     q = 0.3 * jnp.ones((1024, n, 3)) * (1 + 0.01 * jnp.arange(1024)[:, None, None])
     residual = jax.vmap(lambda x: cr.generalized_forces(robot, x, tensions, friction="loading"))
     out["residual_us_per_member_B1024"] = loop_per_member(residual, q)
@@ -84,31 +102,48 @@ def child() -> dict:
     return out
 
 
+#: Set to "1" in a child process: JAX's CPU client dispatches synchronously (`--compare
+#: dispatch`).
+SYNC_ENV = "CR_JAX_BENCH_SYNC_DISPATCH"
+#: The two settings each comparison takes turns with: (label, environment).
+COMPARISONS = {
+    "flags": (("with the flags", {"CR_JAX_XLA_FLAGS": "1"}),
+              ("without", {"CR_JAX_XLA_FLAGS": "0"})),
+    "dispatch": (("async dispatch", {"CR_JAX_XLA_FLAGS": "1", SYNC_ENV: "0"}),
+                 ("sync dispatch", {"CR_JAX_XLA_FLAGS": "1", SYNC_ENV: "1"})),
+}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--compare", choices=sorted(COMPARISONS), default="flags",
+                        help="flags: cr_jax's XLA flags against none; dispatch: JAX's "
+                             "asynchronous CPU dispatch (its default) against synchronous")
     parser.add_argument("--json")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         print(json.dumps(child()))
         return 0
-    runs = {"1": [], "0": []}
+    settings = COMPARISONS[args.compare]
+    runs = {label: [] for label, _ in settings}
     for _ in range(args.rounds):
-        for setting in ("1", "0"):
-            env = dict(os.environ, CR_JAX_XLA_FLAGS=setting)
+        for label, extra in settings:
+            env = dict(os.environ, **extra)
             env.pop("XLA_FLAGS", None)
             done = subprocess.run([sys.executable, __file__, "--child"], env=env, text=True,
                                   capture_output=True, check=True)
-            runs[setting].append(json.loads(done.stdout.strip().splitlines()[-1]))
-            print(f"CR_JAX_XLA_FLAGS={setting}: {runs[setting][-1]}", flush=True)
-    keys = [k for k in runs["1"][0] if k != "XLA_FLAGS"]
-    print(f"\n{'quantity':36s} {'with the flags':>16s} {'without':>16s}  (median of "
+            runs[label].append(json.loads(done.stdout.strip().splitlines()[-1]))
+            print(f"{label}: {runs[label][-1]}", flush=True)
+    (first, _), (second, _) = settings
+    keys = [k for k in runs[first][0] if k != "XLA_FLAGS"]
+    print(f"\n{'quantity':36s} {first:>16s} {second:>16s}  (median of "
           f"{args.rounds} processes each; {os.cpu_count()} CPUs)")
     for k in keys:
-        with_flags = statistics.median(r[k] for r in runs["1"])
-        without = statistics.median(r[k] for r in runs["0"])
-        print(f"{k:36s} {with_flags:16.3f} {without:16.3f}")
+        a = statistics.median(r[k] for r in runs[first])
+        b = statistics.median(r[k] for r in runs[second])
+        print(f"{k:36s} {a:16.3f} {b:16.3f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(runs, fh, indent=2)
