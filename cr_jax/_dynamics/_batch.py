@@ -42,8 +42,8 @@ from ._simulate import run_simulation
 from ._simulate_displacement import (
     check_below_rest,
     check_extensible,
-    displacement_drive,
     start_state,
+    tendon_rest_lengths,
 )
 from ._solve import solve_settings
 from ._tendon import DisplacementDrive
@@ -144,8 +144,8 @@ def simulate_batch_displacement(
     - `profiles`: a (B, C) array of constant base displacements m (applied from t = 0), a list
       of B displacement profiles of one type and the same static fields (`StepDisplacement`,
       `RampDisplacement`, ...), or a batched one (every array leaf with a leading axis B;
-      `stack_profiles`). Finite; no cable pulled in by its whole
-      rest length (checked at the output times).
+      `stack_profiles`). Finite; no cable pulled in by its whole rest length (checked at the
+      output times).
     - `initial`, `pretension`: as in `simulate_displacement` (a `DisplacementSolution`, q or
       (q, q̇) as well), shared by the batch.
     - `duration`, `ts`, `sample_rate`, `model`, `integrator`, `chunk_size`, `workers`,
@@ -163,19 +163,17 @@ def simulate_batch_displacement(
     prep = prepare(entry, robot, duration, ts, sample_rate, model, integrator, {})
     check_extensible(robot, entry)
     batched, b = as_profile_batch(robot, profiles, DISPLACEMENT)
-    drive = displacement_drive(robot, batched, pretension)
-    traced = any_tracer(batched, robot, prep.model, initial, drive.rest_lengths)
+    rest = tendon_rest_lengths(robot, pretension)
+    traced = any_tracer(batched, robot, prep.model, initial, rest)
     if not traced:
         check_batch_values(batched, prep.times, DISPLACEMENT)
-        check_below_rest(batch_values(batched, prep.times), prep.times, drive.rest_lengths,
-                         "profiles")
+        check_below_rest(batch_values(batched, prep.times), prep.times, rest, "profiles")
         chunk, workers = _chunking(b, chunk_size, workers)
     q0, qd0, _ = start_state(robot, initial, pretension)
     y0 = initial_vector(robot, q0, qd0, prep.model)
     if traced:
-        return _traced_batch(robot, batched, b, drive.rest_lengths, prep, y0)
-    return _chunked_batch(entry, robot, batched, b, drive.rest_lengths, prep, y0, chunk,
-                          workers, progress)
+        return _traced_batch(robot, batched, b, rest, prep, y0)
+    return _chunked_batch(entry, robot, batched, b, rest, prep, y0, chunk, workers, progress)
 
 
 def _chunking(b: int, chunk_size, workers) -> tuple[int, int]:

@@ -72,13 +72,12 @@ def start_state(robot, initial, pretension):
     return q0, qd0, None
 
 
-def displacement_drive(robot, profile, pretension) -> DisplacementDrive:
-    """The drive of a displacement run: `profile` and the rest lengths that the pre-tension
-    (C,) N sets (`rest_lengths`); a pretension of None is 0."""
+def tendon_rest_lengths(robot, pretension) -> jax.Array:
+    """The tendons' rest lengths Λ (C,) m that the pre-tension (None = 0, a scalar or (C,) N
+    >= 0, checked) sets (`rest_lengths`)."""
     _, pretension, *_ = displacement_arguments(robot, np.zeros(robot.n_cables), "none", None,
                                                pretension, None)
-    return DisplacementDrive(displacements=profile, rest_lengths=rest_lengths(robot,
-                                                                               pretension))
+    return rest_lengths(robot, pretension)
 
 
 def simulate_displacement(
@@ -127,7 +126,8 @@ def simulate_displacement(
     prep = prepare(ENTRY, robot, duration, ts, sample_rate, model, integrator, {})
     check_extensible(robot)
     profile = checked_profile(robot, displacements, prep.times, "displacements", DISPLACEMENT)
-    drive = displacement_drive(robot, profile, pretension)
+    drive = DisplacementDrive(displacements=profile,
+                              rest_lengths=tendon_rest_lengths(robot, pretension))
     check_below_rest(None if any_tracer(profile) else jax.vmap(profile)(prep.times)[None],
                      prep.times, drive.rest_lengths)
     q0, qd0, tensions0 = start_state(robot, initial, pretension)
