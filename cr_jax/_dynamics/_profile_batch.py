@@ -21,15 +21,12 @@ from .._model import Robot
 from .._validation import any_tracer, check_batch, is_tracer
 from ._profiles import (
     TENSION,
-    ConstantDisplacement,
-    ConstantTension,
+    ConstantProfile,
     InputKind,
     InputProfile,
-    RampDisplacement,
-    RampTension,
+    RampProfile,
     SampledProfile,
-    StepDisplacement,
-    StepTension,
+    StepProfile,
     profile_classes,
 )
 
@@ -223,8 +220,7 @@ def batch_jump_times(batched: InputProfile, b: int) -> list[float] | set[float]:
 def _arrays_vary_jumps(batched) -> bool:
     # Built-in profiles other than the sampled ones keep their jump times in static fields
     # (shared by the batch); a custom profile may compute them from its leaves.
-    return not isinstance(batched, (ConstantTension, StepTension, RampTension,
-                                    ConstantDisplacement, StepDisplacement, RampDisplacement))
+    return not isinstance(batched, (ConstantProfile, StepProfile, RampProfile))
 
 
 def chunk_of(batched: InputProfile, start: int, size: int) -> InputProfile:
