@@ -14,6 +14,19 @@ theme:
 
 nav:
   - Getting started: index.md
+  - User guide:
+      - Robots: guide/robots.md
+      - Statics: guide/statics.md
+      - Motor inputs: guide/motor-inputs.md
+      - Dynamics: guide/dynamics.md
+      - Sweeps: guide/sweeps.md
+      - Derivatives and inverse statics: guide/derivatives.md
+      - Identification: guide/identification.md
+      - MuJoCo export: guide/mujoco.md
+      - Command line: guide/cli.md
+      - The paper's results: guide/paper.md
+      - Performance: guide/performance.md
+      - Development: guide/development.md
   - Model: model.md
   - API: api.md
   # docs/hooks/notebooks.py appends "Notebooks": one page per notebooks/*.ipynb, generated at
@@ -58,8 +71,7 @@ extra_javascript:
 
 validation:
   links:
-    # docs/model.md links each deviation to its test (../tests/...) and docs/index.md to the
-    # README: files of the repository outside the docs tree, on purpose. Anchors inside the
-    # docs are still validated.
+    # docs/model.md links each deviation to its test (../tests/...): files of the repository
+    # outside the docs tree, on purpose. Anchors inside the docs are still validated.
     not_found: info
     anchors: warn
