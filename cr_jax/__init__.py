@@ -153,6 +153,7 @@ from ._workflows import (
     MODE_KINDS as MODE_KINDS,
     PARAMETER_LEAVES as PARAMETER_LEAVES,
     DisplacementJacobian as DisplacementJacobian,
+    FitOptions as FitOptions,
     FitResult as FitResult,
     InverseResult as InverseResult,
     ModalResult as ModalResult,

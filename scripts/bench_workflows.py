@@ -150,7 +150,7 @@ def bench_fit(robot, data, repeats):
         fits.append(f)
     f = fits[-1]
     med = statistics.median(times)
-    return {"median_s": med, "compile_s": first - med, "iterations": f.iterations,
+    return {"median_s": med, "compile_s": first - med, "num_steps": f.num_steps,
             "evaluations": f.evaluations, "values": f.values.tolist(), "std": f.std.tolist(),
             "sigma_m": f.sigma, "cost": float(f.cost_history[-1])}
 
@@ -158,10 +158,9 @@ def bench_fit(robot, data, repeats):
 def bench_optimisers(robot, data, skip_optimistix):
     out = {}
     for method, steps in (("lm", None), ("adam", 200)):
-        t, f = timed(lambda: cr.fit_parameters(robot, data, ("E", "G", "mu"),
-                                                      method=method, max_steps=steps,
-                                                      learning_rate=0.02))
-        out[method] = {"seconds": t, "iterations": f.iterations, "evaluations": f.evaluations,
+        options = cr.FitOptions(method=method, max_steps=steps, learning_rate=0.02)
+        t, f = timed(lambda: cr.fit_parameters(robot, data, ("E", "G", "mu"), options=options))
+        out[method] = {"seconds": t, "num_steps": f.num_steps, "evaluations": f.evaluations,
                        "final_cost_m2": float(np.min(f.cost_history)),
                        "values": f.values.tolist()}
     if skip_optimistix:
@@ -192,7 +191,7 @@ def bench_optimisers(robot, data, skip_optimistix):
     first, _ = timed(run, u0)
     t, (u, steps, cost) = timed(run, u0)
     out["optimistix_lm"] = {
-        "seconds": t, "compile_s": first - t, "iterations": int(steps),
+        "seconds": t, "compile_s": first - t, "num_steps": int(steps),
         "final_cost_m2": float(cost),
         "values": [float(e0[0] * np.exp(u[0])), float(g0[0] * np.exp(u[1])),
                    float(mu0 * np.exp(u[2]))]}
@@ -241,12 +240,12 @@ def main(argv=None) -> int:
     results["fit"] = bench_fit(robot, data, 2 if args.quick else 3)
     fit = results["fit"]
     print(f"fit E, G, mu to {data.n_samples} shapes: {fit['median_s']:.2f} s after compile "
-          f"({fit['iterations']} LM steps, {fit['evaluations']} kernel evaluations), compile "
+          f"({fit['num_steps']} LM steps, {fit['evaluations']} kernel evaluations), compile "
           f"{fit['compile_s']:.1f} s   [target <= 10 s]")
     results["optimisers"] = bench_optimisers(robot, data, args.skip_optimistix)
     for key, row in results["optimisers"].items():
         extra = f", compile {row['compile_s']:.1f} s" if "compile_s" in row else ""
-        print(f"optimiser {key}: {row['seconds']:.2f} s, {row['iterations']} steps, final cost "
+        print(f"optimiser {key}: {row['seconds']:.2f} s, {row['num_steps']} steps, final cost "
               f"{row['final_cost_m2']:.4e} m^2{extra}; values "
               + ", ".join(f"{v:.5g}" for v in row["values"]))
     results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") \

@@ -1,4 +1,5 @@
-"""Check the hysteresis fit (`fit_parameters(..., history=True)`) on a SYNTHETIC loop.
+"""Check the hysteresis fit (`fit_parameters(..., options=FitOptions(history=True))`) on a
+SYNTHETIC loop.
 
 A 3-disk version of the paper's robot is loaded and unloaded quasi-statically (cable 1,
 0 -> 9 -> 0 N in 13 rows) with the "stiction" law's memory (`solve_statics_history`, true
@@ -30,8 +31,8 @@ def main() -> None:
     # Row 0's friction label ("none") is the history's initial friction state.
     data = cr.Measurements(tensions, np.zeros(13), noisy, (1, 2, 3),
                            ("SYNTHETIC: solve_statics_history of a loading/unloading loop",))
-    fit = cr.fit_parameters(nominal, data, ("mu", "presliding_length"), history=True,
-                            noise_std=2e-5)
+    fit = cr.fit_parameters(nominal, data, ("mu", "presliding_length"),
+                            options=cr.FitOptions(history=True, noise_std=2e-5))
     print(fit.table())
     for k, leaf in enumerate(TRUE):
         inside = fit.ci_low[k] <= TRUE[leaf] <= fit.ci_high[k]

@@ -108,7 +108,7 @@ def workflow_values(out: dict) -> None:
     fit = cr.fit_parameters(robot, data, ("E", "G", "mu"))
     out["fit/values"] = np.asarray(fit.values)
     out["fit/std"] = np.asarray(fit.std)
-    out["fit/iterations"] = np.asarray(fit.iterations)
+    out["fit/iterations"] = np.asarray(fit.num_steps)
     modes = cr.modal_analysis(robot, [2.0, 0.0, 0.0])
     out["modal/frequencies"] = np.asarray(modes.frequencies)
     out["modal/damping_ratios"] = np.asarray(modes.damping_ratios)

@@ -163,7 +163,8 @@ def test_fit_writes_json_plot_and_robot(capsys, tmp_path):
         lo, hi = result["parameters"][name]["ci95"]
         assert lo <= truth[leaf] <= hi
         assert name in text
-    assert result["converged"] and len(result["sample_rms_m"]) == 20
+    assert result["success"] and len(result["sample_rms_m"]) == 20
+    assert result["num_steps"] >= 1 and "converged" not in result and "iterations" not in result
     fitted = cr_jax.load_robot(robot)
     np.testing.assert_allclose(float(fitted.friction_coefficient),
                                result["parameters"]["mu"]["value"], rtol=1e-12)

@@ -9,6 +9,7 @@ on the one compiled derivative kernel (also used by the derivative tests and the
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -36,7 +37,8 @@ def example():
 
 @functools.cache
 def example_fit():
-    return cr_jax.fit_parameters(ROBOT, example(), ("E", "G", "mu"), noise_std=NOISE)
+    return cr_jax.fit_parameters(ROBOT, example(), ("E", "G", "mu"),
+                                 options=cr_jax.FitOptions(noise_std=NOISE))
 
 
 def write(path, header, rows, comments=()):
@@ -57,7 +59,7 @@ def test_example_file_is_labelled_synthetic_and_parses():
 
 def test_fit_recovers_the_true_parameters_within_the_confidence_intervals():
     fit = example_fit()
-    assert fit.converged, fit.message
+    assert fit.success, fit.message
     assert fit.names == ("E", "G", "mu")
     for k, name in enumerate(fit.names):
         assert fit.ci_low[k] <= TRUE[name] <= fit.ci_high[k], (name, fit.table())
@@ -67,7 +69,7 @@ def test_fit_recovers_the_true_parameters_within_the_confidence_intervals():
     # relative standard deviation is 1/sqrt(2 x 477) = 3.2 %; 15 % is a ~5 sigma band.
     assert abs(fit.sigma / NOISE - 1.0) < 0.15
     # LM converges quadratically here (zero-residual-like problem): a handful of steps.
-    assert fit.iterations <= 15
+    assert fit.num_steps <= 15
     assert fit.residuals.shape == (20, 8, 3) and fit.sample_rms.shape == (20,)
     np.testing.assert_allclose(fit.predicted - fit.residuals, example().positions, atol=1e-15)
     # The fitted robot carries the fitted values.
@@ -137,7 +139,8 @@ def test_model_mismatch_tilted_gravity_is_flagged():
     data = cr_jax.read_measurements(EXAMPLES / "mismatch_gravity.csv", ROBOT)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fit = cr_jax.fit_parameters(ROBOT, data, ("E", "G", "mu"), noise_std=NOISE)
+        fit = cr_jax.fit_parameters(ROBOT, data, ("E", "G", "mu"),
+                                    options=cr_jax.FitOptions(noise_std=NOISE))
     # Gravity turned by 20 deg about the robot axis sags the robot toward -y0 by ~sin 20 of its
     # ~22 mm droop: millimetres the nominal model cannot explain, far above the 0.1 mm noise.
     assert fit.sigma > 10 * NOISE
@@ -175,7 +178,7 @@ def test_shapes_that_do_not_fit_the_tensions_end_as_a_failed_fit():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         fit = cr_jax.fit_parameters(ROBOT, zero, ("E", "G"))
-    assert not fit.converged and "bound" in fit.message and "'E'" in fit.message
+    assert not fit.success and "bound" in fit.message and "'E'" in fit.message
     assert np.all(np.isfinite(fit.values)) and np.isfinite(fit.rms)
     assert fit.values[0] == pytest.approx(float(ROBOT.youngs_modulus[0]) * math.exp(50.0))
     assert any("implausible RMS" in str(w.message) for w in caught)
@@ -184,14 +187,14 @@ def test_shapes_that_do_not_fit_the_tensions_end_as_a_failed_fit():
 
 def test_adam_reduces_the_cost_but_lm_is_far_faster():
     data = example().subset(slice(0, 10))
-    adam = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), method="adam", max_steps=15,
-                              learning_rate=0.05)
-    lm = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), method="lm")
-    assert adam.method == "adam" and len(adam.cost_history) == adam.iterations
+    adam = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), options=cr_jax.FitOptions(
+        method="adam", max_steps=15, learning_rate=0.05))
+    lm = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), options=cr_jax.FitOptions(method="lm"))
+    assert adam.method == "adam" and len(adam.cost_history) == adam.num_steps
     assert adam.cost_history[-1] < 0.2 * adam.cost_history[0]
     # LM reaches the noise floor in a few steps; after 15 steps Adam's best cost is still more
     # than 10x above it (observed: 26x; Adam oscillates at this learning rate).
-    assert lm.iterations <= 10
+    assert lm.num_steps <= 10
     assert lm.cost_history[-1] < 0.1 * min(adam.cost_history)
 
 
@@ -201,10 +204,11 @@ GOOD_ROW = [2.0, 0.0, 0.0, "loading", 0.01, 0.0, 0.23]
 
 
 def test_solver_settings_reach_the_derivative_kernel():
-    """`solver=` sets the statics solves of the fit (its own `max_steps` is the LM's)."""
+    """`solver=` sets the statics solves of the fit (`FitOptions.max_steps` is the LM's)."""
     data = example()
-    one_step = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), max_steps=1)
-    explicit = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), max_steps=1,
+    one = cr_jax.FitOptions(max_steps=1)
+    one_step = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), options=one)
+    explicit = cr_jax.fit_parameters(ROBOT, data, ("E", "mu"), options=one,
                                      solver=cr_jax.StaticsSolver())
     np.testing.assert_array_equal(explicit.values, one_step.values)
     with pytest.raises(ValueError, match="statics solve fails at the starting parameters"):
@@ -276,18 +280,57 @@ def test_fit_rejects_bad_requests():
         cr_jax.fit_parameters(ROBOT, data, ("E", "EJ"))
     with pytest.raises(ValueError, match="repeated"):
         cr_jax.fit_parameters(ROBOT, data, "mu,mu")
-    with pytest.raises(ValueError, match="method"):
-        cr_jax.fit_parameters(ROBOT, data, ("mu",), method="bfgs")
+    with pytest.raises(ValueError, match="FitOptions: method must be 'lm' or 'adam'"):
+        cr_jax.FitOptions(method="bfgs")
     with pytest.raises(ValueError, match="must be > 0"):
         cr_jax.fit_parameters(cr_jax.paper_robot(friction_coefficient=0.0), data, ("mu",))
     tip_only = cr_jax.Measurements(data.tensions[:1], data.friction[:1], data.positions[:1, -1:],
                                 (8,))
     with pytest.raises(ValueError, match="3 measured coordinates cannot determine 8"):
         cr_jax.fit_parameters(ROBOT, tip_only, ("E_segments",))
-    with pytest.raises(ValueError, match="noise_std"):
-        cr_jax.fit_parameters(ROBOT, data, ("mu",), noise_std=-1.0)
+    with pytest.raises(ValueError, match="FitOptions: noise_std"):
+        cr_jax.FitOptions(noise_std=-1.0)
     with pytest.raises(ValueError, match="cables"):
         cr_jax.fit_parameters(cr_jax.paper_robot(hole_angle=[0.0, 2.0]), data, ("mu",))
+
+
+def test_fit_options_defaults_and_one_line_errors():
+    default = cr_jax.FitOptions()
+    assert (default.method, default.max_steps, default.tol, default.loss) == ("lm", None, 1e-8,
+                                                                              "l2")
+    assert default.tension_noise == 0.05 and default.noise_std is None and not default.history
+    # numpy scalars become Python numbers; a dataclasses.replace re-checks the fields.
+    options = cr_jax.FitOptions(method="adam", max_steps=np.int64(7), loss="huber",
+                                loss_scale=np.float32(0.5e-3), allow_missing=np.bool_(True))
+    assert type(options.max_steps) is int and type(options.loss_scale) is float
+    assert options.allow_missing is True
+    with pytest.raises(ValueError, match="FitOptions: the huber loss needs loss_scale"):
+        dataclasses.replace(options, loss_scale=None)
+    for kwargs, match in [
+        (dict(max_steps=0), "max_steps must be an integer >= 1 or None"),
+        (dict(max_steps=2.5), "max_steps must be an integer >= 1 or None"),
+        (dict(max_steps=True), "max_steps must be an integer >= 1 or None"),
+        (dict(tol=-1.0), "tol must be a finite number >= 0"),
+        (dict(learning_rate=0.0), "learning_rate must be a finite number > 0"),
+        (dict(learning_rate=math.inf), "learning_rate must be a finite number > 0"),
+        (dict(noise_std="0.1"), "noise_std"),
+        (dict(tension_noise=-0.05), "tension_noise"),
+        (dict(loss="l1"), "loss must be one of"),
+        (dict(history=1), "history must be True or False"),
+        (dict(verbose="yes"), "verbose must be True or False"),
+    ]:
+        with pytest.raises(ValueError, match=match) as err:
+            cr_jax.FitOptions(**kwargs)
+        assert str(err.value).startswith("FitOptions: ") and "\n" not in str(err.value)
+
+
+def test_fit_result_reports_success_and_num_steps():
+    fit = example_fit()
+    summary = fit.to_dict()
+    assert summary["success"] is fit.success is True
+    assert summary["num_steps"] == fit.num_steps >= 1
+    assert "converged" not in summary and "iterations" not in summary
+    assert f"{fit.num_steps} steps" in fit.table()
 
 
 def test_write_measurements_roundtrip(tmp_path):

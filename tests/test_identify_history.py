@@ -1,6 +1,6 @@
-"""The hysteresis fit (`fit_parameters(..., history=True)`): the rows are one quasi-static
-loading/unloading sequence, solved with the friction state carried from row to row
-(`solve_statics_history`) and differentiated implicitly through it.
+"""The hysteresis fit (`fit_parameters(..., options=FitOptions(history=True))`): the rows are
+one quasi-static loading/unloading sequence, solved with the friction state carried from row to
+row (`solve_statics_history`) and differentiated implicitly through it.
 
 A SYNTHETIC loop (3-disk paper robot, cable 1 up to 9 N and back, true mu = 0.20 and
 presliding length 0.2 mm, 0.02 mm of noise) is fitted from mu = 0.15, 0.1 mm: the truth must lie
@@ -45,9 +45,9 @@ def test_history_fit_recovers_friction_within_its_intervals(loop):
     data = cr_jax.Measurements(tensions, np.zeros(PULL.size), noisy, (1, 2, 3),
                                ("SYNTHETIC: solve_statics_history of a loading/unloading loop",))
     start = cr_jax.paper_robot(n_disks=3, friction_coefficient=0.15, presliding_length=1e-4)
-    fit = cr_jax.fit_parameters(start, data, ("mu", "presliding_length"), history=True,
-                                noise_std=NOISE)
-    assert fit.converged, fit.message
+    fit = cr_jax.fit_parameters(start, data, ("mu", "presliding_length"),
+                                options=cr_jax.FitOptions(history=True, noise_std=NOISE))
+    assert fit.success, fit.message
     for k, leaf in enumerate(TRUE):
         assert fit.ci_low[k] <= TRUE[leaf] <= fit.ci_high[k], (fit.names[k], fit.values[k])
         assert fit.std[k] < 0.2 * TRUE[leaf]  # determined by the loop, not by the start
@@ -58,7 +58,8 @@ def test_history_fit_recovers_friction_within_its_intervals(loop):
     direction = np.sign(np.diff(PULL, prepend=PULL[0]))
     bounds = cr_jax.Measurements(tensions, np.where(direction < 0, 1.0, -1.0), noisy,
                                  (1, 2, 3))
-    memoryless = cr_jax.fit_parameters(start, bounds, ("mu",), noise_std=NOISE)
+    memoryless = cr_jax.fit_parameters(start, bounds, ("mu",),
+                                       options=cr_jax.FitOptions(noise_std=NOISE))
     assert memoryless.sigma > 2.0 * NOISE
 
 

@@ -11,6 +11,7 @@ share one compiled displacement derivative kernel.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -26,8 +27,9 @@ EXAMPLES = pathlib.Path(__file__).parents[1] / "examples"
 TRUTH = json.loads((EXAMPLES / "mocap_truth.json").read_text())
 ROBOT = cr.paper_robot(**TRUTH["nominal_parameters"])
 CSV = EXAMPLES / "mocap_measurements.csv"
-OPTIONS = dict(pretension=TRUTH["pretension_N"], noise_std=TRUTH["noise_std_m"],
-               tension_noise=TRUTH["tension_noise_N"], allow_missing=True)
+PRETENSION = TRUTH["pretension_N"]
+OPTIONS = cr.FitOptions(noise_std=TRUTH["noise_std_m"], tension_noise=TRUTH["tension_noise_N"],
+                        allow_missing=True)
 PARAMS = ("E", "mu", "tendon_stiffness", "registration")
 OUTLIERS = {(o["sample"], o["disk"]) for o in TRUTH["outliers"]}
 
@@ -37,16 +39,23 @@ def data():
     return cr.read_measurements(CSV, ROBOT, allow_missing=True, measurement_frame=True)
 
 
+def mocap_fit(d, params, *, robot=ROBOT, pretension=PRETENSION, **changes) -> cr.FitResult:
+    """`fit_parameters` with the example's noise model and pre-tension; `changes` replace
+    fields of `OPTIONS`."""
+    options = dataclasses.replace(OPTIONS, **changes)
+    return cr.fit_parameters(robot, d, params, options=options, pretension=pretension)
+
+
 @functools.cache
 def robust_fit():
-    return cr.fit_parameters(ROBOT, data(), PARAMS, loss="huber", loss_scale=5e-4, **OPTIONS)
+    return mocap_fit(data(), PARAMS, loss="huber", loss_scale=5e-4)
 
 
 @functools.cache
 def l2_fit():
     # Under l2 the two outliers (4-6 mm) inflate the noise estimate: the fit says so.
     with pytest.warns(UserWarning, match="model does not explain the data"):
-        return cr.fit_parameters(ROBOT, data(), PARAMS, **OPTIONS)
+        return mocap_fit(data(), PARAMS)
 
 
 def base_frame_data(shift=(0.0, 0.0, 0.0)) -> cr.Measurements:
@@ -74,7 +83,7 @@ def test_example_is_synthetic_with_both_inputs_and_blanks():
 
 def test_robust_fit_recovers_parameters_and_transform_within_95_percent():
     fit = robust_fit()
-    assert fit.converged, fit.message
+    assert fit.success, fit.message
     assert fit.model == "displacement" and fit.loss == "huber"
     true = {"E": TRUTH["true_parameters"]["youngs_modulus"],
             "mu": TRUTH["true_parameters"]["friction_coefficient"],
@@ -124,14 +133,14 @@ def test_robust_loss_downweights_and_flags_the_outliers_l2_does_not():
 def test_missing_markers_are_left_out_exactly():
     d = base_frame_data()
     params = ("E", "tendon_stiffness")
-    fit = cr.fit_parameters(ROBOT, d, params, **OPTIONS)
+    first = mocap_fit(d, params)
     # The same with garbage where markers are missing: it must not matter.
     junk = cr.Measurements(d.tensions, d.friction, np.where(d.present_mask[..., None],
                                                             d.positions, 7.0),
                            d.disks, d.comments, d.displacements, d.present)
-    again = cr.fit_parameters(ROBOT, junk, params, **OPTIONS)
-    np.testing.assert_array_equal(again.values, fit.values)
-    np.testing.assert_array_equal(again.std, fit.std)
+    again = mocap_fit(junk, params)
+    np.testing.assert_array_equal(again.values, first.values)
+    np.testing.assert_array_equal(again.std, first.std)
     # A disk missing in every row is the same as not measuring that disk at all.
     present = d.present_mask.copy()
     present[:, 1] = False
@@ -140,8 +149,8 @@ def test_missing_markers_are_left_out_exactly():
     keep = [0, 2, 3]
     dropped = cr.Measurements(d.tensions, d.friction, d.positions[:, keep], (2, 6, 8),
                               d.comments, d.displacements, d.present_mask[:, keep])
-    a = cr.fit_parameters(ROBOT, blank, params, **OPTIONS)
-    b = cr.fit_parameters(ROBOT, dropped, params, **OPTIONS)
+    a = mocap_fit(blank, params)
+    b = mocap_fit(dropped, params)
     np.testing.assert_allclose(a.values, b.values, rtol=1e-12)
     np.testing.assert_allclose(a.std, b.std, rtol=1e-9)
     assert a.sigma == pytest.approx(b.sigma, rel=1e-9)
@@ -154,9 +163,9 @@ def test_registration_of_a_pure_translation_reproduces_the_offset_fit():
     shift = (0.03, -0.01, 0.02)
     d = base_frame_data(shift)
     params = ("E", "mu", "tendon_stiffness")
-    offset = cr.fit_parameters(ROBOT, d, (*params, "offset"), **OPTIONS)
-    reg = cr.fit_parameters(ROBOT, d, (*params, "registration"), **OPTIONS)
-    assert offset.converged and reg.converged
+    offset = mocap_fit(d, (*params, "offset"))
+    reg = mocap_fit(d, (*params, "registration"))
+    assert offset.success and reg.success
     np.testing.assert_allclose(offset.offset, shift, atol=3 * max(offset.std[3:]))
     np.testing.assert_array_equal(offset.rotation, np.eye(3))
     np.testing.assert_array_equal(offset.translation, offset.offset)
@@ -174,7 +183,7 @@ def test_registration_of_a_pure_translation_reproduces_the_offset_fit():
     clean = cr.Measurements(d.tensions + offset.tension_residuals, d.friction,
                             np.where(present, offset.predicted, np.nan),
                             d.disks, (), d.displacements, d.present)
-    exact = cr.fit_parameters(ROBOT, clean, (*params, "registration"), **OPTIONS)
+    exact = mocap_fit(clean, (*params, "registration"))
     np.testing.assert_allclose(exact.values[:3], offset.values[:3], rtol=1e-7)
     np.testing.assert_allclose(exact.rotation_vector, 0.0, atol=1e-9)
     np.testing.assert_allclose(exact.translation, offset.offset, atol=1e-10)
@@ -202,10 +211,9 @@ def test_displacement_and_tension_columns(tmp_path):
     d = data()
     only_d = cr.Measurements(None, d.friction, d.positions, d.disks, d.comments,
                              d.displacements, d.present)
-    fit = cr.fit_parameters(ROBOT, only_d, ("E", "registration"), loss="huber",
-                            loss_scale=5e-4, **OPTIONS)
-    assert fit.tension_residuals is None and fit.model == "displacement"
-    assert set(fit.flagged) == OUTLIERS
+    only = mocap_fit(only_d, ("E", "registration"), loss="huber", loss_scale=5e-4)
+    assert only.tension_residuals is None and only.model == "displacement"
+    assert set(only.flagged) == OUTLIERS
     # Round trip through write_measurements (blank cells for the missing markers).
     again = cr.read_measurements(cr.write_measurements(tmp_path / "w.csv", d), ROBOT,
                                  allow_missing=True, measurement_frame=True)
@@ -229,27 +237,33 @@ def test_bad_rows_raise_one_line_errors(tmp_path, row, flag, match):
 
 def test_bad_fit_requests():
     d = data()
-    for kwargs, match in [
+    for changes, match in [
         (dict(loss="tukey"), "loss must be one of"),
         (dict(loss="huber"), "needs loss_scale"),
         (dict(loss="cauchy", loss_scale=-1e-3), "loss_scale must be a length > 0"),
         (dict(loss="huber", loss_scale=math.nan), "loss_scale must be a length > 0"),
+        (dict(loss="huber", loss_scale="0.5"), "loss_scale must be a length > 0"),
         (dict(loss_scale=1e-3), "not l2"),
         (dict(tension_noise=0.0), "tension_noise"),
-        (dict(history=True), "history=True fits a tension sequence"),
+        (dict(tension_noise=None), "tension_noise"),
+        (dict(history=True), "history=True\\) fits a tension sequence"),
     ]:
-        with pytest.raises(ValueError, match=match):
-            cr.fit_parameters(ROBOT, d, ("E", "registration"), **(OPTIONS | kwargs))
+        with pytest.raises(ValueError, match=match) as err:
+            mocap_fit(d, ("E", "registration"), **changes)
+        assert "\n" not in str(err.value)
     with pytest.raises(ValueError, match="only one of"):
-        cr.fit_parameters(ROBOT, d, ("E", "offset", "registration"), **OPTIONS)
+        mocap_fit(d, ("E", "offset", "registration"))
     tension_only = cr.Measurements(d.tensions, d.friction, d.positions, d.disks,
                                    present=d.present)
     with pytest.raises(ValueError, match="need displacement inputs"):
-        cr.fit_parameters(ROBOT, tension_only, ("tendon_stiffness",), allow_missing=True)
+        cr.fit_parameters(ROBOT, tension_only, ("tendon_stiffness",),
+                          options=cr.FitOptions(allow_missing=True))
     with pytest.raises(ValueError, match="must be finite"):
-        cr.fit_parameters(cr.paper_robot(), d, ("tendon_stiffness",), **OPTIONS)
+        mocap_fit(d, ("tendon_stiffness",), robot=cr.paper_robot())
     with pytest.raises(ValueError, match="pretension must be > 0"):
-        cr.fit_parameters(ROBOT, d, ("pretension",), **(OPTIONS | dict(pretension=0.0)))
+        mocap_fit(d, ("pretension",), pretension=0.0)
+    with pytest.raises(ValueError, match="options must be a FitOptions, got dict"):
+        cr.fit_parameters(ROBOT, d, ("E",), options=dict(allow_missing=True))
 
 
 def test_cli_fit_options_and_errors(tmp_path, capsys):

@@ -15,6 +15,7 @@ from ._derivatives import tip_jacobian as tip_jacobian
 from ._derivatives import tip_jacobians as tip_jacobians
 from ._displacement_jacobian import DisplacementJacobian as DisplacementJacobian
 from ._displacement_jacobian import displacement_tip_jacobian as displacement_tip_jacobian
+from ._fit_options import FitOptions as FitOptions
 from ._fit_result import FIT_FLAG_MULTIPLE as FIT_FLAG_MULTIPLE
 from ._fit_result import FitResult as FitResult
 from ._fit_robust import FIT_LOSSES as FIT_LOSSES

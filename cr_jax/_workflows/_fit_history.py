@@ -1,4 +1,4 @@
-"""The identification's kernel for a tension history (`fit_parameters(..., history=True)`): the
+"""The identification's kernel for a tension history (`FitOptions(history=True)`): the
 measurement rows are one quasi-static sequence (e.g. loading then unloading), solved by
 `solve_statics_history` (Newton per row in (q, ζ), the "stiction" law's memory carried from
 row to row in one `lax.scan`), and differentiated by forward mode through it.

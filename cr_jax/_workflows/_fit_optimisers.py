@@ -17,7 +17,7 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
     A step is cut where it would take a log-factor past its bound (`bounded_step`); a trial
     whose statics solve fails counts as a rejected step.
 
-    **Returns:** `(u, cost history (½|r|² m² per accepted step), steps, converged, message)`.
+    **Returns:** `(u, cost history (½|r|² m² per accepted step), steps, success, message)`.
     """
     u = np.asarray(u0, dtype=np.float64)
     res, jac, ok, *_ = model(u)
@@ -28,17 +28,17 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
     cost = 0.5 * float(r @ r)
     history = [cost]
     lam, nu = 1e-3, 2.0
-    message, converged, steps = "step limit reached", False, 0
+    message, success, steps = "step limit reached", False, 0
     for steps in range(1, max_steps + 1):
         jtj, g = j.T @ j, j.T @ r
         if not np.any(g):
-            message, converged = "gradient is zero", True
+            message, success = "gradient is zero", True
             break
         # Decrease predicted by the undamped Gauss-Newton model: at the noise floor it falls
         # below what the solver tolerance (~1e-10 relative) can resolve, so stop there.
         predicted_gn = 0.5 * float(g @ np.linalg.lstsq(jtj, g, rcond=None)[0])
         if predicted_gn <= 1e-10 * cost:
-            message, converged = "converged (predicted decrease below tolerance)", True
+            message, success = "converged (predicted decrease below tolerance)", True
             break
         d = np.maximum(np.diag(jtj), 1e-12 * max(np.max(np.diag(jtj)), 1e-300))
         accepted = False
@@ -62,7 +62,7 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
             lam *= nu
             nu *= 2.0
         if not accepted:
-            message, converged = "no further decrease of the cost (at a minimum)", True
+            message, success = "no further decrease of the cost (at a minimum)", True
             break
         decrease = cost - cost_t
         u, r, j, cost = u + step, r_t, jac_t.reshape(-1, u.size), cost_t
@@ -70,16 +70,16 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
         if verbose:
             print(f"  LM step {steps}: cost {cost:.6e} m^2, max |du| {np.max(np.abs(step)):.2e}")
         if np.max(np.abs(step)) < tol or decrease <= 1e-14 * cost:
-            message, converged = "converged (step below tolerance)", True
+            message, success = "converged (step below tolerance)", True
             break
-    return u, history, steps, converged, message
+    return u, history, steps, success, message
 
 
 def adam(model: FitModel, u0, max_steps, tol, verbose, learning_rate):
     """Adam (optax) on the gradient Jᵀr from the model; the best point seen is returned.
     Updates are cut at the bound of the log-factors (`bounded_step`).
 
-    **Returns:** `(u, cost history per step, steps, converged, message)`.
+    **Returns:** `(u, cost history per step, steps, success, message)`.
     """
     import optax
 
@@ -88,7 +88,7 @@ def adam(model: FitModel, u0, max_steps, tol, verbose, learning_rate):
     state = opt.init(jnp.asarray(u))
     history = []
     best = (math.inf, u)
-    message, converged, k = "step limit reached", False, 0
+    message, success, k = "step limit reached", False, 0
     for k in range(1, max_steps + 1):
         res, jac, ok, *_ = model(u)
         r = res.reshape(-1)
@@ -99,9 +99,9 @@ def adam(model: FitModel, u0, max_steps, tol, verbose, learning_rate):
         g = jac.reshape(-1, u.size).T @ r
         updates, state = opt.update(jnp.asarray(g), state)
         if np.max(np.abs(np.asarray(updates))) < tol:
-            message, converged = "converged (update below tolerance)", True
+            message, success = "converged (update below tolerance)", True
             break
         u = u + bounded_step(model.specs, u, np.asarray(updates))
         if verbose and k % 25 == 0:
             print(f"  adam step {k}: cost {cost:.6e} m^2")
-    return best[1], history, k, converged, message
+    return best[1], history, k, success, message

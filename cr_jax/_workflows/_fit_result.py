@@ -104,8 +104,10 @@ class FitResult(eqx.Module):
       (1 for "l2"); `flagged`: (sample index, disk) of the markers whose residual exceeds
       `FIT_FLAG_MULTIPLE` x `loss_scale` (none for "l2").
     - `model`: "tension", "displacement" or "history".
-    - `cost_history`: ½|r|² (m²) per accepted step; `iterations`, `evaluations`, `converged`,
-      `message`, `method`, `seconds`.
+    - `cost_history`: ½|r|² (m²) per accepted step; `num_steps`: the optimiser's steps (summed
+      over the reweighting rounds of a robust loss); `evaluations`: model (kernel) evaluations;
+      `success`: the optimiser stopped at a minimum, inside the bounds of the unknowns, with
+      every statics solve converged (`message` says why not); `method`, `seconds`.
     """
 
     names: tuple[str, ...] = eqx.field(static=True)
@@ -125,9 +127,9 @@ class FitResult(eqx.Module):
     rms: float
     sigma: float
     cost_history: np.ndarray
-    iterations: int
+    num_steps: int
     evaluations: int
-    converged: bool
+    success: bool
     message: str = eqx.field(static=True)
     method: str = eqx.field(static=True)
     seconds: float
@@ -153,7 +155,7 @@ class FitResult(eqx.Module):
             lines.append(f"{name:<12} {self.values[k]:13.6g} {self.std[k]:11.3g} "
                          f"[{self.ci_low[k]:12.6g}, {self.ci_high[k]:12.6g}]  {self.units[k]}")
         lines.append(f"RMS residual {1e3 * self.rms:.4g} mm, noise estimate sigma "
-                     f"{1e3 * self.sigma:.4g} mm, {self.iterations} steps ({self.message})")
+                     f"{1e3 * self.sigma:.4g} mm, {self.num_steps} steps ({self.message})")
         if self.loss != "l2":
             where = ", ".join(f"row {k} disk {d}" for k, d in self.flagged) or "none"
             lines.append(f"{self.loss} loss, scale {1e3 * self.loss_scale:.4g} mm; flagged "
@@ -182,9 +184,9 @@ class FitResult(eqx.Module):
             "residuals_m": np.asarray(self.residuals).tolist(),
             "disks": list(self.disks),
             "cost_history_m2": np.asarray(self.cost_history).tolist(),
-            "iterations": int(self.iterations),
+            "num_steps": int(self.num_steps),
             "evaluations": int(self.evaluations),
-            "converged": bool(self.converged),
+            "success": bool(self.success),
             "message": self.message,
             "method": self.method,
             "seconds": float(self.seconds),

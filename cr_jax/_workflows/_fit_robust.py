@@ -1,5 +1,5 @@
-"""Robust losses of `fit_parameters` (`loss="l2" | "huber" | "cauchy"`, `loss_scale` m), solved
-by iteratively reweighted Levenberg-Marquardt.
+"""Robust losses of `fit_parameters` (`FitOptions(loss="l2" | "huber" | "cauchy", loss_scale=c)`,
+c in m), solved by iteratively reweighted Levenberg-Marquardt.
 
 The loss acts on whole markers: a marker's residual is the length e = |r| (m) of its 3-D
 position error (a mocap outlier moves a whole point), a measured tension's is its weighted
@@ -28,23 +28,21 @@ MAX_REWEIGHTS = 20
 WEIGHT_TOLERANCE = 1e-3
 
 
-def check_loss(loss: str, loss_scale) -> float | None:
-    """The loss scale (m) for `loss`, checked (one-line `ValueError`s): a robust loss needs a
-    finite scale > 0; "l2" takes none."""
+def check_loss(loss: str, loss_scale) -> None:
+    """`loss` and its scale (m) checked (one-line `ValueError`s): a robust loss needs a finite
+    scale > 0 (a float); "l2" takes none."""
     if loss not in FIT_LOSSES:
-        raise ValueError(f"fit: loss must be one of {list(FIT_LOSSES)}, got {loss!r}")
+        raise ValueError(f"FitOptions: loss must be one of {list(FIT_LOSSES)}, got {loss!r}")
     if loss == "l2":
         if loss_scale is not None:
-            raise ValueError("fit: loss_scale is for the robust losses (huber, cauchy), not l2")
-        return None
-    try:
-        scale = float(loss_scale)
-    except (TypeError, ValueError):
-        raise ValueError(f"fit: the {loss} loss needs loss_scale, a length > 0 in m (e.g. 3 x "
-                         f"the marker noise), got {loss_scale!r}") from None
-    if not (math.isfinite(scale) and scale > 0):
-        raise ValueError(f"fit: loss_scale must be a length > 0 in m, got {loss_scale!r}")
-    return scale
+            raise ValueError("FitOptions: loss_scale is for the robust losses (huber, cauchy), "
+                             "not l2")
+        return
+    if loss_scale is None:
+        raise ValueError(f"FitOptions: the {loss} loss needs loss_scale, a length > 0 in m "
+                         "(e.g. 3 x the marker noise)")
+    if not (isinstance(loss_scale, float) and math.isfinite(loss_scale) and loss_scale > 0):
+        raise ValueError(f"FitOptions: loss_scale must be a length > 0 in m, got {loss_scale!r}")
 
 
 def loss_weights(loss: str, scale: float, e: np.ndarray) -> np.ndarray:
@@ -77,21 +75,21 @@ def _set_weights(model: FitModel, loss: str, scale: float, u) -> float:
 
 
 def reweighted(solve, model: FitModel, u0, loss: str, scale):
-    """`solve(u) -> (u, history, steps, converged, message)` (an optimiser on `model`) under
+    """`solve(u) -> (u, history, steps, success, message)` (an optimiser on `model`) under
     the robust `loss`: the outer reweighting rounds of the module docstring (plain `solve` for
     "l2"). Returns what `solve` does, the history and steps summed over the rounds."""
     if loss == "l2":
         return solve(u0)
     u, history, steps = np.asarray(u0, dtype=np.float64), [], 0
-    converged, message = False, "reweighting limit reached"
+    success, message = False, "reweighting limit reached"
     for rounds in range(1, MAX_REWEIGHTS + 1):
         if _set_weights(model, loss, scale, u) <= WEIGHT_TOLERANCE and rounds > 1:
-            converged, message = True, f"{message}; weights settled after {rounds - 1} rounds"
+            success, message = True, f"{message}; weights settled after {rounds - 1} rounds"
             break
-        u, part, k, converged, message = solve(u)
+        u, part, k, success, message = solve(u)
         history += part
         steps += k
-        if not converged:
+        if not success:
             break
     # The last round's weights stay: the covariance is computed on them.
-    return u, history, steps, converged, message
+    return u, history, steps, success, message

@@ -6,15 +6,17 @@ model).
 
 Fitting
 -------
-`fit_parameters(robot, data, params=("E", "mu"))` minimises Σ ρ(|R p_model + t - p_measured|)
-over the chosen parameters (`FIT_PARAMETERS`): positive ones as log(value), so they stay
-positive; the base-frame offset (R = I) or the registration (R, t) as in `_fit_registration`.
+`fit_parameters(robot, data, params=("E", "mu"), options=FitOptions(...))` minimises
+Σ ρ(|R p_model + t - p_measured|) over the chosen parameters (`FIT_PARAMETERS`): positive ones
+as log(value), so they stay positive; the base-frame offset (R = I) or the registration (R, t)
+as in `_fit_registration`.
 Every model evaluation (`FitModel` in `_fit_model.py`) goes through a derivative kernel
 (implicit derivatives of all disk positions: tension or displacement control, or the tension
 history), so residuals and the exact Jacobian come together. Methods (`_fit_optimisers.py`):
 "lm" (Levenberg-Marquardt with Marquardt scaling, host loop around the compiled kernel; default)
 and "adam" (optax, gradient Jᵀr from the same kernel); robust losses reweight around either
-(`_fit_robust.py`).
+(`_fit_robust.py`). The optimiser, loss, noise model and data settings are one `FitOptions`
+(`_fit_options.py`).
 
 The result reports the fitted values, their standard errors from the Gauss-Newton covariance
 σ² (JᵀWJ)⁻¹ on the final robust weights W (σ² = rᵀWr/(M - P), M data rows, P parameters;
@@ -36,9 +38,10 @@ from .._statics import StaticsSolver, resolve_solver
 from .._validation import check_tensions
 from ._fit_model import FitModel
 from ._fit_optimisers import adam, levenberg_marquardt
+from ._fit_options import DEFAULT_FIT_OPTIONS, FitOptions
 from ._fit_registration import initial_registration, rotation_report
 from ._fit_result import FitResult, covariance, parameter_estimates
-from ._fit_robust import check_loss, flagged_markers, reweighted
+from ._fit_robust import flagged_markers, reweighted
 from ._fit_specs import (
     DISPLACEMENT_ONLY,
     MAX_LOG_FACTOR,
@@ -50,18 +53,9 @@ from ._inverse import rotation_vector
 
 #: A fit whose RMS residual exceeds this fraction of the robot length gets a warning.
 IMPLAUSIBLE_RMS = 0.05
-#: The tension noise (N) assumed for measured tensions as data when `tension_noise` is not
-#: given, and the position noise (m) a tension noise is weighed against without `noise_std`.
-DEFAULT_TENSION_NOISE = 0.05
-REFERENCE_POSITION_NOISE = 1e-4
 
 
-def _positive(name: str, value) -> None:
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise ValueError(f"fit: {name} must be > 0, got {value}")
-
-
-def _check_model_choice(robot, data, specs, history, pretension):
+def _check_model_choice(data, specs, history, pretension):
     """The parameters and options that need a certain model (one-line `ValueError`s)."""
     leaves = {spec.leaf for _, spec in specs}
     names = [n for n, spec in specs if spec.leaf in DISPLACEMENT_ONLY
@@ -69,38 +63,37 @@ def _check_model_choice(robot, data, specs, history, pretension):
     if data.displacements is None and (names or pretension is not None):
         raise ValueError(f"fit: {names or ['pretension']} need displacement inputs (D1_mm, ...)")
     if history and (data.displacements is not None or data.tensions is None):
-        raise ValueError("fit: history=True fits a tension sequence (T columns, no D columns)")
+        raise ValueError("fit: FitOptions(history=True) fits a tension sequence (T columns, "
+                         "no D columns)")
     if "presliding_length" in leaves and not history:
         raise ValueError("fit: presliding_length is identifiable only from a history "
-                         "(history=True)")
+                         "(FitOptions(history=True))")
 
 
-def _check_inputs(robot, data, params, method, noise_std, loss, loss_scale, allow_missing,
-                  history, pretension, tension_noise):
-    """The checked measurements, the unknowns (name, spec), the loss scale and pre-tension."""
+def _check_inputs(robot, data, params, options, pretension):
+    """The checked options, measurements, unknowns (name, spec), pre-tension and data rows."""
     check_robot(robot)
-    _positive("noise_std (m)", noise_std)
-    _positive("tension_noise (N)", tension_noise)
-    if method not in ("lm", "adam"):
-        raise ValueError(f"fit: method must be 'lm' or 'adam', got {method!r}")
-    scale = check_loss(loss, loss_scale)
+    if options is None:
+        options = DEFAULT_FIT_OPTIONS
+    elif not isinstance(options, FitOptions):
+        raise ValueError(f"fit: options must be a FitOptions, got {type(options).__name__}")
     chosen = [p.strip() for p in params.split(",")] if isinstance(params, str) else params
     registered = "registration" in chosen
     data = check_measurements(data, robot, measurement_frame=registered)
-    if data.has_missing and not allow_missing:
-        raise ValueError("fit: the data have missing markers; pass allow_missing=True to leave "
-                         "them out of the fit")
+    if data.has_missing and not options.allow_missing:
+        raise ValueError("fit: the data have missing markers; pass FitOptions(allow_missing=True) "
+                         "to leave them out of the fit")
     if pretension is not None:
         pretension = check_tensions(robot, np.broadcast_to(
             np.asarray(pretension, dtype=np.float64), (robot.n_cables,)), "pretension")
     specs = expand_parameters(params, robot, pretension)
-    _check_model_choice(robot, data, specs, history, pretension)
+    _check_model_choice(data, specs, options.history, pretension)
     m, p = 3 * int(data.present_mask.sum()), len(specs)
     if data.displacements is not None and data.tensions is not None:
         m += data.tensions.size
     if m <= p:
         raise ValueError(f"fit: {m} measured coordinates cannot determine {p} parameters")
-    return data, specs, scale, pretension, m
+    return options, data, specs, pretension, m
 
 
 def _warn_if_implausible(robot, sigma2: float, rms: float, noise_std) -> None:
@@ -157,16 +150,15 @@ def _frame_fields(specs, pred, estimates) -> dict:
                 translation_std=t_std)
 
 
-def _optimise(model, p, method, max_steps, tol, verbose, learning_rate, loss, scale):
-    if max_steps is None:
-        max_steps = 50 if method == "lm" else 500
-    if method == "lm":
+def _optimise(model, p, options: FitOptions):
+    steps, tol, verbose = options.steps, options.tol, options.verbose
+    if options.method == "lm":
         def solve(u):
-            return levenberg_marquardt(model, u, max_steps, tol, verbose)
+            return levenberg_marquardt(model, u, steps, tol, verbose)
     else:
         def solve(u):
-            return adam(model, u, max_steps, tol, verbose, learning_rate)
-    return reweighted(solve, model, np.zeros(p), loss, scale)
+            return adam(model, u, steps, tol, verbose, options.learning_rate)
+    return reweighted(solve, model, np.zeros(p), options.loss, options.loss_scale)
 
 
 def _model_name(data, history: bool) -> str:
@@ -179,20 +171,10 @@ def fit_parameters(
     data: Measurements,
     params=("E", "mu"),
     *,
-    method: str = "lm",
-    max_steps: int | None = None,
-    tol: float = 1e-8,
+    options: FitOptions | None = None,
     friction_iterations: int | None = None,
     solver: StaticsSolver | None = None,
-    learning_rate: float = 0.02,
-    noise_std: float | None = None,
-    verbose: bool = False,
-    loss: str = "l2",
-    loss_scale: float | None = None,
-    allow_missing: bool = False,
     pretension=None,
-    tension_noise: float | None = None,
-    history: bool = False,
 ) -> FitResult:
     """Fit robot parameters to measured static shapes (least squares, or a robust loss, on
     marker positions; measured tensions too under displacement control).
@@ -201,44 +183,38 @@ def fit_parameters(
     - `robot`: the model; its values are the starting point (positive parameters must be > 0).
     - `data`: `Measurements` (e.g. from `read_measurements`); checked against `robot`. With
       displacements the model is `solve_statics_displacement` (tensions, if also measured, are
-      data: one row per tension, weighted as below); else the tension solve.
+      data: one row per tension, weighted by `FitOptions.tension_noise`); else the tension
+      solve, or `solve_statics_history` with `FitOptions(history=True)`.
     - `params`: names from `FIT_PARAMETERS` (a list or "E,mu"); "registration" fits the
       transform of an unknown measurement frame (started from a Kabsch fit).
-    - `method`: "lm" (Levenberg-Marquardt, default) or "adam" (optax).
-    - `max_steps`: default 50 (lm) / 500 (adam) per reweighting round; `tol`: stop when the
-      largest change of an unknown (log-factor, rad, or offset in mm) is below it.
-    - `friction_iterations`: the friction model (None = exact limit), as in `solve_statics`;
-      each sample's friction bound comes from `data.friction`.
-    - `solver`: the `StaticsSolver` settings of every statics solve of the fit (note that
-      `max_steps` and `tol` here are the fit's own).
-    - `noise_std`: the known measurement noise per coordinate (m), optional: a noise estimate
-      sigma above 3 x this warns of a model mismatch.
-    - `loss`: "l2" (default), "huber" or "cauchy" on each marker's error length, with
-      `loss_scale` (m, required for the robust ones; e.g. 3-5 x the noise); markers beyond
-      `FIT_FLAG_MULTIPLE` x the scale are reported in `flagged`.
-    - `allow_missing`: accept data with missing markers (`data.present`); they are left out.
-    - `pretension`: the displacement model's pre-tension (N, scalar or (C,), default 0); the
-      start of "pretension" when fitted.
-    - `tension_noise`: the noise (N) of measured tensions as data (default 0.05 N): a tension
-      row is (T_model - T_meas) x noise_std / tension_noise (noise_std default 0.1 mm).
-    - `history`: the rows are one quasi-static sequence in time order (`solve_statics_history`:
-      each contact's friction carried from row to row; the first row's friction label is its
-      initial friction state); fits `mu`, `presliding_length`, stiffnesses.
+    - `options`: a `FitOptions` (default `FitOptions()`): the optimiser ("lm" or "adam") and
+      its step limit and tolerances, the loss ("l2", "huber", "cauchy") and its scale, the
+      noise model (`noise_std` m, `tension_noise` N), `allow_missing`, `history`, `verbose`.
+
+    What is modelled, and how each statics solve runs, are not options of the fit but the
+    same keywords as in `solve_statics` and the other entry points:
+    - `friction_iterations`: the friction model (None = exact limit); each sample's friction
+      bound comes from `data.friction`.
+    - `solver`: the `StaticsSolver` settings of every statics solve of the fit (its
+      `max_steps` is the statics solve's, `FitOptions.max_steps` the optimiser's).
+    - `pretension`: the displacement model's pre-tension (N, scalar or (C,), default 0), a value
+      of the model checked against the robot's cables; the start of "pretension" when fitted
+      (as the robot's values are the start of the other parameters).
 
     **Returns:** a `FitResult` (positions in the measurement frame). Warns (`UserWarning`) if
-    the RMS residual exceeds 5 % of the robot length or a parameter is not identifiable from
-    the data (singular JᵀJ). Positive parameters stay within a factor e^±50 of their start; a
-    fit that ends at that bound (or where the statics solve fails) has `converged` False and
-    says so in `message`.
+    the RMS residual exceeds 5 % of the robot length, if the noise estimate exceeds 3 x
+    `FitOptions.noise_std`, or if a parameter is not identifiable from the data (singular
+    JᵀJ). Positive parameters stay within a factor e^±50 of their start; a fit that ends at
+    that bound (or where the statics solve fails) has `success` False and says so in
+    `message`.
     """
-    data, specs, scale, pretension, m = _check_inputs(
-        robot, data, params, method, noise_std, loss, loss_scale, allow_missing, history,
-        pretension, tension_noise)
+    options, data, specs, pretension, m = _check_inputs(robot, data, params, options,
+                                                        pretension)
     names = tuple(n for n, _ in specs)
     p = len(specs)
-    weight = (noise_std or REFERENCE_POSITION_NOISE) / (tension_noise or DEFAULT_TENSION_NOISE)
     model = FitModel(robot, data, specs, friction_iterations, resolve_solver(solver),
-                     pretension=pretension, tension_weight=weight, history=history)
+                     pretension=pretension, tension_weight=options.tension_weight,
+                     history=options.history)
     start = time.perf_counter()
     if "rotation" in {spec.kind for _, spec in specs}:
         first = model.predict(np.zeros(p))
@@ -246,15 +222,14 @@ def fit_parameters(
             raise ValueError(f"fit: the statics solve fails at the starting parameters for "
                              f"samples {np.flatnonzero(~first.ok).tolist()}")
         model.start = initial_registration(first.base, data.positions, model.present)
-    u, history_, steps, converged, message = _optimise(model, p, method, max_steps, tol,
-                                                       verbose, learning_rate, loss, scale)
+    u, history_, steps, success, message = _optimise(model, p, options)
     r, j, ok, fitted, offset = model(u)
     pred = model.predict(u)
     seconds = time.perf_counter() - start
     if not ok.all():
-        converged, message = False, "the statics solve failed at the fitted parameters"
+        success, message = False, "the statics solve failed at the fitted parameters"
     elif bound := at_bound(specs, u):
-        converged, message = False, (
+        success, message = False, (
             f"{bound} stopped at the bound of the fit (a factor e^±{MAX_LOG_FACTOR:g} from the "
             "start): the data do not bound them (does the model fit the data?)")
     sigma2 = float(r @ r) / (m - p)
@@ -273,16 +248,17 @@ def fit_parameters(
     count = np.maximum(present.sum(axis=1), 1)
     sample_rms = np.sqrt(np.sum(res**2, axis=(-1, -2)) / count)
     rms = float(np.sqrt(np.sum(res**2) / present.sum()))
-    _warn_if_implausible(robot, sigma2, rms, noise_std)
+    _warn_if_implausible(robot, sigma2, rms, options.noise_std)
     return FitResult(
         names=names, **estimates, robot=fitted, offset=offset, predicted=pred.positions,
         residuals=res, sample_rms=sample_rms, rms=rms, sigma=math.sqrt(sigma2),
-        cost_history=np.asarray(history_), iterations=int(steps),
-        evaluations=model.evaluations, converged=bool(converged), message=message,
-        method=method, seconds=seconds, disks=tuple(data.disks),
+        cost_history=np.asarray(history_), num_steps=int(steps),
+        evaluations=model.evaluations, success=bool(success), message=message,
+        method=options.method, seconds=seconds, disks=tuple(data.disks),
         **_frame_fields(specs, pred, estimates), present=present,
         weights=np.where(present, model.marker_weights, 0.0), tension_residuals=res_t,
         pretension=None if data.displacements is None else pred.unknowns.pretension,
-        loss=loss, loss_scale=scale, flagged=flagged_markers(res, present, data.disks, scale),
-        model=_model_name(data, history),
+        loss=options.loss, loss_scale=options.loss_scale,
+        flagged=flagged_markers(res, present, data.disks, options.loss_scale),
+        model=_model_name(data, options.history),
     )

@@ -29,6 +29,7 @@ from .._workflows import (
     FIT_LOSSES,
     FIT_PARAMETERS,
     IMPLAUSIBLE_RMS,
+    FitOptions,
     fit_parameters,
 )
 from ._common import (
@@ -104,6 +105,15 @@ def _positive_option(flag: str, value: float | None, scale: float = 1.0) -> floa
     return scale * value
 
 
+def _fit_options(args, noise: float | None, loss_scale: float | None) -> FitOptions:
+    """The `FitOptions` of the command line (noise and loss scale already in m)."""
+    tension_noise = _positive_option("--tension-noise-n", args.tension_noise_n)
+    return FitOptions(method=args.method, max_steps=args.max_steps, loss=args.loss,
+                      loss_scale=loss_scale, noise_std=noise,
+                      allow_missing=args.allow_missing, history=args.history,
+                      **({} if tension_noise is None else {"tension_noise": tension_noise}))
+
+
 def run(args) -> int:
     """Run `cr-jax fit`; returns the exit code (0 ok, 3 the fit did not converge)."""
     robot, info = robot_from_args(args)
@@ -125,18 +135,15 @@ def run(args) -> int:
                                               and args.pretension_n >= 0):
         raise ValueError(f"--pretension-n must be >= 0, got {args.pretension_n}")
     k = friction_iterations_from_args(args)
+    options = _fit_options(args, noise, loss_scale)
     data = read_measurements(data_path, robot, default_friction=args.default_friction,
                              allow_missing=args.allow_missing,
                              measurement_frame="registration" in [p.strip() for p in
                                                                   args.params.split(",")])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = fit_parameters(
-            robot, data, args.params, method=args.method, max_steps=args.max_steps,
-            friction_iterations=k, noise_std=noise, loss=args.loss, loss_scale=loss_scale,
-            allow_missing=args.allow_missing, pretension=args.pretension_n,
-            tension_noise=_positive_option("--tension-noise-n", args.tension_noise_n),
-            history=args.history)
+        result = fit_parameters(robot, data, args.params, options=options,
+                                friction_iterations=k, pretension=args.pretension_n)
     notes = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
     try:
         out.write_text(fit_json(result, data_path, {"command": "fit", "robot_source": info,
@@ -162,7 +169,7 @@ def run(args) -> int:
 
 def _problem(result, robot, force: bool) -> str | None:
     """Why the fit fails (not converged; an implausible RMS unless `force`), or None."""
-    if not result.converged:
+    if not result.success:
         return f"the fit did not converge: {result.message}"
     length = float(np.sum(np.asarray(robot.segment_length)))
     if result.rms > IMPLAUSIBLE_RMS * length and not force:
