@@ -141,7 +141,7 @@ def dynamics_values(out: dict) -> None:
         "kvaerno5_c1": dict(tensions=cr.StepTension([5.0, 0.0, 0.0]), duration=0.02,
                             solver="kvaerno5", rtol=1e-5),
         "straight_free": dict(tensions=[0.0, 0.0, 0.0], duration=0.03, initial="straight",
-                              friction=False, damping=False),
+                              friction="none", damping=False),
     }
     for name, kw in runs.items():
         res = cr.simulate(robot, **kw)

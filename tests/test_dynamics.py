@@ -38,7 +38,7 @@ def robot():
 def conservative_straight(robot):
     """Paper's zero-actuation release (β = −0.001 1/m), no friction, no damping, 1 s."""
     return cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=_ts(1.0), initial="straight",
-                        friction=False, damping=False, solver="dopri8", rtol=1e-9)
+                        friction="none", damping=False, solver="dopri8", rtol=1e-9)
 
 
 TIP_FORCE = np.array([0.0, 0.02, 0.0])  # N, base frame: pushes the tip out of plane
@@ -49,7 +49,7 @@ def conservative_tension(robot):
     """3 N on cable 1 and a constant sideways tip force, from the zero-tension equilibrium,
     frictionless, undamped, 1 s."""
     load = cr_jax.ExternalLoad.tip(robot, force=TIP_FORCE)
-    return cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=_ts(1.0), friction=False, damping=False,
+    return cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=_ts(1.0), friction="none", damping=False,
                         solver="dopri8", rtol=1e-9, load=load)
 
 
@@ -257,7 +257,7 @@ def test_bad_inputs_raise(robot):
 
 
 def test_failed_integration_reports_status(robot):
-    kw = dict(ts=_ts(1.0), initial="straight", friction=False, damping=False, solver="tsit5",
+    kw = dict(ts=_ts(1.0), initial="straight", friction="none", damping=False, solver="tsit5",
               rtol=1e-10, max_steps=20)
     res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], **kw)
     assert not res.success and int(res.status) != 0
@@ -318,15 +318,15 @@ def test_options_objects_match_legacy_keywords(robot):
     ts = _ts(SHORT)
     _same(cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=ts, rtol=1e-7),
           cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=ts, integrator=cr_jax.Integrator(rtol=1e-7)))
-    legacy = cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", friction=False,
+    legacy = cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", friction="none",
                              damping=False, solver="dopri8", rtol=1e-9)
     model = cr_jax.ModelOptions(friction="none", damping=False)
     _same(legacy, cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", model=model,
                                   integrator=cr_jax.Integrator(solver="dopri8", rtol=1e-9)))
     load = cr_jax.ExternalLoad.tip(robot, force=TIP_FORCE)
-    legacy = cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=ts, friction=False, damping=False,
+    legacy = cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=ts, friction="none", damping=False,
                              solver="dopri8", rtol=1e-9, load=load)
-    model = cr_jax.ModelOptions(friction=False, damping=False, load=load)
+    model = cr_jax.ModelOptions(friction="none", damping=False, load=load)
     _same(legacy, cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=ts, model=model, solver="dopri8",
                                   rtol=1e-9))
     assert np.any(np.asarray(legacy.energies.external_work) != 0)
@@ -345,10 +345,10 @@ def test_stepsize_controller_excludes_tolerances():
 
 
 def test_option_values_are_normalised():
-    assert cr_jax.ModelOptions(friction=True).friction == "sat"
-    assert cr_jax.ModelOptions(friction=False).friction == "none"
+    assert cr_jax.ModelOptions().friction == cr_jax.SaturatedFriction()
+    assert cr_jax.ModelOptions(friction="none").friction == cr_jax.NoFriction()
     assert cr_jax.ModelOptions(friction="smooth") == cr_jax.ModelOptions(friction="smooth")
-    assert cr_jax.FRICTION_LAWS == ("sat", "smooth", "stiction", "none")
+    assert cr_jax.ModelOptions(friction="stiction").friction == cr_jax.Stiction()
     assert cr_jax.ModelOptions(damping=np.bool_(False)).damping is False
     assert cr_jax.Integrator(adjoint=None) == cr_jax.Integrator()
     assert cr_jax.Integrator(pid=[0.1, 0.5, 0]).pid == (0.1, 0.5, 0.0)
@@ -376,7 +376,8 @@ BAD_OPTIONS = [
     ("Integrator", dict(pid=(0.1, 0.2)), "pid must be"),
     ("Integrator", dict(adjoint="reverse"), "adjoint must be a diffrax adjoint"),
     ("Integrator", dict(stepsize_controller="pid"), "stepsize_controller must be a diffrax"),
-    ("ModelOptions", dict(friction="loading"), "friction must be True, False, 'sat'"),
+    ("ModelOptions", dict(friction="loading"), "friction must be a friction law .* 'sat'"),
+    ("ModelOptions", dict(friction=True), "friction must be a friction law .* 'stiction'"),
     ("ModelOptions", dict(friction_iterations=0), "friction_iterations must be >= 1"),
     ("ModelOptions", dict(damping="yes"), "damping must be True or False"),
     ("ModelOptions", dict(load=3.0), "load must be a cr_jax.ExternalLoad"),

@@ -344,3 +344,26 @@ def test_chain_motion_matches_nested_forward_mode(robot):
     np.testing.assert_allclose(np.asarray(m), np.asarray(m_ref), rtol=1e-12,
                                atol=1e-13 * float(jnp.max(jnp.abs(m_ref))))
     np.testing.assert_array_equal(np.asarray(m), np.asarray(m.T))
+
+
+class _ClipLaw(cr_jax.AbstractRateLaw):
+    """A friction law defined outside cr_jax: the paper's clip, in one method."""
+
+    def saturation(self, x):
+        return jnp.clip(x, -1.0, 1.0)
+
+
+def test_a_friction_law_is_one_class(tiny_robot):
+    """A user's `AbstractRateLaw` with the paper's clip is a complete law: Kane's terms and the
+    Newton blocks equal those of `SaturatedFriction` to the bit; laws compare by type."""
+    robot = tiny_robot
+    q, qd = _random_state(robot, 11)
+    tensions = jnp.array([4.0, 1.0, 2.0])
+    assert cr_jax.ModelOptions(friction=_ClipLaw()) == cr_jax.ModelOptions(friction=_ClipLaw())
+    assert cr_jax.ModelOptions(friction=_ClipLaw()) != cr_jax.ModelOptions(friction="sat")
+    both = (eqx.filter_jit(cr_jax.kane_state), eqx.filter_jit(cr_jax.jacobian_blocks))
+    for terms in both:
+        ours = terms(robot, q, qd, tensions, friction=_ClipLaw())
+        paper = terms(robot, q, qd, tensions, friction=cr_jax.SaturatedFriction())
+        for a, b in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(paper)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

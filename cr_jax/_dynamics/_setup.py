@@ -73,7 +73,7 @@ def initial_vector(robot: Robot, q0, qd0, model: ModelOptions, tensions0=None,
     number or an (N-1, C) array in [-1, 1] (e.g. `SimulationResult.friction_factor[-1]` to
     continue a run). Other laws take no `initial_friction` (a `ValueError`)."""
     parts = [jnp.zeros(energy_size(model))]
-    if model.friction == "stiction":
+    if model.friction.state_size:
         parts.insert(0, initial_friction_state(robot, q0, tensions0, initial_friction).ravel())
     elif initial_friction is not None:
         raise ValueError(f"initial_friction is the start of the 'stiction' friction law; the "

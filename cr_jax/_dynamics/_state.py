@@ -29,16 +29,18 @@ def energy_size(model: ModelOptions) -> int:
 
 
 def friction_state_size(robot: Robot, model: ModelOptions) -> int:
-    """Number of presliding states ζ in y: (N-1)·C for the "stiction" law, else 0."""
-    return (robot.n_disks - 1) * robot.n_cables if model.friction == "stiction" else 0
+    """Number of friction states in y: `state_size` per contact ((N-1)·C presliding states ζ
+    for the "stiction" law, 0 for the laws without a state)."""
+    return model.friction.state_size * (robot.n_disks - 1) * robot.n_cables
 
 
 def split_extras(robot: Robot, model: ModelOptions, extra):
-    """(ζ (N-1, C) or None, energy accumulators) from the entries of y after q, q̇."""
+    """(the friction law's state or None, energy accumulators) from the entries of y after
+    q, q̇; the state has the law's `state_shape` (ζ (N-1, C) for "stiction")."""
     size = friction_state_size(robot, model)
     if not size:
         return None, extra
-    zeta = extra[..., :size].reshape(extra.shape[:-1] + (robot.n_disks - 1, robot.n_cables))
+    zeta = extra[..., :size].reshape(extra.shape[:-1] + model.friction.state_shape(robot))
     return zeta, extra[..., size:]
 
 

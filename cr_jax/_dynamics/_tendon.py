@@ -45,7 +45,6 @@ import jax
 import jax.numpy as jnp
 
 from .._model import (
-    RATE_LAWS,
     ModelOptions,
     Robot,
     cable_lengths,
@@ -103,7 +102,7 @@ def tendon_state(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t,
     def geometry(x):
         return cable_segments(robot, forward_kinematics(x, robot.segment_length))
 
-    if model.friction in RATE_LAWS:  # the friction factors follow the sliding rates
+    if model.friction.rate_dependent:  # the friction factors follow the sliding rates
         (f, d), (_, d_rate) = jax.jvp(geometry, (q,), (qd,))
     else:
         f, d = geometry(q)
@@ -124,7 +123,7 @@ def tendon_state(robot: Robot, drive: DisplacementDrive, model: ModelOptions, t,
         slope = jnp.maximum(slope, 1e-3)  # b rises with T; a floor keeps a slack cable finite
         return _smooth_root(slope * tensions - b, slope)
 
-    if model.friction != "none":  # one loop body in the program, not one copy per iteration
+    if not model.friction.frictionless:  # one loop body in the program, not one per iteration
         tensions = jax.lax.fori_loop(0, NEWTON_ITERATIONS, iterate, tensions)
     seg = segment_tensions(tensions)
     b, elongation = gap_force(tensions)
@@ -167,7 +166,7 @@ def tendon_matrices(robot: Robot, drive: DisplacementDrive, model: ModelOptions,
     def tensions(x, xd):
         return tendon_state(robot, drive, model, t, x, xd, zeta).tensions
 
-    if model.friction not in RATE_LAWS:
+    if not model.friction.rate_dependent:
         by_q = jax.jacfwd(tensions, argnums=0)(q, qd).reshape(robot.n_cables, n3)
         return grad.T @ by_q, None
     by_q, by_qd = jax.jacfwd(tensions, argnums=(0, 1))(q, qd)  # one pass of 6N tangents

@@ -30,10 +30,14 @@ from ._forces import generalized_forces as generalized_forces
 from ._forces import gravity_energy as gravity_energy
 from ._forces import gravity_forces as gravity_forces
 from ._forces import static_forces as static_forces
-from ._friction import FRICTION_LAWS as FRICTION_LAWS
-from ._friction import RATE_LAWS as RATE_LAWS
 from ._friction import SMOOTH_CORNER as SMOOTH_CORNER
-from ._friction import FrictionLaw as FrictionLaw
+from ._friction import AbstractFrictionLaw as AbstractFrictionLaw
+from ._friction import AbstractRateLaw as AbstractRateLaw
+from ._friction import FrictionStateRates as FrictionStateRates
+from ._friction import NoFriction as NoFriction
+from ._friction import SaturatedFriction as SaturatedFriction
+from ._friction import SmoothFriction as SmoothFriction
+from ._friction import friction_aliases as friction_aliases
 from ._friction import friction_law as friction_law
 from ._friction import saturation as saturation
 from ._friction import sliding_rates as sliding_rates
@@ -69,7 +73,6 @@ from ._linalg import lu_solve as lu_solve
 from ._linalg import solve as solve
 from ._motion import chain_motion as chain_motion
 from ._motion import disk_velocities as disk_velocities
-from ._newton_blocks import PreslidingCoupling as PreslidingCoupling
 from ._newton_blocks import newton_blocks as newton_blocks
 from ._options import ModelOptions as ModelOptions
 from ._options import model_options as model_options
@@ -77,6 +80,8 @@ from ._robot import Robot as Robot
 from ._robot import check_robot as check_robot
 from ._robot import paper_robot as paper_robot
 from ._stiction import PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD
+from ._stiction import PreslidingCoupling as PreslidingCoupling
+from ._stiction import Stiction as Stiction
 from ._stiction import contact_angles_at as contact_angles_at
 from ._stiction import friction_state_from_factor as friction_state_from_factor
 from ._stiction import presliding_energy as presliding_energy

@@ -1,15 +1,18 @@
-"""Dynamic belt friction: the friction factor s of each cable-disk contact from its sliding rate.
+"""Dynamic belt friction: the friction laws of the dynamics, which give the friction factor s of
+each cable-disk contact from its sliding rate (or from a state of its own).
 
 The statics use the two bounds of friction (s = -1 loading, +1 unloading, 0 none; see
-`_cables.friction_sign`). In the dynamics s follows a friction law of the sliding rate ḋ_dsk
-(eq. 36, the rate of change of the cable's length distal of the disk) scaled by ḋ_sat:
+`_cables.friction_sign`). In the dynamics s follows a friction law (`AbstractFrictionLaw`) of
+the sliding rate ḋ_dsk (eq. 36, the rate of change of the cable's length distal of the disk)
+scaled by ḋ_sat:
 
-- "sat": s = clip(ḋ_dsk/ḋ_sat, -1, 1), the paper's eq. 38;
-- "smooth": the same with rounded corners (C¹), for implicit solvers and smooth derivatives;
-- "stiction": s from a presliding state per contact that is part of the ODE state
-  (`_stiction`): the contacts stick anywhere inside the capstan band at rest and slide at its
-  bounds;
-- "none": s = 0.
+- `SaturatedFriction` ("sat"): s = clip(ḋ_dsk/ḋ_sat, -1, 1), the paper's eq. 38;
+- `SmoothFriction` ("smooth"): the same with rounded corners (C¹), for implicit solvers and
+  smooth derivatives;
+- `Stiction` ("stiction", in `_stiction`): s from a presliding state per contact that is part
+  of the ODE state: the contacts stick anywhere inside the capstan band at rest and slide at
+  its bounds;
+- `NoFriction` ("none"): s = 0.
 
 ḋ_dsk is negative while a cable is pulled in, which gives s < 0: the "loading" sign of the
 statics.
@@ -17,35 +20,15 @@ statics.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Literal
+import abc
+from typing import ClassVar
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._cables import friction_tensions
 from ._robot import Robot
-
-#: The friction laws of the dynamics (`kane_state`): "sat" — dynamic belt friction with the
-#: saturation sat(ḋ_dsk/ḋ_sat) of the paper (eq. 38); "smooth" — the same with the C¹
-#: `smooth_saturation`; "stiction" — stick-slip friction with a presliding state per contact
-#: (`_stiction`); "none" — frictionless cables.
-FrictionLaw = Literal["sat", "smooth", "stiction", "none"]
-FRICTION_LAWS: tuple[str, ...] = ("sat", "smooth", "stiction", "none")
-#: The laws whose friction factor is a function of the sliding rates (no state of their own).
-RATE_LAWS: tuple[str, ...] = ("sat", "smooth")
-
-
-def friction_law(friction) -> str:
-    """The `FrictionLaw` meant by `friction`: True -> "sat", False or None -> "none", or one of
-    `FRICTION_LAWS` as is; anything else is a `ValueError`."""
-    if friction is True:
-        return "sat"
-    if friction is False or friction is None:
-        return "none"
-    if isinstance(friction, str) and friction in FRICTION_LAWS:
-        return friction
-    raise ValueError(f"friction must be True, False, 'sat', 'smooth', 'stiction' or 'none', "
-                     f"got {friction!r}")
 
 
 # Half-width of the rounded corner of the "smooth" saturation, in units of ḋ_sat.
@@ -70,13 +53,158 @@ def smooth_saturation(x: jax.Array, corner: float = SMOOTH_CORNER) -> jax.Array:
     return jnp.where(ax <= lo, x, jnp.where(ax >= hi, sign, mid))
 
 
+class FrictionStateRates(eqx.Module):
+    """What a friction law with a state (`AbstractFrictionLaw.state_size` > 0) adds at one
+    state: `rate` of its state (the state's shape) 1/s, `stored` energy E_b J and
+    `dissipation` D >= 0 W (what friction turns into heat; friction power
+    P_fric = -(Ė_b + D))."""
 
-def saturation_function(law: str) -> Callable[[jax.Array], jax.Array]:
-    """The saturation of a friction law in `RATE_LAWS` ("none" has none: s = 0; "stiction"
-    has a state instead)."""
-    if law not in RATE_LAWS:
-        raise ValueError(f"friction law must be one of {RATE_LAWS}, got {law!r}")
-    return smooth_saturation if law == "smooth" else saturation
+    rate: jax.Array
+    stored: jax.Array
+    dissipation: jax.Array
+
+
+class AbstractFrictionLaw(eqx.Module):
+    """A friction law of the dynamics: how the friction factors s (N-1, C) of the cable-disk
+    contacts follow the motion (`ModelOptions(friction=...)`; docs/model.md, 6.5, "Defining a
+    friction law").
+
+    A law is static in the pytree of `ModelOptions` (its fields, if any, are static): laws
+    compare and hash by type and fields, and one law is one compiled program. A new law
+    subclasses this class (or `AbstractRateLaw`) and says:
+
+    - `factor` (abstract): s from the sliding rates ḋ_dsk, the contact angles, the applied
+      tensions and its state;
+    - `alias`: the name `ModelOptions(friction=...)` accepts for it (None: the object only);
+    - `state_size`: states per contact it adds to the ODE state (0: s follows the rates);
+      a law with a state overrides `contact_friction` to return their `FrictionStateRates`
+      (rate, stored energy, dissipation) and `coupling` (its part of the Newton matrices);
+    - `rate_dependent`: s is a function of the sliding rates, with the slope `factor_slope`
+      (the viscous friction band of the Newton matrices, `velocity_damping_matrix`);
+    - `frictionless`: s = 0 whatever the motion; `exact_fixed_point`: the law needs the exact
+      friction fixed point (`friction_iterations=None`).
+    """
+
+    alias: ClassVar[str | None] = None
+    state_size: ClassVar[int] = 0
+    rate_dependent: ClassVar[bool] = False
+    frictionless: ClassVar[bool] = False
+    exact_fixed_point: ClassVar[bool] = False
+
+    @abc.abstractmethod
+    def factor(self, robot: Robot, slide: jax.Array, eta: jax.Array, applied: jax.Array,
+               state: jax.Array | None) -> jax.Array:
+        """s (N-1, C) for sliding rates ḋ_dsk `slide` (N-1, C) m/s, contact angles `eta`
+        (N-1, C) rad, applied tensions (C,) N and the law's state (None without one); 0 where a
+        cable does not rub."""
+
+    def contact_friction(self, robot: Robot, applied: jax.Array, eta: jax.Array,
+                         slide: jax.Array, state: jax.Array | None, iterations: int | None):
+        """(s (N-1, C), segment tensions (N, C) N, `FrictionStateRates` or None): the friction
+        factors, the tensions they give (`friction_tensions` with `iterations`) and, for a law
+        with a state, what the state does."""
+        s = self.factor(robot, slide, eta, applied, state)
+        return s, friction_tensions(robot, applied, eta, s, iterations), None
+
+    def factor_slope(self, robot: Robot, slide: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(s, ∂s/∂ḋ_dsk) (N-1, C each) at the sliding rates `slide`, for a `rate_dependent`
+        law."""
+        raise NotImplementedError(f"{type(self).__name__} has no rate slope")
+
+    def coupling(self, robot: Robot, kin, qd: jax.Array, applied: jax.Array, state: jax.Array):
+        """The linearised coupling of the law's state with the motion for the linearly
+        implicit integrators (`newton_blocks`; a `PreslidingCoupling`), None without a
+        state."""
+        return None
+
+    def state_shape(self, robot: Robot) -> tuple[int, ...]:
+        """Shape of the law's state: (N-1, C) for one state per contact, else
+        (N-1, C, `state_size`)."""
+        contacts = (robot.n_disks - 1, robot.n_cables)
+        return contacts if self.state_size == 1 else contacts + (self.state_size,)
+
+
+class NoFriction(AbstractFrictionLaw):
+    """Frictionless cables ("none"): s = 0."""
+
+    alias: ClassVar[str] = "none"
+    frictionless: ClassVar[bool] = True
+
+    def factor(self, robot, slide, eta, applied, state):
+        return jnp.zeros_like(slide)
+
+
+class AbstractRateLaw(AbstractFrictionLaw):
+    """A law s = sat(ḋ_dsk/ḋ_sat) of a saturation function `saturation` of the sliding rate
+    in units of `Robot.saturation_speed` (no state)."""
+
+    rate_dependent: ClassVar[bool] = True
+
+    @abc.abstractmethod
+    def saturation(self, x: jax.Array) -> jax.Array:
+        """s of the rates x = ḋ_dsk/ḋ_sat, before the contact mask."""
+
+    def factor(self, robot, slide, eta, applied, state):
+        return self.saturation(slide / robot.saturation_speed) * robot.contact_mask
+
+    def factor_slope(self, robot, slide):
+        x = slide / robot.saturation_speed
+        s, dsdx = jax.jvp(self.saturation, (x,), (jnp.ones_like(x),))
+        return s * robot.contact_mask, dsdx * robot.contact_mask / robot.saturation_speed
+
+
+class SaturatedFriction(AbstractRateLaw):
+    """Dynamic belt friction of the paper ("sat"): s = sat(ḋ_dsk/ḋ_sat) = clip(x, -1, 1)
+    (eq. 38)."""
+
+    alias: ClassVar[str] = "sat"
+
+    def saturation(self, x):
+        return saturation(x)
+
+
+class SmoothFriction(AbstractRateLaw):
+    """The paper's law with the C¹ `smooth_saturation` ("smooth"), rounded corners of
+    half-width `corner` (in units of ḋ_sat)."""
+
+    alias: ClassVar[str] = "smooth"
+    corner: float = eqx.field(static=True, default=SMOOTH_CORNER)
+
+    def saturation(self, x):
+        return smooth_saturation(x, self.corner)
+
+
+def _laws_by_alias() -> dict[str, type[AbstractFrictionLaw]]:
+    """Every defined law that names an `alias` of its own, by alias, in definition order."""
+    found: dict[str, type[AbstractFrictionLaw]] = {}
+
+    def visit(cls):
+        for law in cls.__subclasses__():
+            alias = law.__dict__.get("alias")
+            if alias is not None and found.setdefault(alias, law) is not law:
+                raise ValueError(f"two friction laws are named {alias!r}")
+            visit(law)
+
+    visit(AbstractFrictionLaw)
+    return found
+
+
+def friction_aliases() -> tuple[str, ...]:
+    """The names `friction_law` accepts ("none", "sat", "smooth", "stiction", ...)."""
+    return tuple(_laws_by_alias())
+
+
+def friction_law(friction) -> AbstractFrictionLaw:
+    """The friction law meant by `friction`: an `AbstractFrictionLaw` as is, or one named by
+    its alias ("sat", "smooth", "stiction", "none"); anything else is a `ValueError`."""
+    if isinstance(friction, AbstractFrictionLaw):
+        return friction
+    laws = _laws_by_alias()
+    if isinstance(friction, str) and friction in laws:
+        return laws[friction]()
+    names = ", ".join(repr(name) for name in laws)
+    raise ValueError(f"friction must be a friction law (cr_jax.AbstractFrictionLaw) or one of "
+                     f"{names}, got {friction!r}")
 
 
 def sliding_rates(robot: Robot, seg_rates: jax.Array) -> jax.Array:
@@ -87,12 +215,3 @@ def sliding_rates(robot: Robot, seg_rates: jax.Array) -> jax.Array:
     masked = seg_rates * robot.segment_mask
     distal = jnp.cumsum(masked[::-1], axis=0)[::-1]  # row r: Σ_{rows >= r}
     return distal[1:] * robot.contact_mask
-
-
-
-def friction_factor(robot: Robot, slide: jax.Array, law: str) -> jax.Array:
-    """s (N-1, C) of the law `law` for sliding rates ḋ_dsk `slide` (N-1, C) m/s, 0 where a
-    cable does not rub."""
-    if law == "none":
-        return jnp.zeros_like(slide)
-    return saturation_function(law)(slide / robot.saturation_speed) * robot.contact_mask

@@ -46,9 +46,9 @@ import jax
 import jax.numpy as jnp
 
 from . import _vec3 as v3
-from ._cables import cable_segments, cable_wrenches, contact_angles, friction_tensions
+from ._cables import cable_segments, cable_wrenches, contact_angles
 from ._forces import disk_wrenches, elastic_energy, gravity_energy
-from ._friction import friction_factor, sliding_rates
+from ._friction import sliding_rates
 from ._inertia import disk_inertias, mass_matrix_composite
 from ._kinematics import (
     Kinematics,
@@ -60,7 +60,6 @@ from ._linalg import cholesky_solve, cholesky_upper
 from ._motion import chain_motion, disk_velocities, segment_rates_from
 from ._options import ModelOptions, model_options
 from ._robot import Robot
-from ._stiction import presliding_scale, stiction_factor, stiction_rates
 
 
 def kinetic_energy(robot: Robot, q: jax.Array, qd: jax.Array) -> jax.Array:
@@ -145,33 +144,33 @@ def damping_forces(robot: Robot, qd: jax.Array) -> jax.Array:
 
 def dynamic_tensions(robot: Robot, applied: jax.Array, f: jax.Array, seg_rates: jax.Array,
                      options: ModelOptions, friction_state: jax.Array | None = None):
-    """Segment tensions with dynamic belt friction (eqs. 33-38, or the "stiction" law).
+    """Segment tensions with dynamic belt friction (eqs. 33-38) of the friction law
+    `options.friction` (`AbstractFrictionLaw.contact_friction`).
 
     `applied` (C,) N at the base; `f` (N, C, 3) segment directions; `seg_rates` ḋ (N, C) m/s;
-    `friction_state` ζ (N-1, C) of the "stiction" law (default zeros: unstressed contacts).
-    Returns (ḋ_dsk (N-1, C) m/s, s (N-1, C), tensions (N, C) N, `StictionRates` or None).
+    `friction_state` the law's state (the "stiction" law's ζ (N-1, C); default zeros:
+    unstressed contacts; ignored by the laws without a state).
+    Returns (ḋ_dsk (N-1, C) m/s, s (N-1, C), tensions (N, C) N, `FrictionStateRates` or None).
     """
     slide = sliding_rates(robot, seg_rates)
     eta = contact_angles(f)
-    if options.friction != "stiction":
-        s = friction_factor(robot, slide, options.friction)
-        seg = friction_tensions(robot, applied, eta, s, options.friction_iterations)
-        return slide, s, seg, None
-    zeta = check_friction_state(robot, friction_state, slide.dtype)
-    beta = presliding_scale(robot, eta, applied)
-    s = stiction_factor(robot, zeta, beta)
-    seg = friction_tensions(robot, applied, eta, s, None)
-    return slide, s, seg, stiction_rates(robot, zeta, beta, eta, seg, slide)
+    law = options.friction
+    state = check_friction_state(robot, law, friction_state, slide.dtype) if law.state_size \
+        else None
+    s, seg, rates = law.contact_friction(robot, applied, eta, slide, state,
+                                         options.friction_iterations)
+    return slide, s, seg, rates
 
 
-def check_friction_state(robot: Robot, friction_state, dtype) -> jax.Array:
-    """ζ (N-1, C) of the "stiction" law: zeros for None, else the array (shape checked)."""
-    shape = (robot.n_disks - 1, robot.n_cables)
+def check_friction_state(robot: Robot, law, friction_state, dtype) -> jax.Array:
+    """The state of the friction law `law` (`AbstractFrictionLaw.state_shape`, the "stiction"
+    law's ζ (N-1, C)): zeros for None, else the array (shape checked)."""
+    shape = law.state_shape(robot)
     if friction_state is None:
         return jnp.zeros(shape, dtype)
     zeta = jnp.asarray(friction_state, dtype)
     if zeta.shape != shape:
-        raise ValueError(f"friction_state must have shape (N-1, C) = {shape}, got {zeta.shape}")
+        raise ValueError(f"friction_state must have shape {shape}, got {zeta.shape}")
     return zeta
 
 
@@ -189,13 +188,15 @@ def kane_state(
 
     **Arguments:**
     - `q`, `qd` (N, 3); `tensions` (C,) N at the base (negative values count as a slack cable).
-    - `options`: a `ModelOptions` — the friction law ("sat": dynamic belt friction with
-      sat(ḋ_dsk/ḋ_sat), eqs. 33-38; "smooth": the same with the C¹ `smooth_saturation`;
-      "none"), Kelvin–Voigt damping on/off, `friction_iterations` (None for the exact limit of
-      the friction fixed point, or the paper's number of rounds) and an optional
-      `ExternalLoad` (base-frame forces at the disk centres, moments). Default `ModelOptions()`.
-    - `friction_state`: ζ (N-1, C), the presliding state of the "stiction" law (default
-      zeros); ignored by the other laws.
+    - `options`: a `ModelOptions` — the friction law (an `AbstractFrictionLaw`:
+      `SaturatedFriction` "sat", dynamic belt friction with sat(ḋ_dsk/ḋ_sat), eqs. 33-38;
+      `SmoothFriction` "smooth", the same with the C¹ `smooth_saturation`; `Stiction`
+      "stiction"; `NoFriction` "none"), Kelvin–Voigt damping on/off, `friction_iterations`
+      (None for the exact limit of the friction fixed point, or the paper's number of rounds)
+      and an optional `ExternalLoad` (base-frame forces at the disk centres, moments). Default
+      `ModelOptions()`.
+    - `friction_state`: the friction law's state, ζ (N-1, C) of the "stiction" law (default
+      zeros); ignored by the laws without a state.
     - `**keywords`: the same fields one by one (`friction=`, `damping=`, ...), instead of
       `options`.
     """

@@ -9,7 +9,7 @@ import numpy as np
 
 from ._cables import cable_segments, cable_wrenches, contact_angles, friction_tensions
 from ._forces import disk_wrenches
-from ._friction import RATE_LAWS, saturation_function, sliding_rates
+from ._friction import sliding_rates
 from ._inertia import disk_inertias
 from ._kane import damping_forces, kane_state
 from ._kinematics import (
@@ -75,8 +75,9 @@ def friction_damping_matrix(robot: Robot, dmat: jax.Array, seg: jax.Array, eta: 
 
 def velocity_damping_matrix(robot: Robot, kin: Kinematics, qd: jax.Array, applied: jax.Array,
                             options: ModelOptions) -> tuple[jax.Array, jax.Array]:
-    """C = −∂Q/∂q̇ (3N, 3N) at fixed q: Kelvin–Voigt damping (if `options.damping`) plus the
-    1/ḋ_sat slope of the dynamic friction (`friction_damping_matrix`; zero where saturated).
+    """C = −∂Q/∂q̇ (3N, 3N) at fixed q: Kelvin–Voigt damping (if `options.damping`) plus, for
+    a `rate_dependent` friction law, the slope of its friction factors (`factor_slope`, 1/ḋ_sat
+    inside the band, `friction_damping_matrix`; zero where saturated).
 
     `kin` at q; `qd` (N, 3); `applied` (C,) N, non-negative. Returns (C, s) with s (N-1, C) the
     friction factors at (q, q̇) (zeros without friction).
@@ -86,18 +87,16 @@ def velocity_damping_matrix(robot: Robot, kin: Kinematics, qd: jax.Array, applie
         damp = jnp.diag(-damping_forces(robot, jnp.ones_like(qd)).reshape(n3))
     else:
         damp = jnp.zeros((n3, n3), qd.dtype)
-    if options.friction not in RATE_LAWS:  # "none"; "stiction" has no viscous band
+    law = options.friction
+    if not law.rate_dependent:  # no friction, or a state's ("stiction": no viscous band)
         return damp, jnp.zeros((robot.n_disks - 1, robot.n_cables), qd.dtype)
     v, w = partial_velocities(kin)
     f, _ = cable_segments(robot, kin)
     eta = contact_angles(f)
     dmat = segment_length_jacobian(robot, kin, v, w, f)
     seg_rate = jnp.einsum("ijk,k->ij", dmat, qd.reshape(n3))
-    x = sliding_rates(robot, seg_rate) / robot.saturation_speed
-    s, dsdx = jax.jvp(saturation_function(options.friction), (x,), (jnp.ones_like(x),))
-    s = s * robot.contact_mask
+    s, slope = law.factor_slope(robot, sliding_rates(robot, seg_rate))
     seg = friction_tensions(robot, applied, eta, s, None)
-    slope = dsdx * robot.contact_mask / robot.saturation_speed
     return damp + friction_damping_matrix(robot, dmat, seg, eta, s, slope), s
 
 
@@ -133,7 +132,7 @@ def jacobian_blocks(
     mass = state.mass_matrix
     n3 = mass.shape[0]
     damp, s = velocity_damping_matrix(robot, state.kinematics, qd, applied, options)
-    if options.friction == "stiction":  # s is the state's, not a function of the rates
+    if options.friction.state_size:  # s is the state's, not a function of the rates
         s = state.friction_factor
 
     def static_force(x):

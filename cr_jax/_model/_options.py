@@ -10,7 +10,7 @@ import numpy as np
 
 from .._validation import check_friction_iterations
 from ._forces import ExternalLoad
-from ._friction import FrictionLaw, friction_law
+from ._friction import AbstractFrictionLaw, friction_law
 
 
 def _flag(value):
@@ -23,13 +23,13 @@ class ModelOptions(eqx.Module):
     """Which equations of motion are integrated (the switches of `kane_state`).
 
     **Arguments:**
-    - `friction`: the friction law (`FrictionLaw`): "sat" (default) — dynamic belt friction
-      with sat(ḋ_dsk/ḋ_sat) (eq. 38); "smooth" — the same with the C¹ `smooth_saturation`;
-      "stiction" — stick-slip friction: a presliding state per contact (Dahl type, length
-      `Robot.presliding_length`) integrated with the motion, which holds any tension ratio
-      inside the capstan band at rest (needs the exact friction fixed point,
-      `friction_iterations=None`); "none" — frictionless. True and False are accepted for
-      "sat" and "none".
+    - `friction`: the friction law, an `AbstractFrictionLaw` or its alias:
+      `SaturatedFriction()` "sat" (default) — dynamic belt friction with sat(ḋ_dsk/ḋ_sat)
+      (eq. 38); `SmoothFriction()` "smooth" — the same with the C¹ `smooth_saturation`;
+      `Stiction()` "stiction" — stick-slip friction: a presliding state per contact (Dahl
+      type, length `Robot.presliding_length`) integrated with the motion, which holds any
+      tension ratio inside the capstan band at rest (needs the exact friction fixed point,
+      `friction_iterations=None`); `NoFriction()` "none" — frictionless.
     - `damping`: Kelvin–Voigt damping of the robot (bool).
     - `friction_iterations`: None for the exact friction fixed point, or the paper's number of
       friction rounds (int >= 1).
@@ -38,7 +38,7 @@ class ModelOptions(eqx.Module):
     - `load`: an optional constant `ExternalLoad`.
     """
 
-    friction: FrictionLaw = eqx.field(static=True, default="sat", converter=friction_law)
+    friction: AbstractFrictionLaw = eqx.field(static=True, default="sat", converter=friction_law)
     damping: bool = eqx.field(static=True, default=True, converter=_flag)
     friction_iterations: int | None = eqx.field(static=True, default=None,
                                                 converter=check_friction_iterations)
@@ -49,9 +49,9 @@ class ModelOptions(eqx.Module):
         for name in ("damping", "energy"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        if self.friction == "stiction" and self.friction_iterations is not None:
-            raise ValueError("the 'stiction' friction law uses the exact friction fixed point: "
-                             "friction_iterations must be None")
+        if self.friction.exact_fixed_point and self.friction_iterations is not None:
+            raise ValueError(f"the friction law {self.friction!r} uses the exact friction fixed "
+                             f"point: friction_iterations must be None")
         if self.load is not None and not isinstance(self.load, ExternalLoad):
             raise ValueError("load must be a cr_jax.ExternalLoad or None")
 

@@ -31,12 +31,16 @@ The law is Dahl's (P. R. Dahl, "Solid friction damping of mechanical vibrations"
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._cables import cable_segments, contact_angles, tension_ratio
-from ._kinematics import forward_kinematics
+from ._cables import cable_segments, contact_angles, friction_tensions, tension_ratio
+from ._friction import AbstractFrictionLaw, FrictionStateRates, sliding_rates
+from ._kane_jacobian import distal_sum, segment_length_jacobian, tension_sensitivity
+from ._kinematics import Kinematics, forward_kinematics, partial_velocities
 from ._robot import Robot
 
 #: F_0 (N): the contact load below which the presliding length of the "stiction" law grows
@@ -57,18 +61,9 @@ def stiction_factor(robot: Robot, zeta: jax.Array, beta: jax.Array) -> jax.Array
     return jnp.clip(zeta / beta, -1.0, 1.0) * robot.contact_mask
 
 
-class StictionRates(eqx.Module):
-    """The "stiction" law at one state: `rate` ζ̇ (N-1, C) 1/s, `stored` E_b J, `dissipation`
-    D >= 0 W (what friction turns into heat; friction power P_fric = -(Ė_b + D))."""
-
-    rate: jax.Array
-    stored: jax.Array
-    dissipation: jax.Array
-
-
 def stiction_rates(robot: Robot, zeta: jax.Array, beta: jax.Array, eta: jax.Array,
-                   tensions: jax.Array, slide: jax.Array) -> StictionRates:
-    """ζ̇, E_b and D of the "stiction" law (module docstring).
+                   tensions: jax.Array, slide: jax.Array) -> FrictionStateRates:
+    """ζ̇ (N-1, C) 1/s, E_b and D of the "stiction" law (module docstring).
 
     `zeta`, `beta`, `eta` (N-1, C); `tensions` (N, C) N, the segment tensions made with
     `stiction_factor`; `slide` ḋ_dsk (N-1, C) m/s."""
@@ -80,7 +75,7 @@ def stiction_rates(robot: Robot, zeta: jax.Array, beta: jax.Array, eta: jax.Arra
     rate = limit / (scale * beta) * (slide - speed * ratio)
     stored = presliding_energy(robot, zeta)
     dissipation = jnp.sum(limit * ((s - ratio) * slide + speed * ratio * ratio))
-    return StictionRates(rate=rate, stored=stored, dissipation=dissipation)
+    return FrictionStateRates(rate=rate, stored=stored, dissipation=dissipation)
 
 
 def presliding_energy(robot: Robot, zeta: jax.Array) -> jax.Array:
@@ -101,3 +96,85 @@ def friction_state_from_factor(robot: Robot, s: jax.Array, q: jax.Array,
     [-1, 1] (e.g. the statics' -1 loading / +1 unloading) at coordinates q (N, 3) and applied
     tensions (C,) N."""
     return s * presliding_scale(robot, contact_angles_at(robot, q), applied) * robot.contact_mask
+
+
+class Stiction(AbstractFrictionLaw):
+    """Stick-slip belt friction ("stiction"): a presliding state ζ per contact in the ODE state
+    (module docstring), s = clip(ζ/β, -1, 1); with the exact friction fixed point only."""
+
+    alias: ClassVar[str] = "stiction"
+    state_size: ClassVar[int] = 1
+    exact_fixed_point: ClassVar[bool] = True
+
+    def factor(self, robot, slide, eta, applied, state):
+        return stiction_factor(robot, state, presliding_scale(robot, eta, applied))
+
+    def contact_friction(self, robot, applied, eta, slide, state, iterations):
+        beta = presliding_scale(robot, eta, applied)
+        s = stiction_factor(robot, state, beta)
+        seg = friction_tensions(robot, applied, eta, s, None)
+        return s, seg, stiction_rates(robot, state, beta, eta, seg, slide)
+
+    def coupling(self, robot, kin, qd, applied, state):
+        return presliding_coupling(robot, kin, qd, applied, state)
+
+
+class PreslidingCoupling(eqx.Module):
+    """The linearised coupling of the presliding states ζ with the motion, for the linearly
+    implicit integrators (`newton_blocks`, `KaneRosenbrock`).
+
+    A contact that sticks is a spring: ζ follows the sliding rate, ζ̇ ≈ A q̇, and the tensions
+    follow ζ, ∂Q_cable/∂ζ = B. Left out of the integrator's matrix, this spring (stiffness
+    F_c/δ per contact, as stiff as the robot's own bending seen from the cable) bounds the step
+    like an explicit method; inside it the stage systems keep their size 3N:
+
+        (M/(hγ) + C + hγ (K + K_p)) u_v = M r_v − hγ K r_q + hγ B r_ζ,   u_ζ = hγ (r_ζ + A u_v),
+
+    with K_p = −B A, the presliding stiffness in the coordinates. A and B at one state, in
+    factored form: `dmat` (N, C, 3N) ∂d/∂q; `sensitivity` (N, N-1, C) ∂T/∂s; `gain` (N-1, C)
+    ∂ζ̇/∂ḋ_dsk (1/m); `dsdz` (N-1, C) ∂s/∂ζ (1/β inside the band, 0 where the clip holds s at
+    ±1); `distal` (N-1, N, C) ∂ḋ_dsk/∂ḋ.
+    """
+
+    dmat: jax.Array
+    sensitivity: jax.Array
+    gain: jax.Array
+    dsdz: jax.Array
+    distal: jax.Array
+
+    def rate(self, qd: jax.Array) -> jax.Array:
+        """A q̇ (N-1, C) for q̇ (3N,)."""
+        seg_rate = jnp.einsum("ijk,k->ij", self.dmat, qd)
+        return self.gain * jnp.einsum("inc,nc->ic", self.distal, seg_rate)
+
+    def force(self, zeta: jax.Array) -> jax.Array:
+        """B ζ (3N,) for ζ (N-1, C): the generalized cable force of a change of the states."""
+        dt = jnp.einsum("kic,ic->kc", self.sensitivity, self.dsdz * zeta)
+        return -jnp.einsum("kca,kc->a", self.dmat, dt)
+
+    def stiffness(self) -> jax.Array:
+        """K_p = −B A (3N, 3N)."""
+        w = jnp.einsum("kic,ic,ilc->ckl", self.sensitivity, self.dsdz * self.gain, self.distal)
+        return jnp.einsum("kca,ckl,lcb->ab", self.dmat, w, self.dmat)
+
+
+def presliding_coupling(robot: Robot, kin: Kinematics, qd: jax.Array, applied: jax.Array,
+                        zeta: jax.Array) -> PreslidingCoupling:
+    """`PreslidingCoupling` at the pose `kin`, rates q̇ (N, 3), applied tensions (C,) N >= 0 and
+    presliding states ζ (N-1, C)."""
+    n3 = 3 * robot.n_disks
+    v, w = partial_velocities(kin)
+    f, _ = cable_segments(robot, kin)
+    eta = contact_angles(f)
+    dmat = segment_length_jacobian(robot, kin, v, w, f)
+    slide = sliding_rates(robot, jnp.einsum("ijk,k->ij", dmat, qd.reshape(n3)))
+    beta = presliding_scale(robot, eta, applied)
+    s = stiction_factor(robot, zeta, beta)
+    seg = friction_tensions(robot, applied, eta, s, None)
+    limit = tension_ratio(robot, eta) * (seg[:-1] + seg[1:])
+    scale = robot.presliding_length * PRESLIDING_REFERENCE_LOAD
+    gain = limit / (scale * beta) * (1.0 - jnp.sign(slide) * zeta / beta)
+    inside = jnp.abs(zeta) < beta
+    dsdz = jnp.where(inside, 1.0 / beta, 0.0) * robot.contact_mask
+    return PreslidingCoupling(dmat=dmat, sensitivity=tension_sensitivity(robot, seg, eta, s),
+                              gain=gain, dsdz=dsdz, distal=distal_sum(robot))

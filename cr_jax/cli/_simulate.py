@@ -39,7 +39,7 @@ from .._dynamics import (
     simulate,
     simulate_displacement,
 )
-from .._model import FRICTION_LAWS, ModelOptions
+from .._model import ModelOptions, friction_aliases
 from .._plots import draw_timelapse, new_figure, save_figure, setup_axes
 from ._common import (
     EXIT_NOT_CONVERGED,
@@ -81,7 +81,7 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "paper's actuated cases) or from the paper's nearly straight pose "
                         "(beta = -0.001 1/m, its zero-actuation case)")
     laws = p.add_mutually_exclusive_group()
-    laws.add_argument("--friction", choices=FRICTION_LAWS, default="sat",
+    laws.add_argument("--friction", choices=friction_aliases(), default="sat",
                       help="friction law of the cables (default sat, the paper's; stiction: "
                            "stick-slip, the contacts hold inside the capstan band at rest)")
     laws.add_argument("--no-friction", action="store_true",
