@@ -7,10 +7,12 @@ Importing cr_jax turns on `jax_enable_x64` (in `_config`, imported first): the m
 stiffnesses of 1e-2 N m² with displacements of 1e-6 m, and float32 loses the equilibria and the
 energy balance.
 
-The layout, bottom to top (each layer imports only from the ones below it):
+The layout, bottom to top (each layer imports only from the ones below it): `_inputs` (the
+typed inputs `Tensions`, `Displacements`) and `_batching` (`Batching`), then
 `_model` (robot, kinematics, cables, forces, Kane's terms) -> `_statics` -> `_dynamics` ->
 `_io` -> `_workflows` (sweeps, derivatives, inverse statics, identification, modes) ->
-`_plots` -> `_paper` -> `cli`. This file is the whole public API.
+`_plots` -> `_paper` -> `cli`. This file is the whole public API, with `cr_jax.model` (the
+model's low-level functions) and `cr_jax.paper` (the paper's reproduction).
 """
 
 from ._config import XLA_CPU_FLAGS as XLA_CPU_FLAGS
@@ -18,84 +20,36 @@ from ._config import __version__ as __version__
 from ._config import add_xla_cpu_flags as add_xla_cpu_flags
 from ._config import enable_compilation_cache as enable_compilation_cache
 
-# -- the robot and its model --------------------------------------------------------------------
+# -- the robot, its model options and its inputs ---------------------------------------------
 from ._model import (
-    PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD,
-    SERIES_SWITCH_THETA2 as SERIES_SWITCH_THETA2,
-    SMOOTH_CORNER as SMOOTH_CORNER,
     AbstractFrictionLaw as AbstractFrictionLaw,
     AbstractRateLaw as AbstractRateLaw,
     ExternalLoad as ExternalLoad,
-    ForceTerms as ForceTerms,
     FrictionStateRates as FrictionStateRates,
-    KaneState as KaneState,
-    Kinematics as Kinematics,
     ModelOptions as ModelOptions,
     NoFriction as NoFriction,
-    PreslidingCoupling as PreslidingCoupling,
     Robot as Robot,
     SaturatedFriction as SaturatedFriction,
     SmoothFriction as SmoothFriction,
     Stiction as Stiction,
-    accelerations as accelerations,
-    arc_coefficients as arc_coefficients,
-    cable_forces as cable_forces,
-    cable_lengths as cable_lengths,
-    cable_segments as cable_segments,
-    chain_motion as chain_motion,
-    contact_angles as contact_angles,
-    elastic_energy as elastic_energy,
-    elastic_forces as elastic_forces,
-    external_forces as external_forces,
-    force_terms as force_terms,
-    forcing_vector as forcing_vector,
-    forward_kinematics as forward_kinematics,
-    friction_law as friction_law,
-    friction_sign as friction_sign,
-    generalized_forces as generalized_forces,
-    generalized_forces_from_wrenches as generalized_forces_from_wrenches,
-    gravity_energy as gravity_energy,
-    gravity_forces as gravity_forces,
-    hat as hat,
-    hole_positions as hole_positions,
-    jacobian_blocks as jacobian_blocks,
-    kane_state as kane_state,
-    kinetic_energy as kinetic_energy,
-    local_transform as local_transform,
-    mass_matrix as mass_matrix,
-    mass_matrix_composite as mass_matrix_composite,
-    mass_matrix_from as mass_matrix_from,
-    newton_blocks as newton_blocks,
-    observables as observables,
     paper_robot as paper_robot,
-    partial_velocities as partial_velocities,
-    potential_energy as potential_energy,
-    presliding_energy as presliding_energy,
-    presliding_scale as presliding_scale,
-    saturation as saturation,
-    segment_tensions as segment_tensions,
-    segment_tensions_exact as segment_tensions_exact,
-    segment_tensions_iterated as segment_tensions_iterated,
-    smooth_saturation as smooth_saturation,
-    vee as vee,
 )
+from ._inputs import Displacements as Displacements
+from ._inputs import Tensions as Tensions
+from ._batching import Batching as Batching
+from ._status import RESULTS as RESULTS
+from . import model as model  # noqa: F401 (the namespace cr_jax.model: Kane's terms and parts)
 
 # -- statics ------------------------------------------------------------------------------------
 from ._statics import (
-    GAP_STIFFNESS as GAP_STIFFNESS,
-    SLACK_SMOOTHING as SLACK_SMOOTHING,
-    STATUS_MESSAGES as STATUS_MESSAGES,
-    CompiledDisplacementStatics as CompiledDisplacementStatics,
     CompiledStatics as CompiledStatics,
-    DisplacementSolution as DisplacementSolution,
     HistorySolution as HistorySolution,
     NonConvergenceError as NonConvergenceError,
+    OverconstrainedWarning as OverconstrainedWarning,
     StaticsSolution as StaticsSolution,
     StaticsSolver as StaticsSolver,
     compile_statics as compile_statics,
-    compile_statics_displacement as compile_statics_displacement,
     solve_statics as solve_statics,
-    solve_statics_displacement as solve_statics_displacement,
     solve_statics_history as solve_statics_history,
 )
 
@@ -129,9 +83,6 @@ from ._dynamics import (
     make_solver as make_solver,
     output_times as output_times,
     simulate as simulate,
-    simulate_batch as simulate_batch,
-    simulate_batch_displacement as simulate_batch_displacement,
-    simulate_displacement as simulate_displacement,
     stack_profiles as stack_profiles,
     tip_trajectory_fn as tip_trajectory_fn,
 )
@@ -157,9 +108,9 @@ from ._workflows import (
     FIT_PARAMETERS as FIT_PARAMETERS,
     MODE_KINDS as MODE_KINDS,
     PARAMETER_LEAVES as PARAMETER_LEAVES,
-    DisplacementJacobian as DisplacementJacobian,
     FitOptions as FitOptions,
     FitResult as FitResult,
+    InverseOptions as InverseOptions,
     InverseResult as InverseResult,
     ModalResult as ModalResult,
     ParameterJacobian as ParameterJacobian,
@@ -167,7 +118,6 @@ from ._workflows import (
     TipJacobian as TipJacobian,
     continuation as continuation,
     cycle_path as cycle_path,
-    displacement_tip_jacobian as displacement_tip_jacobian,
     fit_parameters as fit_parameters,
     hysteresis_loop as hysteresis_loop,
     inverse_statics as inverse_statics,
@@ -180,7 +130,6 @@ from ._workflows import (
     static_stiffness as static_stiffness,
     sweep_grid as sweep_grid,
     sweep_statics as sweep_statics,
-    sweep_statics_displacement as sweep_statics_displacement,
     tension_grid as tension_grid,
     tension_path as tension_path,
     tip_bend_angles as tip_bend_angles,

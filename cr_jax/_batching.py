@@ -15,11 +15,58 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._validation import check_positive_int
+
+
+def _optional_flag(value):
+    return bool(value) if isinstance(value, np.bool_) else value
+
+
+class Batching(eqx.Module):
+    """How a batch is run, shared by every batched entry point (`sweep_statics`, `simulate`
+    over a batch, `tip_jacobians`, `parameter_jacobians`, ...).
+
+    **Arguments:**
+    - `chunk_size`: members per compiled `vmap` call (memory ~ chunk_size; one compilation
+      serves any batch size); None: the entry point's default (256 equilibria in the statics,
+      32 runs in the dynamics). With several local devices each chunk is split evenly across
+      them (rounded up to a multiple of the device count).
+    - `workers`: chunks run at once on a single CPU device, one per core (None: the cores this
+      process may use; 1 on GPUs and with several devices). The results do not depend on it:
+      every member's arithmetic is its own.
+    - `progress`: a progress bar on stderr (None: for large batches only; a single simulation
+      then shows none).
+    """
+
+    chunk_size: int | None = eqx.field(static=True, default=None)
+    workers: int | None = eqx.field(static=True, default=None)
+    progress: bool | None = eqx.field(static=True, default=None, converter=_optional_flag)
+
+    def __check_init__(self):
+        for name in ("chunk_size", "workers"):
+            if getattr(self, name) is not None:
+                check_positive_int(f"Batching: {name}", getattr(self, name))
+        if self.progress is not None and not isinstance(self.progress, bool):
+            raise ValueError(f"Batching: progress must be True, False or None, "
+                             f"got {self.progress!r}")
+
+    def chunk(self, default: int) -> int:
+        """The chunk size, `default` where none was given."""
+        return default if self.chunk_size is None else self.chunk_size
+
+
+def as_batching(batching) -> Batching:
+    """`batching` (None: `Batching()`), checked to be a `Batching`."""
+    if batching is None:
+        return Batching()
+    if not isinstance(batching, Batching):
+        raise ValueError(f"batching must be a cr_jax.Batching, got {type(batching).__name__}")
+    return batching
 
 # Above this many items (or when asked) a batch prints a progress bar on stderr.
 PROGRESS_THRESHOLD = 20_000

@@ -48,8 +48,14 @@ TARGET_S, TARGET_COMPILE_S = 0.08, 10.0
 def run_once(robot, case, solver, rtol, friction="sat"):
     c = CASES[case]
     t = time.perf_counter()
-    res = cr.simulate(robot, c["tensions"], 1.0, initial=c["initial"], damping=c["damping"],
-                      friction=friction, solver=solver, rtol=rtol)
+    res = cr.simulate(
+        robot,
+        c["tensions"],
+        1.0,
+        initial=c["initial"],
+        model=cr.ModelOptions(friction=friction, damping=c["damping"]),
+        integrator=cr.Integrator(rtol=rtol, solver=solver), throw=False,
+    )
     jax.block_until_ready(res.q)
     return time.perf_counter() - t, res
 
@@ -64,8 +70,10 @@ def physics_summary(robot, res):
     dx = np.asarray(res.disk_positions)[ts < 0.05, :, 0] - np.asarray(res.disk_positions)[0, :, 0]
     i_min, disk = np.unravel_index(np.argmin(dx), dx.shape)
     tensions = jnp.array([5.0, 0.0, 0.0])
-    bounds = {m: 1e3 * np.asarray(cr.solve_statics(robot, tensions, friction=m).tip_position)
-              for m in ("none", "loading", "unloading")}
+    bounds = {
+        m: 1e3 * np.asarray(cr.solve_statics(robot, tensions, friction_bound=m).tip_position)
+        for m in ("none", "loading", "unloading")
+    }
     return {
         "initial_dip_to_s": float(ts[i_min]), "initial_dip_mm": float(1e3 * dx[i_min, disk]),
         "initial_dip_disk": int(disk) + 1,
@@ -134,11 +142,16 @@ def main(argv=None) -> int:
               and r["friction"] == "sat"]
     if target:
         best = min(target, key=lambda r: r["wall_s"])
-        verdict = "met" if best["wall_s"] <= TARGET_S and best["compile_s"] <= TARGET_COMPILE_S \
+        verdict = (
+            "met"
+            if best["wall_s"] <= TARGET_S and best["compile_s"] <= TARGET_COMPILE_S
             else "NOT met"
-        print(f"# target (c1, rtol 1e-6, <= {TARGET_S} s/sim-s, compile <= {TARGET_COMPILE_S} s): "
-              f"{verdict}; best {best['solver']}: {best['wall_s']:.3f} s, compile "
-              f"{best['compile_s']:.1f} s")
+        )
+        print(
+            f"# target (c1, rtol 1e-6, <= {TARGET_S} s/sim-s, compile <= {TARGET_COMPILE_S} s): "
+            f"{verdict}; best {best['solver']}: {best['wall_s']:.3f} s, compile "
+            f"{best['compile_s']:.1f} s"
+        )
     if physics is not None:
         print("# c1 physics:", json.dumps(physics))
     if args.json:

@@ -45,7 +45,7 @@ import numpy as np
 
 import cr_jax as cr
 
-OPTIONS = dict(friction="sat", damping=True, sample_rate=100.0)
+OPTIONS = dict(model=cr.ModelOptions(friction="sat", damping=True), sample_rate=100.0)
 
 
 def integrator_for(name: str, ros_step: float) -> cr.Integrator:
@@ -78,8 +78,15 @@ def bench_batch(robot, tensions, duration, chunks, integrator, workers_list):
         for workers in workers_list:
 
             def run(t, chunk=chunk, workers=workers):
-                return cr.simulate_batch(robot, t, duration, chunk_size=chunk, progress=False,
-                                         workers=workers, integrator=integrator, **OPTIONS)
+                return cr.simulate(
+                    robot,
+                    t,
+                    duration,
+                    integrator=integrator,
+                    **OPTIONS,
+                    batching=cr.Batching(progress=False, chunk_size=chunk, workers=workers),
+                    throw=False,
+                )
 
             # One chunk per worker: the shape of every chunk of the full batch.
             first_batch = tensions[:min(n, chunk * workers)]
@@ -113,7 +120,7 @@ def batch_error(robot, tensions, duration, batch_result, count):
     tight = cr.Integrator(rtol=1e-10, atol=1e-13, max_steps=200_000)
     errors = []
     for i in picks:
-        ref = cr.simulate(robot, tensions[i], duration, integrator=tight, **OPTIONS)
+        ref = cr.simulate(robot, tensions[i], duration, integrator=tight, **OPTIONS, throw=False)
         tip = np.asarray(batch_result.tip_position[i])
         errors.append(float(np.max(np.linalg.norm(tip - np.asarray(ref.tip_position), axis=-1))))
     print(f"tip error of {len(picks)} members (the largest steps) against Tsit5 rtol 1e-10: "
@@ -131,7 +138,7 @@ def bench_mujoco(robot, tensions, duration, timestep, threads):
     data = [mujoco.MjData(model) for _ in range(threads)]
     length = np.asarray(robot.segment_length)[:, None]
     scale = np.hstack([length, length, np.ones_like(length)])
-    q0 = np.asarray(cr.solve_statics(robot, np.zeros(robot.n_cables), friction="none").q)
+    q0 = np.asarray(cr.solve_statics(robot, np.zeros(robot.n_cables), friction_bound="none").q)
     data[0].qpos[:] = (q0 * scale).ravel()
     mujoco.mj_forward(model, data[0])
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -158,11 +165,11 @@ def bench_mujoco(robot, tensions, duration, timestep, threads):
 
 def bench_sequential(robot, tensions, duration, count, integrator):
     first, _ = timed(lambda: cr.simulate(robot, tensions[0], duration, integrator=integrator,
-                                         **OPTIONS).q)
+                                         **OPTIONS, throw=False).q)
     times, steps = [], []
     for t in tensions[:count]:
         wall, res = timed(lambda t=t: cr.simulate(robot, t, duration, integrator=integrator,
-                                                  **OPTIONS))
+                                                  **OPTIONS, throw=False))
         times.append(wall)
         steps.append(int(res.num_steps))
     per = float(np.mean(times))
@@ -194,9 +201,14 @@ def gradient_configurations(ros_step):
 def bench_gradient(robot, amplitudes, duration, ros_step):
     out = {}
     for label, integrator, mode in gradient_configurations(ros_step):
-        fn, p = cr.tip_trajectory_fn(robot, cr.ConstantTension(amplitudes), ts=[0.0, duration],
-                                     wrt="values", friction=OPTIONS["friction"],
-                                     damping=True, integrator=integrator)
+        fn, p = cr.tip_trajectory_fn(
+            robot,
+            cr.ConstantTension(amplitudes),
+            [0.0, duration],
+            wrt="values",
+            integrator=integrator,
+            model=OPTIONS["model"],
+        )
         f = jax.jit(lambda p, fn=fn: fn(p)[-1, 0])
         derivative = jax.grad if mode == "reverse" else jax.jacfwd
         g = jax.jit(derivative(lambda p, fn=fn: fn(p)[-1, 0]))
@@ -204,13 +216,28 @@ def bench_gradient(robot, amplitudes, duration, ros_step):
         t_f, _ = timed(f, p)
         c_g, _ = timed(g, p)
         t_g, grad = timed(g, p)
-        out[label] = {"forward_s": t_f, "grad_s": t_g, "ratio": t_g / t_f,
-                      "forward_compile_s": c_f - t_f, "grad_compile_s": c_g - t_g,
-                      "grad": np.asarray(grad["values"]).tolist()}
-        print(f"gradient of tip x0 at T = {duration:g} s w.r.t. 3 step amplitudes ({label}): "
-              f"{t_g:.2f} s vs forward {t_f:.2f} s = {t_g / t_f:.2f} x; compile {c_g - t_g:.0f} s "
-              f"vs {c_f - t_f:.0f} s; dx/dT = {np.asarray(grad['values'])} m/N", flush=True)
-    t_s, _ = timed(lambda: cr.simulate(robot, amplitudes, duration, rtol=1e-6, **OPTIONS).q)
+        out[label] = {
+            "forward_s": t_f,
+            "grad_s": t_g,
+            "ratio": t_g / t_f,
+            "forward_compile_s": c_f - t_f,
+            "grad_compile_s": c_g - t_g,
+            "grad": np.asarray(grad["values"]).tolist(),
+        }
+        print(
+            f"gradient of tip x0 at T = {duration:g} s w.r.t. 3 step amplitudes ({label}): "
+            f"{t_g:.2f} s vs forward {t_f:.2f} s = {t_g / t_f:.2f} x; compile {c_g - t_g:.0f} s "
+            f"vs {c_f - t_f:.0f} s; dx/dT = {np.asarray(grad['values'])} m/N",
+            flush=True,
+        )
+    t_s, _ = timed(
+        lambda: (
+            cr.simulate(
+                robot, amplitudes, duration, **OPTIONS, integrator=cr.Integrator(rtol=1e-6),
+                throw=False,
+            ).q
+        )
+    )
     out["simulate_s"] = t_s
     print(f"  (one simulate of the same profile, all observables: {t_s:.2f} s)")
     return out
@@ -266,10 +293,10 @@ def main(argv=None) -> int:
         results["speedup_best_batch_vs_sequential"] = ratio
         print(f"best batch vs sequential: {ratio:.2f} x", flush=True)
     if args.grad_duration > 0:
-        results["gradient"] = bench_gradient(robot, jnp.array([5.0, 0.0, 0.0]),
-                                             args.grad_duration, args.ros_step / 2)
-    results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") \
-        else None
+        results["gradient"] = bench_gradient(
+            robot, jnp.array([5.0, 0.0, 0.0]), args.grad_duration, args.ros_step / 2
+        )
+    results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     return 0

@@ -79,7 +79,7 @@ def dense_newton_baseline(robot, s):
     def solve(tensions):
         def residual_and_jacobian(q):
             def f(x):
-                r = cr.generalized_forces(robot, x, tensions, friction=s)
+                r = cr.model.generalized_forces(robot, x, tensions, friction=s)
                 return r, r
 
             jac, r = jax.jacfwd(f, has_aux=True)(q)
@@ -106,13 +106,17 @@ def displacement_rows(sizes, repeats, rng, tension_single_s) -> dict:
     robot = cr.paper_robot(tendon_stiffness=DISPLACEMENT_STIFFNESS)
 
     def solve(d):
-        sol = cr.solve_statics_displacement(robot, d, throw=False)
+        sol = cr.solve_statics(robot, cr.Displacements(d), throw=False)
         return sol.tip_position, sol.status
 
     single, batched = jax.jit(solve), jax.jit(jax.vmap(solve))
-    compiled = cr.compile_statics_displacement(robot, throw=False)
-    inputs = [jnp.asarray(rng.uniform(-DISPLACEMENT_RANGE, DISPLACEMENT_RANGE, 3))
-              for _ in range(repeats)]
+    compiled_solve = cr.compile_statics(robot, throw=False)
+
+    def compiled(d):
+        return compiled_solve(cr.Displacements(d))
+    inputs = [
+        jnp.asarray(rng.uniform(-DISPLACEMENT_RANGE, DISPLACEMENT_RANGE, 3)) for _ in range(repeats)
+    ]
     rows = {}
     for name, fn in (("end_to_end", lambda d: solve(d)[0]),
                      ("compiled", lambda d: compiled(d).tip_position), ("single", single)):
@@ -133,11 +137,15 @@ def displacement_rows(sizes, repeats, rng, tension_single_s) -> dict:
 
 
 def print_displacement_rows(rows, sizes) -> None:
-    print(f"displacement statics (E_t A_t = {DISPLACEMENT_STIFFNESS:g} N, |Δ| <= "
-          f"{1e3 * DISPLACEMENT_RANGE:g} mm), beside the jitted tension solve:")
-    for name, label in (("end_to_end", "single (public API)"),
-                        ("compiled", "single (cr.compile_statics_displacement, a call)"),
-                        ("single", "single (jit)")):
+    print(
+        f"displacement statics (E_t A_t = {DISPLACEMENT_STIFFNESS:g} N, |Δ| <= "
+        f"{1e3 * DISPLACEMENT_RANGE:g} mm), beside the jitted tension solve:"
+    )
+    for name, label in (
+        ("end_to_end", "single (public API)"),
+        ("compiled", "single (cr.compile_statics of Displacements, a call)"),
+        ("single", "single (jit)"),
+    ):
         row = rows[name]
         print(f"  {label}: median {row['median_ms']:.3f} ms = "
               f"{row['ratio_to_tension_solve']:.1f} x, compile {row['compile_s']:.1f} s")
@@ -211,6 +219,7 @@ def main(argv=None) -> int:
 
     # -- single solve through the public API ------------------------------------------------
     tensions = [jnp.asarray(rng.uniform(0, 10, 3)) for _ in range(repeats)]
+
     # -- the tip Jacobian d(tip)/dT by implicit differentiation beside the same solve jitted --
     def tip(t):
         return cr.solve_statics(robot, t, throw=False).tip_position
@@ -231,7 +240,9 @@ def main(argv=None) -> int:
     cycles = {name: itertools.cycle(inputs[name]) for name in singles}
     medians = interleaved_medians(
         {name: (lambda fn=fn, c=cycles[name]: fn(next(c))) for name, fn in singles.items()},
-        calls=repeats, rounds=3 if repeats < 20 else 10)
+        calls=repeats,
+        rounds=3 if repeats < 20 else 10,
+    )
     t_single, t_compiled = medians["public"], medians["compiled"]
     t_jac, t_solve_jit = medians["jacobian"], medians["jitted"]
     results["single_solve"] = {"compile_s": firsts["public"] - t_single,
@@ -279,16 +290,20 @@ def main(argv=None) -> int:
             row[name] = {"compile_s": t_first - t_med, "median_s": t_med, "per_second": n / t_med}
         # `sweep_statics`: chunks of 256, one after another and one per core at once.
         for workers in sorted({1, CORES}):
+
             def sweep(b, workers=workers):
-                return cr.sweep_statics(robot, b, workers=workers, progress=False).q
+                return cr.sweep_statics(robot, b, throw=False,
+                                        batching=cr.Batching(progress=False, workers=workers)).q
+
             t_first = first_call(sweep, np.asarray(batch))
             t_med = median_time(sweep, np.asarray(batch), repeats=3 if n >= 10000 else 5)
             row[f"sweep_workers_{workers}"] = {"compile_s": t_first - t_med, "median_s": t_med,
                                                "per_second": n / t_med}
         _, status = batched(batch)
         row["all_converged"] = bool(np.all(np.asarray(status) == 0))
-        row["speedup_vs_baseline"] = row["baseline_dense_newton"]["median_s"] / row["solve"][
-            "median_s"]
+        row["speedup_vs_baseline"] = (
+            row["baseline_dense_newton"]["median_s"] / row["solve"]["median_s"]
+        )
         results[f"batch_{n}"] = row
 
     # -- displacement-controlled statics beside the tension solve ------------------------------
@@ -298,14 +313,18 @@ def main(argv=None) -> int:
     path = cr.tension_path(robot, 1, 0.0, 10.0, path_length)
     t_first = first_call(lambda p: cr.continuation(robot, p).q, path)
     t_path = median_time(lambda: cr.continuation(robot, path).q, repeats=3)
-    t_first_sweep = first_call(lambda p: cr.sweep_statics(robot, p).q, path)
-    t_sweep = median_time(lambda: cr.sweep_statics(robot, path).q, repeats=3)
+    t_first_sweep = first_call(lambda p: cr.sweep_statics(robot, p, throw=False).q, path)
+    t_sweep = median_time(lambda: cr.sweep_statics(robot, path, throw=False).q, repeats=3)
     steps_path = float(np.mean(cr.continuation(robot, path).num_steps))
-    steps_sweep = float(np.mean(cr.sweep_statics(robot, path).num_steps))
+    steps_sweep = float(np.mean(cr.sweep_statics(robot, path, throw=False).num_steps))
     results["path_1000"] = {
-        "continuation_per_s": path_length / t_path, "continuation_compile_s": t_first - t_path,
-        "continuation_mean_steps": steps_path, "sweep_per_s": path_length / t_sweep,
-        "sweep_compile_s": t_first_sweep - t_sweep, "sweep_mean_steps": steps_sweep}
+        "continuation_per_s": path_length / t_path,
+        "continuation_compile_s": t_first - t_path,
+        "continuation_mean_steps": steps_path,
+        "sweep_per_s": path_length / t_sweep,
+        "sweep_compile_s": t_first_sweep - t_sweep,
+        "sweep_mean_steps": steps_sweep,
+    }
 
     print(f"cr_jax statics benchmark (paper robot, loading friction, exact friction limit); "
           f"{os.cpu_count()} CPUs, jax {jax.__version__}")

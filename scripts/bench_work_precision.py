@@ -70,8 +70,15 @@ def cr_configurations(quick: bool):
 def run_cr(robot, case, integrator):
     c = CASES[case]
     t = time.perf_counter()
-    res = cr.simulate(robot, c["tensions"], DURATION, sample_rate=1.0 / SAMPLE,
-                      initial=c["initial"], damping=c["damping"], integrator=integrator)
+    res = cr.simulate(
+        robot,
+        c["tensions"],
+        DURATION,
+        sample_rate=1.0 / SAMPLE,
+        initial=c["initial"],
+        integrator=integrator,
+        model=cr.ModelOptions(damping=c["damping"]), throw=False,
+    )
     jax.block_until_ready(res.q)
     return time.perf_counter() - t, res
 
@@ -88,15 +95,26 @@ def measure_cr(robot, case, label, family, integrator, repeats):
     first, res = run_cr(robot, case, integrator)
     walls = [run_cr(robot, case, integrator)[0] for _ in range(repeats)]
     median = statistics.median(walls)
-    tip = np.asarray(res.tip_position) if int(res.status) == 0 else \
-        np.full(np.shape(res.tip_position), np.nan)
-    row = dict(case=case, peer="cr_jax", family=family, label=label, wall_s=median,
-               compile_s=max(first - median, 0.0), steps=int(res.num_steps),
-               status=int(res.status))
+    tip = (
+        np.asarray(res.tip_position)
+        if int(res.status) == 0
+        else np.full(np.shape(res.tip_position), np.nan)
+    )
+    row = dict(
+        case=case,
+        peer="cr_jax",
+        family=family,
+        label=label,
+        wall_s=median,
+        compile_s=max(first - median, 0.0),
+        steps=int(res.num_steps),
+        status=int(res.status),
+    )
     return row, tip
 
 
 # -- the MuJoCo peer -------------------------------------------------------------------------
+
 
 def mujoco_setup(robot, case, timestep, integrator):
     """(model, data, initial state, control) for a MuJoCo run of `case`."""
@@ -108,14 +126,15 @@ def mujoco_setup(robot, case, timestep, integrator):
                                     "torsion_damping": 0.0})
     xml = cr.to_mjcf(robot, timestep=timestep, integrator=integrator)
     tip = f"disk_{robot.n_disks}"
-    xml = xml.replace("</mujoco>", f'<sensor><framepos objtype="body" objname="{tip}"/>'
-                      "</sensor></mujoco>")
+    xml = xml.replace(
+        "</mujoco>", f'<sensor><framepos objtype="body" objname="{tip}"/></sensor></mujoco>'
+    )
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     length = np.asarray(robot.segment_length)[:, None]
     scale = np.hstack([length, length, np.ones_like(length)])
     if c["initial"] == "equilibrium":
-        q0 = np.asarray(cr.solve_statics(robot, np.zeros(robot.n_cables), friction="none").q)
+        q0 = np.asarray(cr.solve_statics(robot, np.zeros(robot.n_cables), friction_bound="none").q)
     else:
         q0 = np.asarray(cr.initial_state(robot, "straight")[0])
     data.qpos[:] = (q0 * scale).ravel()
@@ -198,6 +217,7 @@ def measure_mujoco(robot, case, cr_reference, repeats, quick):
 
 # -- report ----------------------------------------------------------------------------------
 
+
 def print_table(rows):
     print(f"{'case':5s} {'run':26s} {'wall/sim-s':>11s} {'compile':>8s} {'steps':>7s} "
           f"{'tip error mm':>13s}")
@@ -206,10 +226,15 @@ def print_table(rows):
             print(f"{r['case']:5s} {r['label']:26s} (MuJoCo's converged run: "
                   f"{r['gap_to_cr_jax_mm']:.2f} mm from the cr_jax reference)")
             continue
-        error = f"{r['error_mm']:13.2e}" if np.isfinite(r["error_mm"]) else \
-            f"{'unstable' if r['peer'] == 'mujoco' else 'failed':>13s}"
-        print(f"{r['case']:5s} {r['label']:26s} {r['wall_s']:10.4f}s {r['compile_s']:7.1f}s "
-              f"{r['steps']:7d} {error}")
+        error = (
+            f"{r['error_mm']:13.2e}"
+            if np.isfinite(r["error_mm"])
+            else f"{'unstable' if r['peer'] == 'mujoco' else 'failed':>13s}"
+        )
+        print(
+            f"{r['case']:5s} {r['label']:26s} {r['wall_s']:10.4f}s {r['compile_s']:7.1f}s "
+            f"{r['steps']:7d} {error}"
+        )
 
 
 def fastest_at(rows, case, peer, tolerance_mm):

@@ -53,25 +53,40 @@ def bench_sweeps(robot, n, chunks, repeats):
     tensions = rng.uniform(0.0, 10.0, (n, 3))
     rows = {}
     for chunk in chunks:
+
         def run(t, chunk=chunk):
-            return cr.sweep_statics(robot, t, chunk_size=chunk, progress=False).q
+            return cr.sweep_statics(
+                robot, t, batching=cr.Batching(progress=False, chunk_size=chunk)
+            ).q
 
         first, _ = timed(run, tensions[:chunk])
         warm_one = median_time(run, tensions[:chunk], repeats=repeats)
         t_med = median_time(run, tensions, repeats=repeats)
-        res = cr.sweep_statics(robot, tensions, chunk_size=chunk, progress=False)
-        rows[chunk] = {"compile_s": first - warm_one, "median_s": t_med, "per_second": n / t_med,
-                       "all_converged": bool(np.all(np.asarray(res.converged)))}
+        res = cr.sweep_statics(
+            robot, tensions, batching=cr.Batching(progress=False, chunk_size=chunk)
+        )
+        rows[chunk] = {
+            "compile_s": first - warm_one,
+            "median_s": t_med,
+            "per_second": n / t_med,
+            "all_converged": bool(np.all(np.asarray(res.success))),
+        }
     # Continuation: a path of n/10 steps, loading up and unloading down.
     steps = max(n // 20, 10)
     path, modes = cr.cycle_path(robot, 1, 0.0, 10.0, steps)
-    first, _ = timed(lambda: cr.continuation(robot, path[:64], friction=modes[:64]).q)
-    warm_one = median_time(lambda: cr.continuation(robot, path[:64], friction=modes[:64]).q,
-                           repeats=repeats)
-    t_med = median_time(lambda: cr.continuation(robot, path, friction=modes).q,
-                        repeats=repeats)
-    rows["continuation"] = {"steps": len(path), "compile_s": first - warm_one, "median_s": t_med,
-                            "per_second": len(path) / t_med}
+    first, _ = timed(lambda: cr.continuation(robot, path[:64], friction_bound=modes[:64]).q)
+    warm_one = median_time(
+        lambda: cr.continuation(robot, path[:64], friction_bound=modes[:64]).q, repeats=repeats
+    )
+    t_med = median_time(
+        lambda: cr.continuation(robot, path, friction_bound=modes).q, repeats=repeats
+    )
+    rows["continuation"] = {
+        "steps": len(path),
+        "compile_s": first - warm_one,
+        "median_s": t_med,
+        "per_second": len(path) / t_med,
+    }
     return rows
 
 
@@ -106,7 +121,7 @@ def bench_jacobian(robot, repeats):
     s = jnp.asarray(friction_sign(robot, "loading"))
 
     def tip(t):
-        sol = cr.solve_statics(robot, t, friction=s, throw=False)
+        sol = cr.solve_statics(robot, t, friction_bound=s, throw=False)
         return sol.tip_position, sol.tip_rotation
 
     f_solve = jax.jit(tip)
@@ -123,7 +138,7 @@ def bench_jacobian(robot, repeats):
     t_star = jnp.asarray(tensions[0])
 
     def residual(q):  # Q(q), what the solver drives to zero (N, 3)
-        return cr.generalized_forces(robot, q, t_star, friction=s)
+        return cr.model.generalized_forces(robot, q, t_star, friction=s)
 
     f_res = jax.jit(residual)
     f_dres = jax.jit(lambda q: jax.jacfwd(residual)(q).reshape(q.size, q.size))
@@ -175,9 +190,14 @@ def bench_optimisers(robot, data, skip_optimistix):
     e0, g0, mu0 = robot.youngs_modulus, robot.shear_modulus, robot.friction_coefficient
 
     def residuals(u, _):
-        r = eqx.tree_at(lambda r: (r.youngs_modulus, r.shear_modulus, r.friction_coefficient),
-                        robot, (e0 * jnp.exp(u[0]), g0 * jnp.exp(u[1]), mu0 * jnp.exp(u[2])))
-        sol = jax.vmap(lambda t, f: cr.solve_statics(r, t, friction=f, throw=False))(tensions, s)
+        r = eqx.tree_at(
+            lambda r: (r.youngs_modulus, r.shear_modulus, r.friction_coefficient),
+            robot,
+            (e0 * jnp.exp(u[0]), g0 * jnp.exp(u[1]), mu0 * jnp.exp(u[2])),
+        )
+        sol = jax.vmap(lambda t, f: cr.solve_statics(r, t, friction_bound=f, throw=False))(
+            tensions, s
+        )
         return (sol.disk_positions[:, idx] - measured).reshape(-1)
 
     @jax.jit
@@ -193,8 +213,12 @@ def bench_optimisers(robot, data, skip_optimistix):
     out["optimistix_lm"] = {
         "seconds": t, "compile_s": first - t, "num_steps": int(steps),
         "final_cost_m2": float(cost),
-        "values": [float(e0[0] * np.exp(u[0])), float(g0[0] * np.exp(u[1])),
-                   float(mu0 * np.exp(u[2]))]}
+        "values": [
+            float(e0[0] * np.exp(u[0])),
+            float(g0[0] * np.exp(u[1])),
+            float(mu0 * np.exp(u[2])),
+        ],
+    }
     return out
 
 
@@ -245,11 +269,12 @@ def main(argv=None) -> int:
     results["optimisers"] = bench_optimisers(robot, data, args.skip_optimistix)
     for key, row in results["optimisers"].items():
         extra = f", compile {row['compile_s']:.1f} s" if "compile_s" in row else ""
-        print(f"optimiser {key}: {row['seconds']:.2f} s, {row['num_steps']} steps, final cost "
-              f"{row['final_cost_m2']:.4e} m^2{extra}; values "
-              + ", ".join(f"{v:.5g}" for v in row["values"]))
-    results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") \
-        else None
+        print(
+            f"optimiser {key}: {row['seconds']:.2f} s, {row['num_steps']} steps, final cost "
+            f"{row['final_cost_m2']:.4e} m^2{extra}; values "
+            + ", ".join(f"{v:.5g}" for v in row["values"])
+        )
+    results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     return 0

@@ -80,15 +80,17 @@ def child() -> dict:
     solve_batch = jax.jit(jax.vmap(lambda t: cr.solve_statics(robot, t, throw=False).q))
     jax.block_until_ready(solve_batch(batch))
     out["batch_1000_eq_per_s"] = 1000 / median_time(solve_batch, batch, repeats=5)
-    sweep = lambda: cr.sweep_statics(robot, np.asarray(batch), workers=2).q  # noqa: E731
+    sweep = lambda: cr.sweep_statics(robot, np.asarray(batch), batching=cr.Batching(workers=2)).q  # noqa: E731
     jax.block_until_ready(sweep())
     out["sweep_1000_two_workers_eq_per_s"] = 1000 / median_time(sweep, repeats=5)
     q = 0.3 * jnp.ones((1024, n, 3)) * (1 + 0.01 * jnp.arange(1024)[:, None, None])
-    residual = jax.vmap(lambda x: cr.generalized_forces(robot, x, tensions, friction="loading"))
+    residual = jax.vmap(
+        lambda x: cr.model.generalized_forces(robot, x, tensions, friction="loading"))
     out["residual_us_per_member_B1024"] = loop_per_member(residual, q)
     qd = 0.1 * jnp.ones((n, 3))
     model = cr.ModelOptions(damping=True)
-    acc = jax.vmap(lambda x: cr.accelerations(robot, x, qd, jnp.array([5.0, 0.0, 0.0]), model))
+    acc = jax.vmap(
+        lambda x: cr.model.accelerations(robot, x, qd, jnp.array([5.0, 0.0, 0.0]), model))
     for b in (1, 256):
         out[f"accelerations_us_per_member_B{b}"] = loop_per_member(acc, q[:b])
     import diffrax
@@ -96,7 +98,7 @@ def child() -> dict:
     fixed = cr.Integrator(solver="ros34pw2", dt0=1e-3,
                           stepsize_controller=diffrax.ConstantStepSize())
     step = jnp.array([5.0, 0.0, 0.0])
-    simulate = lambda: cr.simulate(robot, step, 1.0, integrator=fixed).q  # noqa: E731
+    simulate = lambda: cr.simulate(robot, step, 1.0, integrator=fixed, throw=False).q  # noqa: E731
     jax.block_until_ready(simulate())
     out["simulate_ros_1ms_1s_wall_s"] = median_time(simulate, repeats=7)
     return out

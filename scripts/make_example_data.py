@@ -50,7 +50,7 @@ def shapes(robot, friction_iterations=None) -> np.ndarray:
     """Disk positions (S, N, 3) m of every sample."""
     out = []
     for tensions, mode in SAMPLES:
-        sol = cr.solve_statics(robot, np.asarray(tensions), friction=mode,
+        sol = cr.solve_statics(robot, np.asarray(tensions), friction_bound=mode,
                                friction_iterations=friction_iterations)
         out.append(np.asarray(sol.disk_positions))
     return np.stack(out)
@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     tilted = cr.paper_robot(**TRUE, gravity=(-9.81 * math.cos(angle), -9.81 * math.sin(angle),
                                              0.0))
     tensions = np.array([t for t, _ in SAMPLES])
-    friction = np.array([cr.friction_sign(true_robot, m)[0, 0] for _, m in SAMPLES])
+    friction = np.array([cr.model.friction_sign(true_robot, m)[0, 0] for _, m in SAMPLES])
     disks = tuple(range(1, true_robot.n_disks + 1))
     truth_text = ", ".join(f"{k}={v:g}" for k, v in TRUE.items())
     sets = {

@@ -73,12 +73,15 @@ def main(argv=None) -> int:
     modes = [m for _, m in SAMPLES]
     shapes, tensions = [], []
     for dk, mode in zip(d, modes):
-        sol = cr.solve_statics_displacement(robot, dk, friction=mode, pretension=PRETENSION)
+        sol = cr.solve_statics(
+            robot, cr.Displacements(dk, pretension=PRETENSION), friction_bound=mode
+        )
         shapes.append(np.asarray(sol.disk_positions)[np.asarray(MARKERS) - 1])
         tensions.append(np.asarray(sol.tensions))
     r, t = rotation(), np.asarray(TRANSLATION_M)
-    camera = np.stack(shapes) @ r.T + t + NOISE_M * rng.standard_normal((len(SAMPLES),
-                                                                          len(MARKERS), 3))
+    camera = (
+        np.stack(shapes) @ r.T + t + NOISE_M * rng.standard_normal((len(SAMPLES), len(MARKERS), 3))
+    )
     for (row, disk), shift in OUTLIERS.items():
         camera[row, MARKERS.index(disk)] += shift
     measured_t = np.stack(tensions) + TENSION_NOISE_N * rng.standard_normal((len(SAMPLES), 3))

@@ -184,10 +184,11 @@ def report(case, runs, top, tol):
     for label, target in PAPER[case].items():
         rows = [(f"[{run}] {name}", v) for run, (_, rs) in runs.items() for name, v in rs]
         table = ranked(rows, target)
-        print(f"\n== {case}: {label}: {target[0]:g} s, then {target[1]:g} s "
-              f"(sum {sum(target):.4f} s); {len(table)} candidates")
-        print(f"{'rank':>4}  {'first s':>8} {'err %':>7}  {'second s':>8} {'err %':>7}  "
-              "definition")
+        print(
+            f"\n== {case}: {label}: {target[0]:g} s, then {target[1]:g} s "
+            f"(sum {sum(target):.4f} s); {len(table)} candidates"
+        )
+        print(f"{'rank':>4}  {'first s':>8} {'err %':>7}  {'second s':>8} {'err %':>7}  definition")
         for n, (_, name, a, b, ea, eb) in enumerate(table[:top], 1):
             print(f"{n:>4}  {a:8.5f} {ea:+7.2f}  {b:8.5f} {eb:+7.2f}  {name}")
         hits = [r for r in table if r[0] <= tol]
@@ -196,9 +197,11 @@ def report(case, runs, top, tol):
         if not hits:  # how close each number alone comes (weak evidence: 1 of 2 numbers)
             for n in (0, 1):
                 _, name, a, b, ea, eb = min(table, key=lambda r: abs(r[4 + n]))
-                print(f"   closest for number {n + 1} alone: {(a, b)[n]:.5f} s "
-                      f"({(ea, eb)[n]:+.2f} %; the other {(eb, ea)[n]:+.2f} %) {name}")
-        best_run = table[0][1][1:table[0][1].index("]")]
+                print(
+                    f"   closest for number {n + 1} alone: {(a, b)[n]:.5f} s "
+                    f"({(ea, eb)[n]:+.2f} %; the other {(eb, ea)[n]:+.2f} %) {name}"
+                )
+        best_run = table[0][1][1 : table[0][1].index("]")]
         thin = runs[best_run][0](3)  # the same candidates on every 3rd sample (10 kHz)
         again = dict(thin).get(table[0][1].split("] ", 1)[1])
         if again:
@@ -215,15 +218,17 @@ def main(argv=None):
     zero_t = np.zeros(robot.n_cables)
     five = zero_t.copy()
     five[0] = 5.0
-    opts = dict(sample_rate=args.rate, solver="tsit5", rtol=1e-8)
-    zero_eq = cr.solve_statics(robot, zero_t, friction="none")
-    step_refs = {f"5 N {m} eq.": cr.solve_statics(robot, five, friction=m)
-                 for m in ("none", "loading")}
+    opts = dict(sample_rate=args.rate, integrator=cr.Integrator(solver="tsit5", rtol=1e-8))
+    zero_eq = cr.solve_statics(robot, zero_t, friction_bound="none")
+    step_refs = {
+        f"5 N {m} eq.": cr.solve_statics(robot, five, friction_bound=m) for m in ("none", "loading")
+    }
     modes_zero = cr.modal_analysis(robot, zero_t, q=zero_eq)
     modes_step = cr.modal_analysis(robot, five, q=step_refs["5 N none eq."])
 
     def evaluate(res, refs, modes):
         """(candidates of `res` on every n-th sample as a function of n, those at n = 1)."""
+
         def rows(every=1):
             ts = np.asarray(res.ts)[::every]
             per_ref = {label: signals(res, sol) for label, sol in refs.items()}
@@ -231,19 +236,28 @@ def main(argv=None):
 
             def centers(name):
                 return [(label, s[name][1]) for label, s in per_ref.items()]
+
             out = candidates(ts, sigs, centers, step=len(refs) > 1)
             return out + energy_and_modes(ts, res, modes) if every == 1 else out
+
         return rows, rows()
 
-    zero = cr.simulate(robot, zero_t, 1.0, initial="straight", damping=False, **opts)
-    report("zero", {"zero": evaluate(zero, {"zero-tension eq.": zero_eq}, modes_zero)},
-           args.top, args.tol)
+    zero = cr.simulate(
+        robot, zero_t, 1.0, initial="straight", **opts, model=cr.ModelOptions(damping=False),
+        throw=False,
+    )
+    report(
+        "zero",
+        {"zero": evaluate(zero, {"zero-tension eq.": zero_eq}, modes_zero)},
+        args.top,
+        args.tol,
+    )
     runs, peaks = {}, {}
     variants = {"exact friction": {}, "3 friction iterations": {"friction_iterations": 3},
                 "frictionless (sensitivity)": {"friction": "none"}}
     for name, model in variants.items():
-        res = cr.simulate(robot, cr.StepTension(five), 1.0, initial="equilibrium", **model,
-                          **opts)
+        res = cr.simulate(robot, cr.StepTension(five), 1.0, initial="equilibrium",
+                          model=cr.ModelOptions(**model), **opts, throw=False)
         runs[name] = evaluate(res, step_refs, modes_step)
         x = np.asarray(res.disk_positions)[:, -1, 0]
         peak = [k for k, kind in turning_points(x, SWINGS[-1] * np.ptp(x)) if kind == "max"][0]

@@ -20,6 +20,12 @@ inside the integrators' programs: Tsit5, ROS34PW2, the batch, the gradients and 
 quantity stayed bit for bit (gradients within 2e-14), and only the Kvaerno5 run moved, from 216
 to 226 adaptive steps (its tip error against Tsit5 at rtol 1e-11 is 1.5e-4 mm now, 4.1e-4 mm
 before).
+It was saved a fifth time on 2026-12-25, before the API was unified (issue 26), from the
+commit before that work (8852467) on that day's machine: there the reference of 12-17 no longer
+matched in the dynamics alone (Tsit5 869 adaptive steps where the reference has 926, Kvaerno5
+225 for 226, the batch 243/409/420 for 262/426/443, trajectories within ~1e-5; statics, workflows, Kane's terms and
+derivatives bit for bit), the same for that commit as for the unified API: a different machine
+rounds the friction runs differently. The unified API then reproduced all 98 arrays bit for bit.
 It covers statics (three friction modes, iterated friction, an external load,
 a two-segment robot), sweeps, continuation, the tip and parameter Jacobians, inverse statics,
 identification, modal analysis, Kane's terms, the dynamics (explicit and implicit solvers,
@@ -56,27 +62,31 @@ def two_segment_robot() -> cr.Robot:
 def statics_values(out: dict) -> None:
     robot = cr.paper_robot()
     cases = {
-        "c1_loading": dict(tensions=[5.0, 0.0, 0.0], friction="loading"),
-        "c2_unloading": dict(tensions=[0.0, 5.0, 0.0], friction="unloading"),
-        "mix_none": dict(tensions=[2.0, 1.0, 0.5], friction="none"),
-        "c1_iter3": dict(tensions=[10.0, 0.0, 0.0], friction="loading", friction_iterations=3),
-        "tip_load": dict(tensions=[3.0, 0.0, 1.0], friction="loading",
+        "c1_loading": dict(inputs=[5.0, 0.0, 0.0], friction_bound="loading"),
+        "c2_unloading": dict(inputs=[0.0, 5.0, 0.0], friction_bound="unloading"),
+        "mix_none": dict(inputs=[2.0, 1.0, 0.5], friction_bound="none"),
+        "c1_iter3": dict(inputs=[10.0, 0.0, 0.0], friction_bound="loading",
+                         friction_iterations=3),
+        "tip_load": dict(inputs=[3.0, 0.0, 1.0], friction_bound="loading",
                          load=cr.ExternalLoad.tip(robot, force=(0.0, 0.02, 0.0),
                                                   moment=(0.0, 0.0, 1e-3))),
     }
+    # The keys keep the names the reference was saved with ("iterations": the solver steps).
+    fields = {"q": "q", "disk_positions": "disk_positions", "disk_rotations": "disk_rotations",
+              "segment_tensions": "segment_tensions", "residual": "residual",
+              "iterations": "num_steps", "status": "status"}
     for name, kw in cases.items():
         sol = cr.solve_statics(robot, **kw)
-        for field in ("q", "disk_positions", "disk_rotations", "segment_tensions", "residual",
-                      "iterations", "status"):
-            out[f"statics/{name}/{field}"] = np.asarray(getattr(sol, field))
+        for key, field in fields.items():
+            out[f"statics/{name}/{key}"] = np.asarray(getattr(sol, field))
     r2 = two_segment_robot()
     sol = cr.solve_statics(r2, [1.0, 2.0, 0.5, 0.0])
     out["statics/two_segment/q"] = np.asarray(sol.q)
-    out["statics/two_segment/iterations"] = np.asarray(sol.iterations)
+    out["statics/two_segment/iterations"] = np.asarray(sol.num_steps)
     warm = cr.solve_statics(robot, [5.5, 0.0, 0.0], q0=cr.solve_statics(robot, [5.0, 0, 0]))
     out["statics/warm/q"] = np.asarray(warm.q)
-    out["statics/warm/iterations"] = np.asarray(warm.iterations)
-    terms = cr.force_terms(robot, warm.q, jnp.array([5.5, 0.0, 0.0]), "loading")
+    out["statics/warm/iterations"] = np.asarray(warm.num_steps)
+    terms = cr.model.force_terms(robot, warm.q, jnp.array([5.5, 0.0, 0.0]), "loading")
     for field in ("elastic", "gravity", "cables", "external", "segment_tensions"):
         out[f"forces/{field}"] = np.asarray(getattr(terms, field))
 
@@ -84,18 +94,19 @@ def statics_values(out: dict) -> None:
 def workflow_values(out: dict) -> None:
     robot = cr.paper_robot()
     tensions = np.array([[0.0, 0, 0], [1, 0, 0], [2, 1, 0], [0, 3, 1], [4, 4, 0.5]])
-    sw = cr.sweep_statics(robot, tensions, friction="unloading")
+    sw = cr.sweep_statics(robot, tensions, friction_bound="unloading")
     out["sweep/q"] = np.asarray(sw.q)
-    out["sweep/iterations"] = np.asarray(sw.iterations)
+    out["sweep/iterations"] = np.asarray(sw.num_steps)
     loop = cr.hysteresis_loop(robot, cable=1, stop=6.0, steps=6)
     out["loop/q"] = np.asarray(loop.q)
-    out["loop/iterations"] = np.asarray(loop.iterations)
-    out["loop/area"] = np.asarray(cr.loop_area(np.asarray(loop.tensions)[:, 0],
-                                               np.asarray(loop.tip_position)[:, 0], 6))
+    out["loop/iterations"] = np.asarray(loop.num_steps)
+    out["loop/area"] = np.asarray(
+        cr.loop_area(np.asarray(loop.tensions)[:, 0], np.asarray(loop.tip_position)[:, 0], 6)
+    )
     jac = cr.tip_jacobian(robot, [4.0, 1.5, 0.5])
     out["tip_jacobian/position"] = np.asarray(jac.position)
     out["tip_jacobian/orientation"] = np.asarray(jac.orientation)
-    pj = cr.parameter_jacobian(robot, [4.0, 1.5, 0.5], friction="unloading")
+    pj = cr.parameter_jacobian(robot, [4.0, 1.5, 0.5], friction_bound="unloading")
     for name in ("youngs_modulus", "friction_coefficient", "hole_radius", "tensions"):
         out[f"parameter_jacobian/{name}"] = np.asarray(pj.positions[name])
     tj = cr.tip_jacobians(robot, tensions[1:3])
@@ -103,7 +114,7 @@ def workflow_values(out: dict) -> None:
     target = np.asarray(cr.solve_statics(robot, [3.0, 1.0, 0.0]).tip_position)
     inv = cr.inverse_statics(robot, target + np.array([0.002, 0.0, 0.0]))
     out["inverse/tensions"] = np.asarray(inv.tensions)
-    out["inverse/iterations"] = np.asarray(inv.iterations)
+    out["inverse/iterations"] = np.asarray(inv.num_steps)
     data = cr.read_measurements(ROOT / "examples" / "example_measurements.csv", robot)
     fit = cr.fit_parameters(robot, data, ("E", "G", "mu"))
     out["fit/values"] = np.asarray(fit.values)
@@ -120,28 +131,41 @@ def kane_values(out: dict) -> None:
     q = jnp.asarray(rng.normal(scale=3.0, size=(8, 3)))
     qd = jnp.asarray(rng.normal(scale=20.0, size=(8, 3)))
     t = jnp.array([3.0, 1.0, 0.0])
-    out["kane/mass_matrix"] = np.asarray(cr.mass_matrix(robot, q))
+    out["kane/mass_matrix"] = np.asarray(cr.model.mass_matrix(robot, q))
     for law in ("sat", "smooth", "none"):
-        st = cr.kane_state(robot, q, qd, t, friction=law)
+        st = cr.model.kane_state(robot, q, qd, t, cr.ModelOptions(friction=law))
         out[f"kane/{law}/forcing"] = np.asarray(st.forcing)
         out[f"kane/{law}/power_friction"] = np.asarray(st.power_friction)
-        a_q, a_qd = cr.jacobian_blocks(robot, q, qd, t, friction=law)
+        a_q, a_qd = cr.model.jacobian_blocks(robot, q, qd, t, cr.ModelOptions(friction=law))
         out[f"kane/{law}/a_q"] = np.asarray(a_q)
         out[f"kane/{law}/a_qd"] = np.asarray(a_qd)
     out["kane/accelerations_iter2"] = np.asarray(
-        cr.accelerations(robot, q, qd, t, friction_iterations=2, damping=False))
+        cr.model.accelerations(
+            robot, q, qd, t, cr.ModelOptions(friction_iterations=2, damping=False)
+        )
+    )
 
 
 def dynamics_values(out: dict) -> None:
     robot = cr.paper_robot()
     runs = {
-        "tsit5_c1": dict(tensions=cr.StepTension([5.0, 0.0, 0.0]), duration=0.05),
-        "tsit5_smooth_nodamp": dict(tensions=cr.RampTension([0.0, 4.0, 0.0], 0.02),
-                                    duration=0.04, friction="smooth", damping=False),
-        "kvaerno5_c1": dict(tensions=cr.StepTension([5.0, 0.0, 0.0]), duration=0.02,
-                            solver="kvaerno5", rtol=1e-5),
-        "straight_free": dict(tensions=[0.0, 0.0, 0.0], duration=0.03, initial="straight",
-                              friction="none", damping=False),
+        "tsit5_c1": dict(inputs=cr.StepTension([5.0, 0.0, 0.0]), times=0.05),
+        "tsit5_smooth_nodamp": dict(
+            inputs=cr.RampTension([0.0, 4.0, 0.0], 0.02),
+            times=0.04,
+            model=cr.ModelOptions(friction="smooth", damping=False),
+        ),
+        "kvaerno5_c1": dict(
+            inputs=cr.StepTension([5.0, 0.0, 0.0]),
+            times=0.02,
+            integrator=cr.Integrator(solver="kvaerno5", rtol=1e-5),
+        ),
+        "straight_free": dict(
+            inputs=[0.0, 0.0, 0.0],
+            times=0.03,
+            initial="straight",
+            model=cr.ModelOptions(friction="none", damping=False),
+        ),
     }
     for name, kw in runs.items():
         res = cr.simulate(robot, **kw)
@@ -149,15 +173,32 @@ def dynamics_values(out: dict) -> None:
         out[f"dynamics/{name}/tip"] = np.asarray(res.tip_position)
         out[f"dynamics/{name}/balance"] = np.asarray(res.energies.balance)
         out[f"dynamics/{name}/num_steps"] = np.asarray(res.num_steps)
-    batch = cr.simulate_batch(robot, np.array([[1.0, 0, 0], [0, 2.0, 0], [0, 0, 3.0]]), 0.02,
-                              sample_rate=500, chunk_size=2)
+    batch = cr.simulate(
+        robot,
+        np.array([[1.0, 0, 0], [0, 2.0, 0], [0, 0, 3.0]]),
+        0.02,
+        sample_rate=500,
+        batching=cr.Batching(chunk_size=2),
+    )
     out["dynamics/batch/tip"] = np.asarray(batch.tip_position)
     out["dynamics/batch/num_steps"] = np.asarray(batch.num_steps)
-    fn, p = cr.tip_trajectory_fn(robot, cr.StepTension([5.0, 0, 0]), ts=[0.0, 0.01],
-                                 friction="smooth", adjoint=diffrax.ForwardMode())
+    fn, p = cr.tip_trajectory_fn(
+        robot,
+        cr.StepTension([5.0, 0, 0]),
+        [0.0, 0.01],
+        model=cr.ModelOptions(friction="smooth"),
+        integrator=cr.Integrator(
+            adjoint=diffrax.ForwardMode(), dt0=cr.DERIVATIVE_DT0, dtmax=cr.DERIVATIVE_DTMAX
+        ),
+    )
     out["dynamics/jacfwd_tip"] = np.asarray(jax.jit(jax.jacfwd(lambda p: fn(p)[-1]))(p)["values"])
-    fn, p = cr.tip_trajectory_fn(robot, cr.StepTension([5.0, 0, 0]), ts=[0.0, 0.01],
-                                 wrt=("values", "youngs_modulus"), friction="smooth")
+    fn, p = cr.tip_trajectory_fn(
+        robot,
+        cr.StepTension([5.0, 0, 0]),
+        [0.0, 0.01],
+        wrt=("values", "youngs_modulus"),
+        model=cr.ModelOptions(friction="smooth"),
+    )
     g = jax.jit(jax.grad(lambda p: fn(p)[-1, 0]))(p)
     out["dynamics/grad_values"] = np.asarray(g["values"])
     out["dynamics/grad_E"] = np.asarray(g["youngs_modulus"])

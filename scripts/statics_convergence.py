@@ -58,7 +58,7 @@ def random_problems(n_disks: int, count: int, seed: int = 0):
         ej = youngs * float(base.area_moment[0])
         lam.append(np.degrees(np.max(t * radius) * length * n_disks / ej))
     stacked = jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *robots)
-    s = jnp.stack([cr.friction_sign(base, m) for m in modes])
+    s = jnp.stack([cr.model.friction_sign(base, m) for m in modes])
     return stacked, jnp.asarray(np.array(tensions)), s, np.array(modes), np.array(lam)
 
 
@@ -67,14 +67,14 @@ def random_problems(n_disks: int, count: int, seed: int = 0):
 def solve_batch(robots, tensions, s):
     """Every problem solved from straight with the default solver (`throw=False`), under one
     `vmap`."""
-    return cr.solve_statics(robots, tensions, friction=s, throw=False)
+    return cr.solve_statics(robots, tensions, friction_bound=s, throw=False)
 
 
 @jax.jit
 @jax.vmap
 def solve_batch_quasi_newton(robots, tensions, s):
     """The same with the quasi-Newton solve alone (no load-continuation fallback)."""
-    return cr.solve_statics(robots, tensions, friction=s, throw=False,
+    return cr.solve_statics(robots, tensions, friction_bound=s, throw=False,
                             solver=cr.StaticsSolver(continuation=False))
 
 

@@ -38,9 +38,14 @@ def main() -> None:
         for k in args.stiffness:
             robot = cr.paper_robot(n_disks=args.disks, tendon_stiffness=k)
             start = time.perf_counter()
-            res = cr.simulate_displacement(robot, cr.StepDisplacement([1e-3, 0.0, 0.0]),
-                                           args.duration, sample_rate=1000.0, pretension=1.0,
-                                           model=model, integrator=integrator)
+            res = cr.simulate(
+                robot,
+                cr.Displacements(cr.StepDisplacement([1e-3, 0.0, 0.0]), pretension=1.0),
+                args.duration,
+                sample_rate=1000.0,
+                model=model,
+                integrator=integrator, throw=False,
+            )
             res.q.block_until_ready()
             wall = time.perf_counter() - start
             tensions = np.asarray(res.applied_tensions)[np.asarray(res.reached)][-1]
@@ -49,12 +54,22 @@ def main() -> None:
                   f"{np.array2string(tensions, precision=3)} N  {res.message}  "
                   f"wall {wall:.1f} s", flush=True)
             if args.baseline:  # the tension step to the same tensions, from the same start
-                rest = cr.solve_statics_displacement(robot, np.zeros(3), friction="none",
-                                                     pretension=1.0)
-                base = cr.simulate(robot, cr.StepTension(tensions), args.duration,
-                                   initial=rest.statics, model=model, integrator=integrator)
-                print(f"    tension step to T_end: steps {int(base.num_steps):7d} "
-                      f"(rejected {int(base.num_rejected_steps):6d})", flush=True)
+                rest = cr.solve_statics(
+                    robot, cr.Displacements(np.zeros(3), pretension=1.0), friction_bound="none"
+                )
+                base = cr.simulate(
+                    robot,
+                    cr.StepTension(tensions),
+                    args.duration,
+                    initial=rest,
+                    model=model,
+                    integrator=integrator, throw=False,
+                )
+                print(
+                    f"    tension step to T_end: steps {int(base.num_steps):7d} "
+                    f"(rejected {int(base.num_rejected_steps):6d})",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

@@ -16,51 +16,56 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax
-from cr_jax import friction_sign
+from cr_jax.model import friction_sign
 
 # ---------------------------------------------------------------------------------------------
 # Shared compiled functions (jax.jit caches per input structure, so all robots of the same size
 # share a compilation). The friction mode is always passed as the array s (N-1, C) so that the
 # three modes share one compiled function.
 
-fk = jax.jit(cr_jax.forward_kinematics)
-partial_velocities = jax.jit(cr_jax.partial_velocities)
-local_transform = jax.jit(cr_jax.local_transform)
+fk = jax.jit(cr_jax.model.forward_kinematics)
+partial_velocities = jax.jit(cr_jax.model.partial_velocities)
+local_transform = jax.jit(cr_jax.model.local_transform)
 
 
 @jax.jit
 def cable_forces(robot, q, tensions, s):
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
-    return cr_jax.cable_forces(robot, kin, tensions, friction=s)
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
+    return cr_jax.model.cable_forces(robot, kin, tensions, friction=s)
 
 
 @jax.jit
 def generalized_forces(robot, q, tensions, s):
-    return cr_jax.generalized_forces(robot, q, tensions, friction=s)
+    return cr_jax.model.generalized_forces(robot, q, tensions, friction=s)
 
 
 def sign(robot, mode):
     return friction_sign(robot, mode)
 
 
-tensions_exact = jax.jit(cr_jax.segment_tensions_exact)
-tensions_iterated = jax.jit(cr_jax.segment_tensions_iterated, static_argnums=4)
+tensions_exact = jax.jit(cr_jax.model.segment_tensions_exact)
+tensions_iterated = jax.jit(cr_jax.model.segment_tensions_iterated, static_argnums=4)
 
 
 @jax.jit
 def geometry(robot, q):
     """Hole positions (N+1, C, 3), directions f (N, C, 3), segment lengths d (N, C), contact
     angles η (N-1, C) and cable lengths ℓ (C,) at coordinates q."""
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
-    f, d = cr_jax.cable_segments(robot, kin)
-    return (cr_jax.hole_positions(robot, kin), f, d, cr_jax.contact_angles(f),
-            cr_jax.cable_lengths(robot, kin))
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
+    f, d = cr_jax.model.cable_segments(robot, kin)
+    return (
+        cr_jax.model.hole_positions(robot, kin),
+        f,
+        d,
+        cr_jax.model.contact_angles(f),
+        cr_jax.model.cable_lengths(robot, kin),
+    )
 
 
 @jax.jit
 def segment_tensions(robot, q, applied, s):
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
-    return cr_jax.segment_tensions(robot, kin, applied, friction=s)
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
+    return cr_jax.model.segment_tensions(robot, kin, applied, friction=s)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -157,11 +162,11 @@ def random_q(rng: np.random.Generator, n: int, curvature: float = 20.0, twist: f
 
 def potential(robot, q, tensions):
     """V(q) + Σ_j T_j ℓ_j(q): elastic + gravity + constant-tension cables (frictionless)."""
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
     return (
-        cr_jax.elastic_energy(robot, q)
-        + cr_jax.gravity_energy(robot, kin)
-        + jnp.dot(tensions, cr_jax.cable_lengths(robot, kin))
+        cr_jax.model.elastic_energy(robot, q)
+        + cr_jax.model.gravity_energy(robot, kin)
+        + jnp.dot(tensions, cr_jax.model.cable_lengths(robot, kin))
     )
 
 
@@ -231,12 +236,14 @@ def minimise_potential(robot, tensions, q0=None, max_iter=100):
 @functools.cache
 def paper_solution(tensions=(0.0, 0.0, 0.0), friction="loading", gravity=True):
     robot = cr_jax.paper_robot() if gravity else cr_jax.paper_robot(gravity=(0.0, 0.0, 0.0))
-    return cr_jax.solve_statics(robot, jnp.asarray(tensions, dtype=jnp.float64), friction=friction)
+    return cr_jax.solve_statics(
+        robot, jnp.asarray(tensions, dtype=jnp.float64), friction_bound=friction
+    )
 
 
 def statics_tip(robot, tensions, s):
     """Tip position of the equilibrium (default throw=True: it must also work under jit/AD)."""
-    return cr_jax.solve_statics(robot, tensions, friction=s).tip_position
+    return cr_jax.solve_statics(robot, tensions, friction_bound=s).tip_position
 
 
 # One forward-mode program gives the derivatives w.r.t. every Robot leaf and the tensions.

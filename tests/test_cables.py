@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import friction_sign
+from cr_jax.model import friction_sign
 
 MU = 0.15
 TABLE_II = [33.47, 5.059, 0.5028, 3.788e-2, 2.338e-3, 1.241e-4, 5.867e-6, 2.524e-7, 1.049e-8]
@@ -221,7 +221,8 @@ def test_friction_tension_change_opposes_sliding(paper_robot, s_value):
 
 def segment_length_rates(robot, q, qdot):
     def lengths(x):
-        return cr_jax.cable_segments(robot, cr_jax.forward_kinematics(x, robot.segment_length))[1]
+        kin = cr_jax.model.forward_kinematics(x, robot.segment_length)
+        return cr_jax.model.cable_segments(robot, kin)[1]
 
     return jax.jvp(lengths, (q,), (qdot,))[1]
 

@@ -49,7 +49,7 @@ def test_statics_json_keys_shapes_and_physics(capsys):
     code, data, err = run_json(capsys, "--tensions", 5, 0, 0)
     assert code == 0, err
     for key in ("q", "disk_positions", "disk_rotations", "tip_position", "tip_rotation",
-                "segment_tensions", "residual", "converged", "iterations", "friction",
+                "segment_tensions", "residual", "success", "num_steps", "friction",
                 "friction_iterations", "tensions", "status", "message", "units"):
         assert key in data, key
     q = np.array(data["q"])
@@ -59,8 +59,8 @@ def test_statics_json_keys_shapes_and_physics(capsys):
     seg = np.array(data["segment_tensions"])
     assert q.shape == (8, 3) and pos.shape == (8, 3) and rot.shape == (3, 3)
     assert seg.shape == (8, 3) and np.array(data["disk_rotations"]).shape == (8, 3, 3)
-    assert data["converged"] is True and data["status"] == 0 and data["message"] == "converged"
-    assert data["residual"] < 1e-8 and data["iterations"] >= 1
+    assert data["success"] is True and data["status"] == 0 and data["message"] == "successful"
+    assert data["residual"] < 1e-8 and data["num_steps"] >= 1
     assert data["friction"] == "loading" and data["friction_iterations"] is None
     assert data["tensions"] == [5.0, 0.0, 0.0]
     assert data["units"]["disk_positions"] == "m" and data["units"]["segment_tensions"] == "N"
@@ -79,7 +79,7 @@ def test_statics_json_keys_shapes_and_physics(capsys):
 
 def test_gravity_only_sags_like_a_cantilever(capsys):
     code, data, _ = run_json(capsys, "--tensions", 0, 0, 0)
-    assert code == 0 and data["converged"]
+    assert code == 0 and data["success"]
     tip = np.array(data["tip_position"])
     assert tip[0] < 0 and abs(tip[1]) < 1e-12
     # Linear Euler-Bernoulli cantilever with the 8 disk weights as point loads (independent of
@@ -95,7 +95,7 @@ def test_friction_modes_bracket_the_frictionless_shape(capsys):
     tips, segs = {}, {}
     for mode in ("none", "loading", "unloading"):
         code, data, _ = run_json(capsys, "--tensions", 5, 0, 0, "--friction", mode)
-        assert code == 0 and data["converged"] and data["friction"] == mode
+        assert code == 0 and data["success"] and data["friction"] == mode
         tips[mode] = np.array(data["tip_position"])
         segs[mode] = np.array(data["segment_tensions"])[:, 0]
     # Friction resists the tension transmission while loading (less bending, tip further along
@@ -108,7 +108,7 @@ def test_friction_modes_bracket_the_frictionless_shape(capsys):
 def test_friction_iterations_option(capsys):
     _, exact, _ = run_json(capsys, "--tensions", 5, 0, 0)
     code, three, _ = run_json(capsys, "--tensions", 5, 0, 0, "--friction-iterations", 3)
-    assert code == 0 and three["converged"] and three["friction_iterations"] == 3
+    assert code == 0 and three["success"] and three["friction_iterations"] == 3
     # Three iterations are within 1 % of the exact friction limit (Table II), so the shape moves
     # by micrometres, but it does move (the option reaches the solver).
     shift = np.linalg.norm(np.array(three["tip_position"]) - np.array(exact["tip_position"]))
@@ -158,7 +158,7 @@ def test_plot_path_that_cannot_be_written_exits_2(capsys, tmp_path):
 def test_robot_file(capsys, small_robot_files, ext):
     code, data, err = run_json(capsys, "--tensions", 2, 1, "--robot", small_robot_files[ext])
     assert code == 0, err
-    assert data["converged"] and data["robot"]["n_disks"] == 4 and data["robot"]["n_cables"] == 2
+    assert data["success"] and data["robot"]["n_disks"] == 4 and data["robot"]["n_cables"] == 2
     assert np.array(data["q"]).shape == (4, 3) and np.array(data["disk_positions"]).shape == (4, 3)
     seg = np.array(data["segment_tensions"])
     assert seg.shape == (4, 2)
@@ -182,9 +182,9 @@ def test_non_convergence_is_reported(capsys):
     code, out, err = run_cli(capsys, "statics", "--tensions", 5, 0, 0, "--max-steps", 1, "--json")
     assert code == 3
     data = json.loads(out)
-    lib = cr_jax.solve_statics(cr_jax.paper_robot(), np.array([5.0, 0.0, 0.0]), max_steps=1,
-                               throw=False)
-    assert data["converged"] is False and data["status"] == 1 and data["iterations"] == 1
+    lib = cr_jax.solve_statics(cr_jax.paper_robot(), np.array([5.0, 0.0, 0.0]),
+                               throw=False, solver=cr_jax.StaticsSolver(max_steps=1))
+    assert data["success"] is False and data["status"] == 1 and data["num_steps"] == 1
     assert data["message"] == lib.message == "step limit reached without meeting the tolerance"
     assert data["residual"] == pytest.approx(float(lib.residual), rel=1e-12)
     assert data["residual"] > 1e-3  # far from the equilibrium after one step

@@ -51,7 +51,7 @@ def test_sweep_cycle_writes_csv_and_plot(capsys, tmp_path):
     assert len(rows) == 60
     assert list(rows[0]) == cr_jax.sweep_columns(3, 8)
     assert [r["friction"] for r in rows] == ["loading"] * 30 + ["unloading"] * 30
-    assert all(r["converged"] == "true" for r in rows)
+    assert all(r["success"] == "true" for r in rows)
     # The rows are the library's continuation (same compiled block, same numbers).
     lib = cr_jax.hysteresis_loop(cr_jax.paper_robot(), 1, 10.0, 30)
     tip = np.array([[float(r[f"tip_{a}_m"]) for a in "xyz"] for r in rows])
@@ -69,7 +69,7 @@ def test_sweep_json_summary_and_held_tensions(capsys, tmp_path):
                           "--json")
     assert code == 0, err
     summary = json.loads(text)
-    assert summary["equilibria"] == 10 and summary["converged"] == 10
+    assert summary["equilibria"] == 10 and summary["success"] == 10
     rows = read_rows(out)
     assert {r["T1_N"] for r in rows} == {"1"} and {r["T3_N"] for r in rows} == {"0.5"}
     assert float(rows[-1]["T2_N"]) == 6.0 and {r["friction"] for r in rows} == {"unloading"}
@@ -87,8 +87,9 @@ def test_decreasing_sweep_is_the_unloading_branch(capsys, tmp_path):
     code, _, err = run(capsys, "sweep", "--cable", 1, "--from", 10, "--to", 0, "--steps", 10,
                        "--friction", "loading", "--out", out)
     assert code == 0 and {r["friction"] for r in read_rows(out)} == {"loading"}
-    assert err.count("\n") == 1 and err.startswith("cr-jax: warning: --friction loading on a "
-                                                   "decreasing sweep")
+    assert err.count("\n") == 1 and err.startswith(
+        "cr-jax: warning: --friction loading on a decreasing sweep"
+    )
     assert "is the unloading branch" in err
 
 
@@ -98,7 +99,7 @@ def test_sweep_reports_non_convergence_with_exit_3(capsys, tmp_path):
                        "--out", out)
     assert code == 3
     assert "did not converge" in err
-    assert any(r["converged"] == "false" for r in read_rows(out))
+    assert any(r["success"] == "false" for r in read_rows(out))
 
 
 @pytest.mark.parametrize(
@@ -256,8 +257,14 @@ def test_sweep_dynamics_writes_csv_and_plot(capsys, tmp_path, robot3_file):
     assert {r["status"] for r in rows} == {"successful"}
     # The rows are the library's batch (same compilation, same numbers).
     robot = cr_jax.paper_robot(n_disks=3)
-    lib = cr_jax.simulate_batch(robot, cr_jax.tension_path(robot, 1, 0.0, 6.0, 4), 0.05,
-                            sample_rate=8000, rtol=1e-7, chunk_size=2)
+    lib = cr_jax.simulate(
+        robot,
+        cr_jax.tension_path(robot, 1, 0.0, 6.0, 4),
+        0.05,
+        sample_rate=8000,
+        integrator=cr_jax.Integrator(rtol=1e-7),
+        batching=cr_jax.Batching(chunk_size=2),
+    )
     tip = np.array([[float(r[f"tip_{a}_m"]) for a in "xyz"] for r in rows])
     np.testing.assert_allclose(tip, np.asarray(lib.tip_position)[:, -1], rtol=1e-11,
                                atol=1e-15)

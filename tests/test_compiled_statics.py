@@ -32,9 +32,9 @@ def test_same_equilibria_as_solve_statics():
     close(again, sol, atol=1e-9)
     # Friction bound and load are fixed at compile time, as solve_statics takes them.
     load = cr_jax.ExternalLoad.tip(ROBOT, force=(0.0, 0.05, 0.0))
-    unloading = cr_jax.compile_statics(ROBOT, friction="unloading", load=load)
+    unloading = cr_jax.compile_statics(ROBOT, friction_bound="unloading", load=load)
     close(unloading((4.0, 0.0, 1.0)),
-          cr_jax.solve_statics(ROBOT, (4.0, 0.0, 1.0), friction="unloading", load=load))
+          cr_jax.solve_statics(ROBOT, (4.0, 0.0, 1.0), friction_bound="unloading", load=load))
 
 
 def test_falls_back_and_reports_like_solve_statics():
@@ -57,7 +57,7 @@ def test_bad_input_is_a_one_line_error():
     with pytest.raises(ValueError, match="one per cable"):
         SOLVE((1.0, 2.0))
     with pytest.raises(ValueError, match="friction"):
-        cr_jax.compile_statics(ROBOT, friction="sideways")
+        cr_jax.compile_statics(ROBOT, friction_bound="sideways")
 
 
 def test_composes_with_jacfwd_and_vmap():

@@ -36,7 +36,7 @@ def vee(m):
 
 
 def tip_pose(robot, tensions, friction="loading"):
-    sol = cr_jax.solve_statics(robot, np.asarray(tensions), friction=friction)
+    sol = cr_jax.solve_statics(robot, np.asarray(tensions), friction_bound=friction)
     return np.asarray(sol.tip_position), np.asarray(sol.tip_rotation), sol
 
 
@@ -49,12 +49,12 @@ def assert_close_to_scale(a, b, rtol=FD_RTOL):
 
 @functools.cache
 def kernel_at_t0():
-    return cr_jax.parameter_jacobian(ROBOT, T0, friction="loading")
+    return cr_jax.parameter_jacobian(ROBOT, T0, friction_bound="loading")
 
 
 @pytest.mark.parametrize("friction", ["loading", "unloading", "none"])
 def test_tip_jacobian_matches_central_differences(friction):
-    jac = cr_jax.tip_jacobian(ROBOT, T0, friction=friction)
+    jac = cr_jax.tip_jacobian(ROBOT, T0, friction_bound=friction)
     assert jac.position.shape == (3, 3) and jac.orientation.shape == (3, 3)
     assert jac.rotation.shape == (3, 3, 3)
     _, r0, _ = tip_pose(ROBOT, T0, friction)
@@ -83,10 +83,10 @@ def exact_implicit_tip_jacobian(robot, q, tensions, s):
     n = q.size
 
     def forces(q, t):
-        return cr_jax.generalized_forces(robot, q, t, friction=s).reshape(n)
+        return cr_jax.model.generalized_forces(robot, q, t, friction=s).reshape(n)
 
     def tip(q):
-        return cr_jax.forward_kinematics(q, robot.segment_length).positions[-1]
+        return cr_jax.model.forward_kinematics(q, robot.segment_length).positions[-1]
 
     j_q = jax.jacfwd(forces, argnums=0)(q, tensions).reshape(n, n)
     j_t = jax.jacfwd(forces, argnums=1)(q, tensions)
@@ -99,8 +99,8 @@ def test_tip_jacobian_is_the_exact_implicit_derivative():
     public `generalized_forces`, and the tip Jacobian is ∂p_tip/∂q · dq*/dT. The central
     differences above allow ~1e-5 relative; an implicit JVP without its refinement step is
     ~1e-8 off, which this catches (observed agreement ~1e-15 relative)."""
-    s = cr_jax.friction_sign(ROBOT, "loading")
-    jac = cr_jax.tip_jacobian(ROBOT, T0, friction="loading")
+    s = cr_jax.model.friction_sign(ROBOT, "loading")
+    jac = cr_jax.tip_jacobian(ROBOT, T0, friction_bound="loading")
     exact = exact_implicit_tip_jacobian(ROBOT, jnp.asarray(jac.solution.q), jnp.asarray(T0), s)
     assert_close_to_scale(jac.position, exact, rtol=1e-12)
 
@@ -168,7 +168,7 @@ def test_kernel_tension_columns_equal_the_tip_jacobian():
 def _batch_objective(youngs_modulus, tensions):
     """Σ_b tip x_b over a traced batch: reverse mode through vmap through the implicit solve."""
     robot = eqx.tree_at(lambda r: r.youngs_modulus, ROBOT, youngs_modulus)
-    result = cr_jax.sweep_statics(robot, tensions, friction="loading")
+    result = cr_jax.sweep_statics(robot, tensions, friction_bound="loading")
     return jnp.sum(result.tip_position[:, 0])
 
 
@@ -221,12 +221,12 @@ def test_solver_settings_reach_every_derivative_entry_point():
     assert int(short.solution.status) == 1 and int(short.solution.num_steps) == 2
     with pytest.raises(cr_jax.NonConvergenceError, match="2 steps"):
         cr_jax.tip_jacobian(ROBOT, T0, solver=tight)
-    out = cr_jax.parameter_jacobian(ROBOT, T0, friction="loading", solver=default)
+    out = cr_jax.parameter_jacobian(ROBOT, T0, friction_bound="loading", solver=default)
     np.testing.assert_array_equal(np.asarray(out.positions["youngs_modulus"]),
                                   np.asarray(kernel_at_t0().positions["youngs_modulus"]))
     short = cr_jax.parameter_jacobian(ROBOT, T0, solver=tight, throw=False)
     assert int(short.solution.status) == 1
-    batch = cr_jax.tip_jacobians(ROBOT, np.stack([T0, 2 * T0]), solver=tight)
+    batch = cr_jax.tip_jacobians(ROBOT, np.stack([T0, 2 * T0]), solver=tight, throw=False)
     np.testing.assert_array_equal(np.asarray(batch.solution.status), [1, 1])
     with pytest.raises(cr_jax.NonConvergenceError, match="parameter_jacobians"):
         cr_jax.parameter_jacobians(ROBOT, np.stack([T0, 2 * T0]), solver=tight)

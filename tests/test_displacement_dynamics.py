@@ -1,5 +1,5 @@
-"""Displacement-driven (motor) dynamics: `simulate_displacement`, the tendons springs in series
-with the robot.
+"""Displacement-driven (motor) dynamics: `simulate` of `Displacements`, the tendons springs in
+series with the robot.
 
 Every run uses the same options, profile type, duration and samples on 3-disk robots that
 differ only in their leaves (tendon stiffness, friction coefficient, damping), so all of them
@@ -32,9 +32,14 @@ def run(rob, displacements=PULL, rtol=None, duration=DURATION):
     # Another rtol or output times of the same count reuse the compiled program.
     integrator = INTEGRATOR if rtol is None else cr.Integrator(solver="ros34pw2", rtol=rtol)
     ts = np.linspace(0.0, duration, round(DURATION * RATE) + 1)
-    res = cr.simulate_displacement(rob, cr.RampDisplacement(displacements, RAMP), ts=ts,
-                                   pretension=PRETENSION, model=MODEL, integrator=integrator,
-                                   throw=True)
+    res = cr.simulate(
+        rob,
+        cr.Displacements(cr.RampDisplacement(displacements, RAMP), pretension=PRETENSION),
+        ts,
+        model=MODEL,
+        integrator=integrator,
+        throw=True,
+    )
     assert res.success
     return res
 
@@ -47,14 +52,17 @@ def damped():
 
 def test_settles_at_the_displacement_statics(damped):
     rob, res = damped
-    eq = cr.solve_statics_displacement(rob, PULL, friction="none", pretension=PRETENSION)
-    q = np.asarray(eq.statics.q)
+    eq = cr.solve_statics(rob, cr.Displacements(PULL, pretension=PRETENSION),
+                          friction_bound="none")
+    q = np.asarray(eq.q)
     assert np.abs(np.asarray(res.qd[-1])).max() < 1e-2 * np.abs(q).max()  # nearly at rest
     np.testing.assert_allclose(np.asarray(res.q[-1]), q, atol=1e-3 * np.abs(q).max())
-    np.testing.assert_allclose(np.asarray(res.applied_tensions[-1]), np.asarray(eq.tensions),
-                               rtol=1e-3, atol=1e-6)
-    assert np.asarray(res.slack[-1]).tolist() == np.asarray(eq.slack).tolist() \
-        == [False, False, True]
+    np.testing.assert_allclose(
+        np.asarray(res.applied_tensions[-1]), np.asarray(eq.tensions), rtol=1e-3, atol=1e-6
+    )
+    assert (
+        np.asarray(res.slack[-1]).tolist() == np.asarray(eq.slack).tolist() == [False, False, True]
+    )
     np.testing.assert_allclose(np.asarray(res.displacements[-1]), PULL, rtol=0, atol=1e-15)
     # The reported segment tensions stretch each cable by what its path needs.
     np.testing.assert_allclose(np.asarray(res.elongation[-1]), np.asarray(eq.elongation),
@@ -75,7 +83,7 @@ def test_friction_rest_state_is_the_tension_statics_at_the_reported_tensions():
     rob = robot(mu=0.15)
     res = run(rob)
     tensions, s_final = res.applied_tensions[-1], res.friction_factor[-1]
-    eq = cr.solve_statics(rob, tensions, friction=s_final)
+    eq = cr.solve_statics(rob, tensions, friction_bound=s_final)
     q = np.asarray(eq.q)
     assert np.abs(np.asarray(res.qd[-1])).max() < 1e-2 * np.abs(q).max()
     np.testing.assert_allclose(np.asarray(res.q[-1]), q, atol=1e-3 * np.abs(q).max())
@@ -112,9 +120,12 @@ def test_energy_conserved_without_friction_and_damping():
 
 
 def test_stiffer_tendons_approach_the_inextensible_statics(damped):
-    limit = cr.solve_statics_displacement(cr.paper_robot(n_disks=3), PULL, friction="none",
-                                          pretension=PRETENSION)
-    q_limit = np.asarray(limit.statics.q)
+    limit = cr.solve_statics(
+        cr.paper_robot(n_disks=3),
+        cr.Displacements(PULL, pretension=PRETENSION),
+        friction_bound="none",
+    )
+    q_limit = np.asarray(limit.q)
     soft = np.abs(np.asarray(damped[1].q[-1]) - q_limit).max()
     stiff = np.abs(np.asarray(run(robot(stiffness=2e4)).q[-1]) - q_limit).max()
     assert soft > 1e-2 * np.abs(q_limit).max()  # 2e3 N tendons stretch visibly
@@ -131,24 +142,25 @@ def test_stiffer_tendons_approach_the_inextensible_statics(damped):
 ])
 def test_bad_input_is_a_one_line_error(rob, displacements, fragment):
     with pytest.raises(ValueError, match=fragment) as err:
-        cr.simulate_displacement(rob, displacements, 0.01, model=MODEL)
+        cr.simulate(rob, cr.Displacements(displacements), 0.01, model=MODEL)
     assert "\n" not in str(err.value)
 
 
 def test_batch_equals_single_runs(damped):
-    """`simulate_batch_displacement`: each member is the `simulate_displacement` of its
+    """`simulate` of a batch of `Displacements`: each member is the single run of its
     profile (the same adaptive steps, to rounding), as a list of ramps in one chunk; cable 3
     of the first member goes slack, as in the single run; the (B, C) array form is a batch of
     constant displacements."""
     rob, first = damped
     other = np.array([0.0, 5e-4, 0.0])
     ts = np.linspace(0.0, DURATION, round(DURATION * RATE) + 1)
-    options = dict(ts=ts, pretension=PRETENSION, model=MODEL, integrator=INTEGRATOR)
-    batch = cr.simulate_batch_displacement(
-        rob, [cr.RampDisplacement(PULL, RAMP), cr.RampDisplacement(other, RAMP)],
-        chunk_size=2, workers=1, **options)
+    options = dict(model=MODEL, integrator=INTEGRATOR)
+    ramps = [cr.RampDisplacement(PULL, RAMP), cr.RampDisplacement(other, RAMP)]
+    batch = cr.simulate(rob, cr.Displacements(ramps, pretension=PRETENSION), ts, **options,
+                        batching=cr.Batching(chunk_size=2, workers=1))
     assert batch.all_success and np.asarray(batch.q).shape == (2, len(ts), 3, 3)
-    second = cr.simulate_displacement(rob, cr.RampDisplacement(other, RAMP), **options)
+    second = cr.simulate(rob, cr.Displacements(cr.RampDisplacement(other, RAMP),
+                                               pretension=PRETENSION), ts, **options)
     for k, single in enumerate((first, second)):
         member = batch.member(k)
         scale = np.abs(np.asarray(single.q)).max()
@@ -164,28 +176,35 @@ def test_batch_equals_single_runs(damped):
     # only (by 1 mm: ~20 N through the 2e3 N tendon at t = 0, before the robot bends), while
     # member 1 starts at its pre-tension there.
     constant = np.stack([PULL, other])
-    by_array = cr.simulate_batch_displacement(rob, constant, chunk_size=2, workers=1,
-                                              **dict(options, ts=ts[:5]))
+    by_array = cr.simulate(rob, cr.Displacements(constant, pretension=PRETENSION), ts[:5],
+                           **options, batching=cr.Batching(chunk_size=2, workers=1))
     assert by_array.all_success
     np.testing.assert_array_equal(np.asarray(by_array.displacements[:, -1]), constant)
     cable_1 = np.asarray(by_array.applied_tensions[:, :, 0])
     assert cable_1[0, 0] > 10.0 and abs(cable_1[1, 0] - PRETENSION) < 0.1
 
 
-@pytest.mark.parametrize("rob, profiles, fragment", [
-    (cr.paper_robot(n_disks=3), [PULL], "simulate_batch_displacement: cable"),
-    (robot(), [cr.StepTension([1.0, 0.0, 0.0])], "DisplacementProfile"),
-    (robot(), np.array([PULL, [np.nan, 0.0, 0.0]]), "row 1 is not finite"),
-    (robot(), np.array([PULL, [0.0, 0.0, 1.0]]), r"profiles\[1\]: cable 3 .* whole rest length"),
-    (robot(), [cr.RampDisplacement(PULL, RAMP), cr.StepDisplacement(PULL)], "differs"),
-])
+@pytest.mark.parametrize(
+    "rob, profiles, fragment",
+    [
+        (cr.paper_robot(n_disks=3), [PULL], "simulate: cable"),
+        (robot(), [cr.StepTension([1.0, 0.0, 0.0])], "DisplacementProfile"),
+        (robot(), np.array([PULL, [np.nan, 0.0, 0.0]]), "row 1 is not finite"),
+        (
+            robot(),
+            np.array([PULL, [0.0, 0.0, 1.0]]),
+            r"profiles\[1\]: cable 3 .* whole rest length",
+        ),
+        (robot(), [cr.RampDisplacement(PULL, RAMP), cr.StepDisplacement(PULL)], "differs"),
+    ],
+)
 def test_batch_bad_input_is_a_one_line_error(rob, profiles, fragment):
     with pytest.raises(ValueError, match=fragment) as err:
-        cr.simulate_batch_displacement(rob, profiles, 0.01, model=MODEL)
+        cr.simulate(rob, cr.Displacements(profiles), 0.01, model=MODEL)
     assert "\n" not in str(err.value)
-    # and tension batches take no displacement profiles
+    # and tensions are no displacement profiles (a bare list of them carries their kind)
     with pytest.raises(ValueError, match="TensionProfile"):
-        cr.simulate_batch(robot(), [cr.RampDisplacement(PULL, RAMP)], 0.01)
+        cr.simulate(robot(), cr.Tensions([cr.RampDisplacement(PULL, RAMP)]), 0.01)
 
 
 def test_displacement_profiles_take_both_signs_and_tension_profiles_do_not():
@@ -195,7 +214,7 @@ def test_displacement_profiles_take_both_signs_and_tension_profiles_do_not():
     with pytest.raises(ValueError, match="cables cannot push"):
         cr.StepTension([-1.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="pretension"):
-        cr.simulate_displacement(robot(), PULL, 0.01, pretension=-1.0)
+        cr.simulate(robot(), cr.Displacements(PULL, pretension=-1.0), 0.01)
 
 
 @pytest.mark.parametrize("argv, fragment", [

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -27,24 +28,26 @@ QUASI_NEWTON_ONLY = cr.StaticsSolver(continuation=False)
 
 
 def lengths(robot, sol):
-    return np.asarray(cr.cable_lengths(robot, sol.q))
+    return np.asarray(cr.model.cable_lengths(robot, sol.q))
 
 
 @pytest.mark.parametrize("friction, iterations",
                          [("loading", None), ("unloading", None), ("none", None), ("loading", 3)])
 def test_same_shape_as_the_tension_solve_at_the_tensions_it_reports(friction, iterations):
-    sol = cr.solve_statics_displacement(ROBOT, MIXED, friction=friction,
-                                        friction_iterations=iterations)
-    assert sol.converged and np.all(np.asarray(sol.tensions) >= 0)
+    sol = cr.solve_statics(
+        ROBOT, cr.Displacements(MIXED), friction_bound=friction, friction_iterations=iterations
+    )
+    assert sol.success and np.all(np.asarray(sol.tensions) >= 0)
     assert np.asarray(sol.slack).tolist() == [False, True, False]
-    ref = cr.solve_statics(ROBOT, sol.tensions, friction=friction,
-                           friction_iterations=iterations)
+    ref = cr.solve_statics(
+        ROBOT, sol.tensions, friction_bound=friction, friction_iterations=iterations
+    )
     gap_mm = 1e3 * np.max(np.abs(np.asarray(ref.disk_positions - sol.disk_positions)))
     assert gap_mm <= 1e-6, gap_mm
     np.testing.assert_allclose(np.asarray(ref.segment_tensions),
                                np.asarray(sol.segment_tensions), rtol=1e-8, atol=1e-9)
     # The stretch equation holds: the unstretched cable needed is what is left inside.
-    rest = np.asarray(cr.cable_lengths(ROBOT, np.zeros((8, 3))))
+    rest = np.asarray(cr.model.cable_lengths(ROBOT, np.zeros((8, 3))))
     taut = ~np.asarray(sol.slack)
     needed = lengths(ROBOT, sol) - np.asarray(sol.elongation)
     np.testing.assert_allclose(needed[taut], (rest - MIXED)[taut], rtol=0, atol=1e-12)
@@ -52,13 +55,13 @@ def test_same_shape_as_the_tension_solve_at_the_tensions_it_reports(friction, it
 
 def test_stiff_tendons_converge_to_the_inextensible_limit():
     d = np.array([2e-3, -3e-3, -3e-3])
-    limit = cr.solve_statics_displacement(cr.paper_robot(), d)
+    limit = cr.solve_statics(cr.paper_robot(), cr.Displacements(d))
     # Inextensible: the taut cable's path is exactly its rest length minus the pull.
-    rest = np.asarray(cr.cable_lengths(ROBOT, np.zeros((8, 3))))
+    rest = np.asarray(cr.model.cable_lengths(ROBOT, np.zeros((8, 3))))
     assert abs(lengths(ROBOT, limit)[0] - (rest[0] - d[0])) < 1e-12
     errors = []
     for k in (1e4, 1e5, 1e6, 1e7):
-        sol = cr.solve_statics_displacement(cr.paper_robot(tendon_stiffness=k), d)
+        sol = cr.solve_statics(cr.paper_robot(tendon_stiffness=k), cr.Displacements(d))
         errors.append(float(np.max(np.abs(np.asarray(sol.tip_position - limit.tip_position)))))
     # First order in the compliance: ten times stiffer, ten times closer.
     ratios = np.array(errors[1:]) / np.array(errors[:-1])
@@ -67,8 +70,8 @@ def test_stiff_tendons_converge_to_the_inextensible_limit():
 
 
 def test_a_pushed_cable_goes_slack_instead_of_pushing():
-    pushed = cr.solve_statics_displacement(ROBOT, [1e-3, -5e-3, 0.0])
-    pushed_more = cr.solve_statics_displacement(ROBOT, [1e-3, -10e-3, 0.0])
+    pushed = cr.solve_statics(ROBOT, cr.Displacements([1e-3, -5e-3, 0.0]))
+    pushed_more = cr.solve_statics(ROBOT, cr.Displacements([1e-3, -10e-3, 0.0]))
     for sol, d in ((pushed, -5e-3), (pushed_more, -10e-3)):
         assert bool(sol.slack[1]) and not bool(sol.slack[0])
         assert 0 <= float(sol.tensions[1]) < 1e-9
@@ -83,8 +86,8 @@ def test_a_pushed_cable_goes_slack_instead_of_pushing():
 @pytest.mark.parametrize("stiffness", [STIFFNESS, math.inf])
 def test_every_cable_slack_with_gravity_only_converges_to_the_sag(stiffness):
     robot = cr.paper_robot(tendon_stiffness=stiffness)
-    sol = cr.solve_statics_displacement(robot, [-5e-3] * 3)
-    assert sol.converged and np.all(np.asarray(sol.slack))
+    sol = cr.solve_statics(robot, cr.Displacements([-5e-3] * 3))
+    assert sol.success and np.all(np.asarray(sol.slack))
     assert np.all(np.asarray(sol.tensions) < 1e-9)
     sag = cr.solve_statics(robot, np.zeros(3))
     assert np.max(np.abs(np.asarray(sol.disk_positions - sag.disk_positions))) < 1e-9
@@ -97,7 +100,9 @@ def test_frictionless_closed_form_for_one_cable():
     robot = cr.paper_robot(n_disks=1, segment_length=length, hole_radius=r, hole_angle=[0.0],
                            gravity=(0.0, 0.0, 0.0), tendon_stiffness=k)
     for pretension in (0.0, 2.0):
-        sol = cr.solve_statics_displacement(robot, [d], friction="none", pretension=pretension)
+        sol = cr.solve_statics(
+            robot, cr.Displacements([d], pretension=pretension), friction_bound="none"
+        )
         rest = length / (1 + pretension / k)  # the unstretched cable at zero input
         ell = float(lengths(robot, sol)[0])
         tension = float(sol.tensions[0])
@@ -112,11 +117,11 @@ def test_frictionless_closed_form_for_one_cable():
 
 
 def test_tip_jacobian_against_finite_differences():
-    jac = cr.displacement_tip_jacobian(ROBOT, MIXED, solver=QUASI_NEWTON_ONLY)
+    jac = cr.tip_jacobian(ROBOT, cr.Displacements(MIXED), solver=QUASI_NEWTON_ONLY)
     h = 1e-7  # m
 
     def tip(d, robot=ROBOT):
-        return np.asarray(cr.solve_statics_displacement(robot, d).tip_position)
+        return np.asarray(cr.solve_statics(robot, cr.Displacements(d)).tip_position)
 
     fd = np.stack([(tip(MIXED + h * e) - tip(MIXED - h * e)) / (2 * h) for e in np.eye(3)], -1)
     np.testing.assert_allclose(np.asarray(jac.position), fd, rtol=1e-5, atol=1e-6)
@@ -133,11 +138,18 @@ def test_tip_jacobian_against_finite_differences():
 
 def test_everything_finite_at_the_straight_robot_with_zero_input():
     robot = cr.paper_robot(gravity=(0.0, 0.0, 0.0))  # inextensible
-    jac = cr.displacement_tip_jacobian(robot, np.zeros(3), solver=QUASI_NEWTON_ONLY)
+    jac = cr.tip_jacobian(robot, cr.Displacements(np.zeros(3)), solver=QUASI_NEWTON_ONLY)
     sol = jac.solution
-    assert bool(sol.converged)
-    for leaf in (sol.q, sol.tensions, sol.gap, sol.elongation, jac.position, jac.orientation,
-                 jac.stiffness_position):
+    assert bool(sol.success)
+    for leaf in (
+        sol.q,
+        sol.tensions,
+        sol.gap,
+        sol.elongation,
+        jac.position,
+        jac.orientation,
+        jac.stiffness_position,
+    ):
         assert np.all(np.isfinite(np.asarray(leaf)))
     assert np.max(np.abs(np.asarray(sol.q))) < 1e-9
     # Equal tensions in inextensible cables do nothing: their level is set by the smoothing
@@ -176,8 +188,28 @@ def test_bad_tendon_stiffness_is_a_one_line_error(value):
 ])
 def test_bad_input_is_a_one_line_value_error(displacements, pretension, match):
     with pytest.raises(ValueError, match=match) as err:
-        cr.solve_statics_displacement(ROBOT, displacements, pretension=pretension)
+        cr.solve_statics(ROBOT, cr.Displacements(displacements, pretension=pretension))
     assert "\n" not in str(err.value)
+
+
+def test_overconstrained_displacements_warn_in_the_api_and_the_cli(capsys):
+    """Inextensible tendons, every cable taut (the default robot, 3 / 1.5 / 0 mm): the cable
+    lengths over-constrain the shape, and the tension solve at the tensions found reaches
+    another equilibrium; both the API and `cr-jax statics` say so in one line."""
+    d = np.array([3e-3, 1.5e-3, 0.0])
+    with pytest.warns(cr.OverconstrainedWarning, match="tendon_stiffness") as record:
+        sol = cr.solve_statics(cr.paper_robot(), cr.Displacements(d))
+    assert sol.success and not np.any(np.asarray(sol.slack))
+    assert all("\n" not in str(w.message) for w in record)
+    other = cr.solve_statics(cr.paper_robot(), sol.tensions)
+    assert np.linalg.norm(np.asarray(other.tip_position - sol.tip_position)) > 1e-2  # m
+    with warnings.catch_warnings():  # finite stiffness, or a slack cable: no warning
+        warnings.simplefilter("error", cr.OverconstrainedWarning)
+        cr.solve_statics(ROBOT, cr.Displacements(d))
+        cr.solve_statics(cr.paper_robot(), cr.Displacements([2e-3, -3e-3, -3e-3]))
+    assert main(["statics", "--displacements", "3", "1.5", "0", "--units", "mm"]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(lines) == 1 and "tendon_stiffness" in lines[0], lines
 
 
 def test_cli_displacements(capsys, tmp_path):
@@ -186,8 +218,8 @@ def test_cli_displacements(capsys, tmp_path):
     code = main(["statics", "--displacements", "1", "-1.5", "0.2", "--units", "mm",
                  "--robot", str(path), "--json"])
     record = json.loads(capsys.readouterr().out)
-    assert code == 0 and record["converged"]
-    lib = cr.solve_statics_displacement(ROBOT, MIXED)
+    assert code == 0 and record["success"]
+    lib = cr.solve_statics(ROBOT, cr.Displacements(MIXED))
     np.testing.assert_allclose(record["tensions"], np.asarray(lib.tensions), rtol=1e-9)
     np.testing.assert_allclose(record["displacements"], MIXED, rtol=1e-15)
     assert record["slack"] == [bool(s) for s in np.asarray(lib.slack)]
@@ -213,8 +245,9 @@ def test_reverse_mode_through_an_inextensible_robot_is_finite():
     # The compliance leaf is 0 for an inextensible cable (no inf in the pytree), so jax.grad
     # with respect to the whole robot stays finite.
     def tip_x(robot, d):
-        return cr.solve_statics_displacement(robot, d, solver=QUASI_NEWTON_ONLY,
-                                             throw=False).tip_position[0]
+        return cr.solve_statics(
+            robot, cr.Displacements(d), solver=QUASI_NEWTON_ONLY, throw=False
+        ).tip_position[0]
 
     robot_bar, d_bar = jax.grad(tip_x, argnums=(0, 1))(cr.paper_robot(),
                                                        jnp.array([1e-3, -1e-3, -1e-3]))

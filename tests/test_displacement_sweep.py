@@ -1,5 +1,5 @@
-"""Batched displacement statics: `sweep_statics_displacement` against single solves, the
-compiled solver `compile_statics_displacement` against `solve_statics_displacement` (also
+"""Batched displacement statics: `sweep_statics` of `Displacements` against single solves, the
+compiled solver `compile_statics` of `Displacements` against `solve_statics` (also
 under `vmap`), and `cr-jax sweep --displacement` (CSV, JSON, bad input).
 
 One small robot (2 disks, extensible tendons) throughout: the sweep and the command line share
@@ -30,7 +30,7 @@ QUASI_NEWTON_ONLY = cr.StaticsSolver(continuation=False)
 
 @pytest.fixture(scope="module")
 def sweep():
-    return cr.sweep_statics_displacement(ROBOT, ROWS)
+    return cr.sweep_statics(ROBOT, cr.Displacements(ROWS))
 
 
 def test_sweep_rows_equal_single_solves(sweep):
@@ -38,7 +38,7 @@ def test_sweep_rows_equal_single_solves(sweep):
     np.testing.assert_array_equal(sweep.displacements, ROWS)
     assert sweep.friction_labels == ["loading"] * 4
     for i, d in enumerate(ROWS):
-        one = cr.solve_statics_displacement(ROBOT, d)
+        one = cr.solve_statics(ROBOT, cr.Displacements(d))
         np.testing.assert_allclose(sweep.q[i], np.asarray(one.q), rtol=0, atol=1e-12)
         np.testing.assert_allclose(sweep.tensions[i], np.asarray(one.tensions), rtol=1e-10,
                                    atol=1e-12)
@@ -54,17 +54,21 @@ def test_sweep_rows_equal_single_solves(sweep):
 ])
 def test_sweep_bad_input_is_a_one_line_error(rows, match):
     with pytest.raises(ValueError, match=match):
-        cr.sweep_statics_displacement(ROBOT, rows)
+        cr.sweep_statics(ROBOT, cr.Displacements(rows))
     with pytest.raises(ValueError, match="pretension must be >= 0"):
-        cr.sweep_statics_displacement(ROBOT, ROWS, pretension=-1.0)
+        cr.sweep_statics(ROBOT, cr.Displacements(ROWS, pretension=-1.0))
 
 
-def test_compiled_solver_equals_solve_statics_displacement():
+def test_compiled_solver_equals_solve_statics_of_displacements():
     # Without the fallback (it is not needed here): the traced program stays small.
-    solve = cr.compile_statics_displacement(ROBOT, solver=QUASI_NEWTON_ONLY, throw=False)
+    compiled = cr.compile_statics(ROBOT, solver=QUASI_NEWTON_ONLY, throw=False)
+
+    def solve(d):
+        return compiled(cr.Displacements(d))
+
     calls = [solve(d) for d in ROWS]
     for d, sol in zip(ROWS, calls):
-        ref = cr.solve_statics_displacement(ROBOT, d)
+        ref = cr.solve_statics(ROBOT, cr.Displacements(d))
         np.testing.assert_allclose(np.asarray(sol.q), np.asarray(ref.q), rtol=0, atol=1e-10)
         np.testing.assert_allclose(np.asarray(sol.tensions), np.asarray(ref.tensions),
                                    rtol=1e-8, atol=1e-10)
@@ -89,18 +93,18 @@ def test_cli_sweep_writes_csv_and_json(sweep, tmp_path, capsys):
                  "--json"])
     captured = capsys.readouterr()
     record = json.loads(captured.out)
-    assert code == 0 and record["mode"] == "displacement" and record["converged"] == 3
+    assert code == 0 and record["mode"] == "displacement" and record["success"] == 3
     assert "warning" in captured.err  # loading on a decreasing sweep is computed as asked
     with out.open() as fh:
         rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     assert list(rows[0]) == cr.sweep_columns(3, 2, "mm")
     np.testing.assert_allclose([float(r["D1_mm"]) for r in rows], [1.0, 0.8, 0.6])
-    first = cr.solve_statics_displacement(ROBOT, ROWS[0])
+    first = cr.solve_statics(ROBOT, cr.Displacements(ROWS[0]))
     np.testing.assert_allclose([float(rows[0][f"T{j}_N"]) for j in (1, 2, 3)],
                                np.asarray(first.tensions), rtol=1e-9, atol=1e-12)
     assert [rows[0][f"slack{j}"] == "true" for j in (1, 2, 3)] == np.asarray(
         first.slack).tolist()
-    assert all(r["converged"] == "true" for r in rows)
+    assert all(r["success"] == "true" for r in rows)
     # Still a measurement file: the solved tensions and the shapes.
     measured = cr.read_measurements(out)
     np.testing.assert_allclose(measured.tensions[0], np.asarray(first.tensions), rtol=1e-9,

@@ -37,8 +37,14 @@ def robot():
 @pytest.fixture(scope="module")
 def conservative_straight(robot):
     """Paper's zero-actuation release (β = −0.001 1/m), no friction, no damping, 1 s."""
-    return cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=_ts(1.0), initial="straight",
-                        friction="none", damping=False, solver="dopri8", rtol=1e-9)
+    return cr_jax.simulate(
+        robot,
+        [0.0, 0.0, 0.0],
+        _ts(1.0),
+        initial="straight",
+        model=cr_jax.ModelOptions(friction="none", damping=False),
+        integrator=cr_jax.Integrator(rtol=1e-9, solver="dopri8"),
+    )
 
 
 TIP_FORCE = np.array([0.0, 0.02, 0.0])  # N, base frame: pushes the tip out of plane
@@ -49,14 +55,21 @@ def conservative_tension(robot):
     """3 N on cable 1 and a constant sideways tip force, from the zero-tension equilibrium,
     frictionless, undamped, 1 s."""
     load = cr_jax.ExternalLoad.tip(robot, force=TIP_FORCE)
-    return cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=_ts(1.0), friction="none", damping=False,
-                        solver="dopri8", rtol=1e-9, load=load)
+    return cr_jax.simulate(
+        robot,
+        [3.0, 0.0, 0.0],
+        _ts(1.0),
+        model=cr_jax.ModelOptions(friction="none", load=load, damping=False),
+        integrator=cr_jax.Integrator(rtol=1e-9, solver="dopri8"),
+    )
 
 
 @pytest.fixture(scope="module")
 def dissipative(robot):
     """5 N step in cable 1 with friction and damping (the paper's case 2 on 3 disks), 1 s."""
-    return cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=_ts(1.0), rtol=1e-7)
+    return cr_jax.simulate(
+        robot, [5.0, 0.0, 0.0], _ts(1.0), integrator=cr_jax.Integrator(rtol=1e-7)
+    )
 
 
 def _energy_scale(res):
@@ -84,7 +97,7 @@ def test_energy_conserved_constant_frictionless_tension(robot, conservative_tens
     res = conservative_tension
     assert res.success
     e = res.energies
-    lengths = np.asarray(jax.jit(jax.vmap(lambda q: cr_jax.cable_lengths(robot, q)))(res.q))
+    lengths = np.asarray(jax.jit(jax.vmap(lambda q: cr_jax.model.cable_lengths(robot, q)))(res.q))
     cable_potential = lengths @ np.array([3.0, 0.0, 0.0])
     load_potential = -np.asarray(res.tip_position) @ TIP_FORCE
     total = np.asarray(e.mechanical) + cable_potential + load_potential
@@ -129,13 +142,13 @@ def test_damped_run_settles_on_static_equilibrium(robot):
     solver inside the friction band; with the saturated-viscous law friction vanishes at rest,
     so that equilibrium is the frictionless one (docs/model.md §6.5, row P5 of §8)."""
     tensions = jnp.array([5.0, 0.0, 0.0])
-    res = cr_jax.simulate(robot, tensions, ts=_ts(4.0), rtol=1e-7)
+    res = cr_jax.simulate(robot, tensions, _ts(4.0), integrator=cr_jax.Integrator(rtol=1e-7))
     assert res.success
     q_end = np.asarray(res.q[-1])
     assert np.max(np.abs(np.asarray(res.qd[-1]) * 0.03)) < 1e-4  # < 1e-4 rad/s: at rest
-    none = cr_jax.solve_statics(robot, tensions, friction="none", q0=q_end)
-    load = cr_jax.solve_statics(robot, tensions, friction="loading")
-    unload = cr_jax.solve_statics(robot, tensions, friction="unloading")
+    none = cr_jax.solve_statics(robot, tensions, friction_bound="none", q0=q_end)
+    load = cr_jax.solve_statics(robot, tensions, friction_bound="loading")
+    unload = cr_jax.solve_statics(robot, tensions, friction_bound="unloading")
     # On the frictionless equilibrium (the static residual with s = 0 vanishes) ...
     np.testing.assert_allclose(q_end, none.q, rtol=0, atol=1e-4 * np.max(np.abs(none.q)))
     # ... which lies inside the band spanned by the loading and unloading equilibria.
@@ -146,8 +159,12 @@ def test_damped_run_settles_on_static_equilibrium(robot):
 def test_step_profile_waits_and_jumps(robot):
     """Before a step at 0.1 s the robot rests on its equilibrium; after it, it moves. The jump
     time is stepped onto exactly (no rejected steps to find it)."""
-    res = cr_jax.simulate(robot, cr_jax.StepTension([4.0, 0.0, 0.0], time=0.1), ts=_ts(0.2),
-                       rtol=1e-7)
+    res = cr_jax.simulate(
+        robot,
+        cr_jax.StepTension([4.0, 0.0, 0.0], time=0.1),
+        _ts(0.2),
+        integrator=cr_jax.Integrator(rtol=1e-7),
+    )
     assert res.success
     ts = np.asarray(res.ts)
     before = ts < 0.1
@@ -227,7 +244,7 @@ def test_negative_or_nan_tensions_raise_before_integrating(robot, tensions, matc
     in `simulate` and in `tip_trajectory_fn`."""
     with pytest.raises(ValueError, match="^tensions: the tension of " + match):
         cr_jax.simulate(robot, tensions, 0.01)
-    with pytest.raises(ValueError, match="^profile: the tension of " + match):
+    with pytest.raises(ValueError, match="^tensions: the tension of " + match):
         cr_jax.tip_trajectory_fn(robot, tensions, 0.01)
 
 
@@ -249,19 +266,22 @@ def test_bad_inputs_raise(robot):
     with pytest.raises(ValueError, match="shape"):
         cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, initial=np.zeros((4, 3)))
     with pytest.raises(ValueError, match="solver"):
-        cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, solver="rk-magic")
+        cr_jax.simulate(
+            robot, [1.0, 0.0, 0.0], 0.1, integrator=cr_jax.Integrator(solver="rk-magic")
+        )
     with pytest.raises(ValueError, match="rtol"):
-        cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, rtol=0.0)
-    with pytest.raises(ValueError, match="ts"):
-        cr_jax.simulate(robot, [1.0, 0.0, 0.0], ts=[0.0, 0.2, 0.1])
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.1, integrator=cr_jax.Integrator(rtol=0.0))
+    with pytest.raises(ValueError, match="times: output times must be"):
+        cr_jax.simulate(robot, [1.0, 0.0, 0.0], [0.0, 0.2, 0.1])
 
 
 def test_failed_integration_reports_status(robot):
-    kw = dict(ts=_ts(1.0), initial="straight", friction="none", damping=False, solver="tsit5",
-              rtol=1e-10, max_steps=20)
-    res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], **kw)
+    kw = dict(initial="straight", model=cr_jax.ModelOptions(friction="none", damping=False),
+              integrator=cr_jax.Integrator(solver="tsit5", rtol=1e-10, max_steps=20))
+    res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], _ts(1.0), throw=False, **kw)
     assert not res.success and int(res.status) != 0
-    assert "maximum number" in res.message.lower()
+    assert res.message.startswith("step limit reached")
+    assert res.result == cr_jax.RESULTS.max_steps_reached
     # ... and where to raise the budget, in Python and on the command line.
     assert "Integrator(max_steps=...)" in res.message and "--max-steps" in res.message
     reached = np.asarray(res.reached)
@@ -269,16 +289,17 @@ def test_failed_integration_reports_status(robot):
     # What was reached is finite; what was not is marked NaN, never silently wrong.
     assert np.all(np.isfinite(np.asarray(res.q)[reached]))
     assert np.all(np.isnan(np.asarray(res.q)[~reached]))
-    with pytest.raises(cr_jax.IntegrationError, match="maximum number"):
-        cr_jax.simulate(robot, [0.0, 0.0, 0.0], throw=True, **kw)
+    with pytest.raises(cr_jax.IntegrationError, match="step limit reached"):
+        cr_jax.simulate(robot, [0.0, 0.0, 0.0], _ts(1.0), **kw)
 
 
 def test_solvers_agree(robot):
     """The explicit solver and the stiff one (Kvaerno5 with the approximate Newton matrix of
     `KaneChord`) give the same trajectory through the friction-dominated transient."""
-    kw = dict(ts=_ts(0.2), rtol=1e-8)
-    res = cr_jax.simulate(robot, [5.0, 0.0, 0.0], solver="kvaerno5", **kw)
-    ref = cr_jax.simulate(robot, [5.0, 0.0, 0.0], solver="tsit5", **kw)
+    res = cr_jax.simulate(robot, [5.0, 0.0, 0.0], _ts(0.2),
+                          integrator=cr_jax.Integrator(solver="kvaerno5", rtol=1e-8))
+    ref = cr_jax.simulate(robot, [5.0, 0.0, 0.0], _ts(0.2),
+                          integrator=cr_jax.Integrator(solver="tsit5", rtol=1e-8))
     assert res.success and ref.success
     q_ref = np.asarray(ref.q)
     # Two rtol = 1e-8 solutions (global error ~1e-7 of the motion): agree to 1e-5.
@@ -290,7 +311,7 @@ def test_initial_states(robot):
     np.testing.assert_allclose(q[:, 0], -0.001)
     np.testing.assert_allclose(q[:, 1:], 0.0)
     np.testing.assert_allclose(qd, 0.0)
-    eq = cr_jax.solve_statics(robot, jnp.zeros(3), friction="none")
+    eq = cr_jax.solve_statics(robot, jnp.zeros(3), friction_bound="none")
     q, qd = cr_jax.initial_state(robot, "equilibrium")
     np.testing.assert_allclose(q, eq.q, rtol=1e-12, atol=1e-14)
     q, qd = cr_jax.initial_state(robot, (np.ones((3, 3)), 2 * np.ones((3, 3))))
@@ -298,38 +319,7 @@ def test_initial_states(robot):
 
 
 # ---------------------------------------------------------------------------------------------
-# The options objects (ModelOptions, Integrator) and the legacy keywords
-
-SHORT = 0.005  # s: the compiled programs of the fixtures above, run for a few steps only
-
-
-def _same(a, b):
-    for name in ("q", "qd", "disk_positions", "applied_tensions", "friction_factor",
-                 "num_steps", "num_rejected_steps", "status"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    for name in ("cable_work", "external_work", "friction_loss", "damping_loss", "kinetic"):
-        np.testing.assert_array_equal(getattr(a.energies, name), getattr(b.energies, name),
-                                      err_msg=name)
-
-
-def test_options_objects_match_legacy_keywords(robot):
-    """`model=`/`integrator=` give bit-identical results to the keywords they replace (the
-    option sets of `dissipative`, `conservative_straight` and `conservative_tension`)."""
-    ts = _ts(SHORT)
-    _same(cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=ts, rtol=1e-7),
-          cr_jax.simulate(robot, [5.0, 0.0, 0.0], ts=ts, integrator=cr_jax.Integrator(rtol=1e-7)))
-    legacy = cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", friction="none",
-                             damping=False, solver="dopri8", rtol=1e-9)
-    model = cr_jax.ModelOptions(friction="none", damping=False)
-    _same(legacy, cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", model=model,
-                                  integrator=cr_jax.Integrator(solver="dopri8", rtol=1e-9)))
-    load = cr_jax.ExternalLoad.tip(robot, force=TIP_FORCE)
-    legacy = cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=ts, friction="none", damping=False,
-                             solver="dopri8", rtol=1e-9, load=load)
-    model = cr_jax.ModelOptions(friction="none", damping=False, load=load)
-    _same(legacy, cr_jax.simulate(robot, [3.0, 0.0, 0.0], ts=ts, model=model, solver="dopri8",
-                                  rtol=1e-9))
-    assert np.any(np.asarray(legacy.energies.external_work) != 0)
+# The options objects (ModelOptions, Integrator)
 
 
 def test_stepsize_controller_excludes_tolerances():
@@ -338,10 +328,6 @@ def test_stepsize_controller_excludes_tolerances():
                           rtol=1e-6, pid=(0, 1, 0))
     with pytest.raises(ValueError, match="ConstantStepSize controller needs dt0"):
         cr_jax.Integrator(stepsize_controller=diffrax.ConstantStepSize())
-    # tip_trajectory_fn's default has a largest step: a controller replaces the whole Integrator.
-    with pytest.raises(ValueError, match="give dtmax or a stepsize_controller"):
-        cr_jax.tip_trajectory_fn(cr_jax.paper_robot(n_disks=2), [1.0, 0.0, 0.0], 0.01,
-                                 stepsize_controller=diffrax.ConstantStepSize())
 
 
 def test_option_values_are_normalised():
@@ -359,10 +345,11 @@ def test_option_values_are_normalised():
 
 ENTRY_POINTS = {
     "simulate": lambda robot, **kw: cr_jax.simulate(robot, [1.0, 0.0, 0.0], 0.01, **kw),
-    "simulate_batch": lambda robot, **kw: cr_jax.simulate_batch(robot, [[1.0, 0.0, 0.0]], 0.01,
-                                                                **kw),
-    "tip_trajectory_fn": lambda robot, **kw: cr_jax.tip_trajectory_fn(robot, [1.0, 0.0, 0.0],
-                                                                      0.01, **kw),
+    "simulate (batch)": lambda robot, **kw: cr_jax.simulate(robot, [[1.0, 0.0, 0.0]], 0.01,
+                                                            **kw),
+    "tip_trajectory_fn": lambda robot, **kw: cr_jax.tip_trajectory_fn(
+        robot, [1.0, 0.0, 0.0], 0.01, **kw
+    ),
 }
 BAD_OPTIONS = [
     ("Integrator", dict(rtol=0.0), "rtol must be a number in"),
@@ -385,28 +372,21 @@ BAD_OPTIONS = [
 
 
 @pytest.mark.parametrize(("cls", "options", "match"), BAD_OPTIONS)
-def test_bad_options_raise_the_same_error_everywhere(robot, cls, options, match):
-    """A bad option is the same one-line ValueError from the options object and, as a legacy
-    keyword, from every entry point (before anything is compiled)."""
+def test_bad_options_raise_a_one_line_error(cls, options, match):
+    """A bad option is a one-line ValueError from the options object, before anything is
+    compiled."""
     with pytest.raises(ValueError, match=match) as direct:
         getattr(cr_jax, cls)(**options)
-    message = str(direct.value)
-    assert "\n" not in message
-    for name, call in ENTRY_POINTS.items():
-        with pytest.raises(ValueError) as err:
-            call(robot, **options)
-        assert str(err.value) == message, name
+    assert "\n" not in str(direct.value)
 
 
 @pytest.mark.parametrize("entry", sorted(ENTRY_POINTS))
-def test_conflicting_or_unknown_options_raise(robot, entry):
+def test_options_are_objects_only(robot, entry):
+    """Options are `model=`/`integrator=` objects: loose option keywords are not accepted, and
+    an object of the wrong type is a one-line ValueError naming the entry point."""
     call = ENTRY_POINTS[entry]
-    with pytest.raises(ValueError, match=f"^{entry}: rtol given both as keyword and in integr"):
-        call(robot, rtol=1e-6, integrator=cr_jax.Integrator())
-    with pytest.raises(ValueError, match="damping, friction given both as keyword and in model="):
-        call(robot, friction="sat", damping=True, model=cr_jax.ModelOptions())
-    with pytest.raises(ValueError, match="unknown keyword argument.*rtoll.*integrator=Integrator"):
-        call(robot, rtoll=1e-6)
+    with pytest.raises(TypeError):
+        call(robot, rtol=1e-6)
     with pytest.raises(ValueError, match="model must be a cr_jax.ModelOptions, got str"):
         call(robot, model="sat")
     with pytest.raises(ValueError, match="integrator must be a cr_jax.Integrator"):
@@ -477,7 +457,7 @@ def test_cli_simulate_max_steps(capsys, robot_file):
     assert code == 3
     assert re.search(r"steps: 20 \(", captured.out), captured.out
     err = captured.err.strip()
-    assert len(err.splitlines()) == 1 and "maximum number" in err and "--max-steps N" in err, err
+    assert len(err.splitlines()) == 1 and "step limit" in err and "--max-steps N" in err, err
 
 
 def test_robot_changed_by_tree_at_is_checked_by_the_dynamics(robot):
@@ -486,10 +466,11 @@ def test_robot_changed_by_tree_at_is_checked_by_the_dynamics(robot):
     bad = eqx.tree_at(lambda r: r.youngs_modulus, robot, -robot.youngs_modulus)
     profile = cr_jax.StepTension([1.0] + [0.0] * (robot.n_cables - 1))
     # From "straight": no statics solve (which checks the robot too) comes first.
-    calls = [lambda: cr_jax.simulate(bad, profile, 0.01, initial="straight"),
-             lambda: cr_jax.simulate_batch(bad, np.ones((2, robot.n_cables)), 0.01,
-                                           initial="straight"),
-             lambda: cr_jax.tip_trajectory_fn(bad, profile, 0.01, initial="straight")]
+    calls = [
+        lambda: cr_jax.simulate(bad, profile, 0.01, initial="straight"),
+        lambda: cr_jax.simulate(bad, np.ones((2, robot.n_cables)), 0.01, initial="straight"),
+        lambda: cr_jax.tip_trajectory_fn(bad, profile, 0.01, initial="straight"),
+    ]
     for call in calls:
         with pytest.raises(ValueError, match=r"Robot\.youngs_modulus must be > 0"):
             call()

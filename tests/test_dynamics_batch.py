@@ -50,8 +50,13 @@ BATCH_TS = np.linspace(0.0, 0.05, N_SAMPLES)
 def const_batch(robot3):
     # A list of profiles (stacked) and chunk_size 2: two chunks, the second padded.
     profiles = [cr_jax.ConstantTension(a) for a in AMPLITUDES]
-    res = cr_jax.simulate_batch(robot3, profiles, ts=BATCH_TS, rtol=1e-7, chunk_size=2,
-                            progress=False)
+    res = cr_jax.simulate(
+        robot3,
+        profiles,
+        BATCH_TS,
+        integrator=cr_jax.Integrator(rtol=1e-7),
+        batching=cr_jax.Batching(progress=False, chunk_size=2),
+    )
     return profiles, res
 
 
@@ -61,7 +66,7 @@ def test_batch_matches_single_simulations(robot3, const_batch):
     assert res.all_success and res.success.shape == (3,) and res.messages == ["successful"] * 3
     assert np.asarray(res.q).shape == (3, N_SAMPLES, 3, 3)
     for k, prof in enumerate(profiles):
-        ref = cr_jax.simulate(robot3, prof, ts=BATCH_TS, rtol=1e-7)
+        ref = cr_jax.simulate(robot3, prof, BATCH_TS, integrator=cr_jax.Integrator(rtol=1e-7))
         q_ref = np.asarray(ref.q)
         scale = np.max(np.abs(q_ref - q_ref[0]))
         # Two rtol = 1e-7 integrations of the same problem (vmap may round differently and so
@@ -72,14 +77,24 @@ def test_batch_matches_single_simulations(robot3, const_batch):
         # Step counts follow the rounding too (about +-10% here), not exactly.
         assert 0.75 < int(res.num_steps[k]) / int(ref.num_steps) < 1.33
     # The (B, C) array form is the same batch, and `integrator=` the same as the keyword.
-    again = cr_jax.simulate_batch(robot3, AMPLITUDES, ts=BATCH_TS, chunk_size=2,
-                                  integrator=cr_jax.Integrator(rtol=1e-7))
+    again = cr_jax.simulate(
+        robot3,
+        AMPLITUDES,
+        BATCH_TS,
+        integrator=cr_jax.Integrator(rtol=1e-7),
+        batching=cr_jax.Batching(chunk_size=2),
+    )
     np.testing.assert_array_equal(again.q, res.q)
     np.testing.assert_array_equal(again.num_steps, res.num_steps)
     # Chunks one after the other or two at once (threads): the same batch, bit for bit.
     for workers in (1, 2):
-        by = cr_jax.simulate_batch(robot3, AMPLITUDES, ts=BATCH_TS, rtol=1e-7, chunk_size=2,
-                                   workers=workers, progress=False)
+        by = cr_jax.simulate(
+            robot3,
+            AMPLITUDES,
+            BATCH_TS,
+            integrator=cr_jax.Integrator(rtol=1e-7),
+            batching=cr_jax.Batching(progress=False, chunk_size=2, workers=workers),
+        )
         np.testing.assert_array_equal(by.q, res.q)
         np.testing.assert_array_equal(by.num_steps, res.num_steps)
 
@@ -112,7 +127,6 @@ def test_batch_step_physics(const_batch):
         (np.array([[1.0, 0.0, 0.0], [1.0, -2.0, 0.0]]), "row 1 has a negative tension"),
         (np.array([[1.0, np.nan, 0.0]]), "row 0 is not finite"),
         (np.ones((2, 2)), r"expected shape \(B, 3\)"),
-        (np.ones(3), r"expected shape \(B, 3\)"),
         ([cr_jax.StepTension([1.0, 0, 0], time=0.1), cr_jax.StepTension([2.0, 0, 0], time=0.2)],
          "static fields"),
         ([cr_jax.StepTension([1.0, 0, 0]), cr_jax.ConstantTension([1.0, 0, 0])], "static fields"),
@@ -123,7 +137,7 @@ def test_batch_step_physics(const_batch):
 )
 def test_batch_bad_profiles(robot3, profiles, match):
     with pytest.raises(ValueError, match=match):
-        cr_jax.simulate_batch(robot3, profiles, 0.01)
+        cr_jax.simulate(robot3, profiles, 0.01)
 
 
 class CosineTension(cr_jax.TensionProfile):
@@ -141,9 +155,12 @@ class CosineTension(cr_jax.TensionProfile):
 
 def test_batch_negative_tension_of_a_custom_profile_names_time_and_cable(robot3):
     profiles = [CosineTension(jnp.zeros(3)), CosineTension(jnp.array([0.0, 2.0, 0.0]))]
-    with pytest.raises(ValueError, match=r"^profiles\[1\]: the tension of cable 2 at t = "
-                                         r"0\.006 s is -0\.618.* N; .*>= 0"):
-        cr_jax.simulate_batch(robot3, profiles, 0.01)
+    with pytest.raises(
+        ValueError,
+        match=r"^profiles\[1\]: the tension of cable 2 at t = "
+        r"0\.006 s is -0\.618.* N; .*>= 0",
+    ):
+        cr_jax.simulate(robot3, profiles, 0.01)
 
 
 def test_batch_bad_batched_profiles(robot3):
@@ -151,18 +168,18 @@ def test_batch_bad_batched_profiles(robot3):
     assert step.values.shape == (2, 3) and step.before.shape == (2, 3)
     bad = eqx.tree_at(lambda p: p.values, step, jnp.array([[1.0, 0, 0], [0, -1.0, 0]]))
     with pytest.raises(ValueError, match=r"profiles\[1\] \(StepTension.values\).*>= 0"):
-        cr_jax.simulate_batch(robot3, bad, 0.01)
+        cr_jax.simulate(robot3, bad, 0.01)
     bad = eqx.tree_at(lambda p: p.values, step, jnp.ones((3, 3)))
     with pytest.raises(ValueError, match="same leading batch axis"):
-        cr_jax.simulate_batch(robot3, bad, 0.01)
+        cr_jax.simulate(robot3, bad, 0.01)
     with pytest.raises(ValueError, match="chunk_size"):
-        cr_jax.simulate_batch(robot3, step, 0.01, chunk_size=0)
+        cr_jax.simulate(robot3, step, 0.01, batching=cr_jax.Batching(chunk_size=0))
     with pytest.raises(ValueError, match="workers"):
-        cr_jax.simulate_batch(robot3, step, 0.01, workers=0)
+        cr_jax.simulate(robot3, step, 0.01, batching=cr_jax.Batching(workers=0))
     with pytest.raises(ValueError, match="duration"):
-        cr_jax.simulate_batch(robot3, step, -1.0)
+        cr_jax.simulate(robot3, step, -1.0)
     with pytest.raises(ValueError, match="adjoint"):
-        cr_jax.simulate_batch(robot3, step, 0.01, adjoint="reverse")
+        cr_jax.simulate(robot3, step, 0.01, integrator=cr_jax.Integrator(adjoint="reverse"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -173,7 +190,9 @@ HORIZON = np.linspace(0.0, 0.03, 4)
 # the inputs: observed ~1e-7 of the derivative for h = 1e-4 N) plus truncation (O(h^2) ~1e-7
 # for the tensions; Richardson-extrapolated for E): compare to 1e-5 of the largest entry.
 FD_TOL = 1e-5
-DERIV_OPTIONS = dict(ts=HORIZON, friction="smooth", damping=True, rtol=1e-10)
+DERIV_RTOL = 1e-10
+DERIV_OPTIONS = dict(model=cr_jax.ModelOptions(friction="smooth", damping=True),
+                     integrator=dataclasses.replace(cr_jax.DERIVATIVE_INTEGRATOR, rtol=DERIV_RTOL))
 
 
 @pytest.fixture(scope="module")
@@ -184,8 +203,13 @@ def robot2():
 @pytest.fixture(scope="module")
 def reverse_setup(robot2):
     """Tip at T = 0.03 s of (amplitudes V (B, 3), initial q0 (B, N, 3); E (N,) shared)."""
-    fn, params = cr_jax.tip_trajectory_fn(robot2, cr_jax.StepTension([1.0, 0.0, 0.0]),
-                                      wrt=("values", "youngs_modulus", "q0"), **DERIV_OPTIONS)
+    fn, params = cr_jax.tip_trajectory_fn(
+        robot2,
+        cr_jax.StepTension([1.0, 0.0, 0.0]),
+        HORIZON,
+        wrt=("values", "youngs_modulus", "q0"),
+        **DERIV_OPTIONS,
+    )
 
     def tip(v, e, q0):
         return fn({"values": v, "youngs_modulus": e, "q0": q0})[-1]
@@ -219,6 +243,7 @@ def _fd_shared(fun, x, h):
     in 30 ms and ω ∝ sqrt(E)), as large as the tolerance."""
     cols = []
     for i in range(x.size):
+
         def d(step):
             e = np.zeros_like(x)
             e[i] = step
@@ -262,11 +287,17 @@ def forward_setup(robot2):
     """Forward mode from the zero-tension equilibrium, which depends on E (solved inside the
     trace): vmap over amplitudes of jacfwd with respect to (amplitudes, E)."""
     # The same options as objects: the default Integrator of tip_trajectory_fn with changes.
-    integrator = dataclasses.replace(cr_jax.DERIVATIVE_INTEGRATOR, rtol=DERIV_OPTIONS["rtol"],
-                                     adjoint=diffrax.ForwardMode())
+    integrator = dataclasses.replace(
+        cr_jax.DERIVATIVE_INTEGRATOR, rtol=DERIV_RTOL, adjoint=diffrax.ForwardMode()
+    )
     fn, params = cr_jax.tip_trajectory_fn(
-        robot2, cr_jax.StepTension([1.0, 0.0, 0.0]), ts=HORIZON, wrt=("values", "youngs_modulus"),
-        model=cr_jax.ModelOptions(friction="smooth", damping=True), integrator=integrator)
+        robot2,
+        cr_jax.StepTension([1.0, 0.0, 0.0]),
+        HORIZON,
+        wrt=("values", "youngs_modulus"),
+        model=cr_jax.ModelOptions(friction="smooth", damping=True),
+        integrator=integrator,
+    )
 
     def tip(v, e):
         return fn({"values": v, "youngs_modulus": e})[-1]
@@ -284,7 +315,7 @@ def test_forward_mode_matches_central_differences(robot2, reverse_setup, forward
 
     def q_equilibrium(e_vec):
         r = eqx.tree_at(lambda x: x.youngs_modulus, robot2, jnp.asarray(e_vec))
-        return np.asarray(cr_jax.solve_statics(r, jnp.zeros(3), friction="none").q)
+        return np.asarray(cr_jax.solve_statics(r, jnp.zeros(3), friction_bound="none").q)
 
     q_eq = q_equilibrium(e)
     q0 = np.stack([q_eq] * v.shape[0])
@@ -305,6 +336,13 @@ def test_tip_trajectory_fn_rejects_bad_parameters(robot2):
     with pytest.raises(ValueError, match="cables"):
         cr_jax.tip_trajectory_fn(robot2, [1.0, 0.0], 0.01)
     with pytest.raises(ValueError, match="dtmax"):
-        cr_jax.tip_trajectory_fn(robot2, [1.0, 0.0, 0.0], 0.01, dtmax=-1.0)
+        cr_jax.tip_trajectory_fn(
+            robot2,
+            [1.0, 0.0, 0.0],
+            0.01,
+            integrator=cr_jax.Integrator(dtmax=-1.0, dt0=cr_jax.DERIVATIVE_DT0),
+        )
     with pytest.raises(ValueError, match="adjoint must be a diffrax adjoint"):
-        cr_jax.simulate(robot2, [1.0, 0.0, 0.0], 0.01, adjoint="reverse")
+        cr_jax.simulate(
+            robot2, [1.0, 0.0, 0.0], 0.01, integrator=cr_jax.Integrator(adjoint="reverse")
+        )

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import friction_sign
+from cr_jax.model import friction_sign
 
 
 def segment_lengths(robot, q):
-    return cr_jax.cable_segments(robot, cr_jax.forward_kinematics(q, robot.segment_length))[1]
+    return cr_jax.model.cable_segments(
+        robot, cr_jax.model.forward_kinematics(q, robot.segment_length)
+    )[1]
 
 
 segment_length_jacobian = jax.jit(jax.jacfwd(segment_lengths, argnums=1))
@@ -23,20 +25,28 @@ segment_length_jacobian = jax.jit(jax.jacfwd(segment_lengths, argnums=1))
 @jax.jit
 def energy_gradients(robot, q):
     """-∂V_elastic/∂q and -∂V_gravity/∂q by autodiff of the energies."""
+
     def v_el(x):
-        return cr_jax.elastic_energy(robot, x)
+        return cr_jax.model.elastic_energy(robot, x)
 
     def v_gr(x):
-        return cr_jax.gravity_energy(robot, cr_jax.forward_kinematics(x, robot.segment_length))
+        return cr_jax.model.gravity_energy(
+            robot, cr_jax.model.forward_kinematics(x, robot.segment_length)
+        )
 
     return -jax.grad(v_el)(q), -jax.grad(v_gr)(q)
 
 
 @jax.jit
 def forces_and_energies(robot, q):
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
-    return (cr_jax.elastic_forces(robot, q), cr_jax.gravity_forces(robot, kin),
-            cr_jax.elastic_energy(robot, q), cr_jax.gravity_energy(robot, kin), kin.positions)
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
+    return (
+        cr_jax.model.elastic_forces(robot, q),
+        cr_jax.model.gravity_forces(robot, kin),
+        cr_jax.model.elastic_energy(robot, q),
+        cr_jax.model.gravity_energy(robot, kin),
+        kin.positions,
+    )
 
 
 @pytest.mark.parametrize("robot_name", ["paper_robot", "two_segment_robot"])
@@ -59,8 +69,10 @@ def test_elastic_and_gravity_forces_are_minus_gradients(request, robot_name):
                             + 0.5 * gj * qn[:, 2] ** 2 / length)
         np.testing.assert_allclose(ve, v_expected, rtol=1e-14)
         np.testing.assert_allclose(
-            vg, -np.sum(np.asarray(robot.disk_mass) * (pos[1:] @ np.asarray(robot.gravity))),
-            rtol=1e-14)
+            vg,
+            -np.sum(np.asarray(robot.disk_mass) * (pos[1:] @ np.asarray(robot.gravity))),
+            rtol=1e-14,
+        )
 
 
 def test_gravity_pulls_the_straight_robot_down(paper_robot):
@@ -148,7 +160,7 @@ def test_friction_reduces_the_cable_force_when_loading(paper_robot):
 @jax.jit
 def tip_jacobians(robot, q):
     def tip_pose(x):
-        kin = cr_jax.forward_kinematics(x, robot.segment_length)
+        kin = cr_jax.model.forward_kinematics(x, robot.segment_length)
         return kin.positions[-1], kin.rotations[-1]
 
     (p, r), (jp, jr) = tip_pose(q), jax.jacfwd(tip_pose)(q)
@@ -157,8 +169,8 @@ def tip_jacobians(robot, q):
 
 @jax.jit
 def external_q(robot, q, load):
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
-    return cr_jax.external_forces(robot, kin, load)
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
+    return cr_jax.model.external_forces(robot, kin, load)
 
 
 def test_external_tip_load_is_jacobian_transpose(paper_robot):
@@ -194,8 +206,8 @@ def test_external_load_rejects_bad_shape(paper_robot):
 
 @jax.jit
 def terms_and_total(robot, q, tensions, s):
-    terms = cr_jax.force_terms(robot, q, tensions, friction=s)
-    return terms, cr_jax.generalized_forces(robot, q, tensions, friction=s)
+    terms = cr_jax.model.force_terms(robot, q, tensions, friction=s)
+    return terms, cr_jax.model.generalized_forces(robot, q, tensions, friction=s)
 
 
 def test_force_terms_add_up(paper_robot):
@@ -218,12 +230,12 @@ def test_force_terms_add_up(paper_robot):
 def _paper_torsion_forces(robot, q):
     """Generalized forces of the paper's torsion moments (eq. 25): ±G Jzz ε_i / L_i about the
     axes ẑ_{i-1} (on disk i-1) and ẑ_i (on disk i) of the two disks of subsegment i."""
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
     z = kin.rotations[:, :, 2]  # (N+1, 3): disk axes, base disk 0 first
     tau = (robot.torsional_stiffness / robot.segment_length * q[:, 2])[:, None]  # (N, 1) N m
     moments = -tau * z[1:]  # on disk i, about its own axis
     moments = moments.at[:-1].add(tau[1:] * z[1:-1])  # the reaction on disk i-1 (i >= 2)
-    return cr_jax.generalized_forces_from_wrenches(kin, jnp.zeros_like(moments), moments)
+    return cr_jax.model.generalized_forces_from_wrenches(kin, jnp.zeros_like(moments), moments)
 
 
 def test_paper_torsion_moments_are_not_conservative(small_robot):
@@ -247,11 +259,11 @@ def test_paper_torsion_moments_are_not_conservative(small_robot):
     jac = jac / scale[:, None] / scale[None, :]
     asymmetry = float(jnp.max(jnp.abs(jac - jac.T)) / jnp.max(jnp.abs(jac)))
     assert asymmetry > 1e-2, asymmetry
-    elastic = jax.jit(jax.jacfwd(cr_jax.elastic_forces, argnums=1))(robot, bent)
+    elastic = jax.jit(jax.jacfwd(cr_jax.model.elastic_forces, argnums=1))(robot, bent)
     elastic = elastic.reshape(3 * n, 3 * n)
     elastic = elastic / scale[:, None] / scale[None, :]
     assert float(jnp.max(jnp.abs(elastic - elastic.T))) == 0.0
-    kin = cr_jax.forward_kinematics(bent, robot.segment_length)
+    kin = cr_jax.model.forward_kinematics(bent, robot.segment_length)
     z = kin.rotations[:, :, 2]
     tau = robot.torsional_stiffness / robot.segment_length * bent[:, 2]
     net = jnp.sum(tau[:, None] * (z[:-1] - z[1:]), axis=0)  # over all pairs, base included

@@ -18,16 +18,17 @@ from cr_jax import inverse_statics, rotation_vector
 
 ROBOT = cr_jax.paper_robot()
 TOL = 1e-5  # m: 10 µm, ~1e-4 of the robot length
+OPTIONS = cr_jax.InverseOptions(tol=TOL)
 
 
 def forward(tensions):
-    return cr_jax.solve_statics(ROBOT, np.asarray(tensions), friction="loading")
+    return cr_jax.solve_statics(ROBOT, np.asarray(tensions), friction_bound="loading")
 
 
 def test_reachable_position_is_reached():
     target = forward([4.0, 1.0, 0.5])
-    result = inverse_statics(ROBOT, target.tip_position, tol=TOL)
-    assert result.reached and result.converged, result.message
+    result = inverse_statics(ROBOT, target.tip_position, options=OPTIONS)
+    assert result.reached and result.success, result.message
     assert result.position_error <= TOL
     assert np.all(result.tensions >= 0) and np.all(result.tensions <= 20.0)
     # Independent check: the forward statics at the returned tensions puts the tip there.
@@ -40,8 +41,8 @@ def test_reachable_position_is_reached():
 
 def test_reachable_pose_with_orientation_is_reached():
     target = forward([0.5, 3.0, 0.0])
-    result = inverse_statics(ROBOT, target.tip_position, target.tip_rotation, tol=TOL,
-                             rotation_tol=1e-4)
+    result = inverse_statics(ROBOT, target.tip_position, target.tip_rotation,
+                             options=cr_jax.InverseOptions(tol=TOL, rotation_tol=1e-4))
     assert result.reached, result.message
     assert result.position_error <= TOL and result.orientation_error <= 1e-4
     rv = rotation_vector(np.asarray(result.solution.tip_rotation)
@@ -51,7 +52,7 @@ def test_reachable_pose_with_orientation_is_reached():
 
 def test_target_out_of_reach_reports_the_distance():
     target = np.array([0.05, 0.0, 0.30])  # 0.30 m along the axis: beyond the 0.24 m robot
-    result = inverse_statics(ROBOT, target, tol=TOL)
+    result = inverse_statics(ROBOT, target, options=OPTIONS)
     assert not result.reached
     assert "out of reach" in result.message
     tip = np.asarray(forward(result.tensions).tip_position)
@@ -62,15 +63,15 @@ def test_target_out_of_reach_reports_the_distance():
 
 def test_tension_bounds_are_respected():
     target = forward([4.0, 1.0, 0.5])
-    result = inverse_statics(ROBOT, target.tip_position, max_tension=2.0, tol=TOL)
+    result = inverse_statics(ROBOT, target.tip_position, max_tension=2.0, options=OPTIONS)
     assert not result.reached and np.all(result.tensions <= 2.0 + 1e-12)
     assert np.any(np.isclose(result.tensions, 2.0))  # held at the bound
 
 
 def test_solver_settings_reach_the_statics_solves():
     target = forward([4.0, 1.0, 0.5])
-    default = inverse_statics(ROBOT, target.tip_position, tol=TOL)
-    explicit = inverse_statics(ROBOT, target.tip_position, tol=TOL,
+    default = inverse_statics(ROBOT, target.tip_position, options=OPTIONS)
+    explicit = inverse_statics(ROBOT, target.tip_position, options=OPTIONS,
                                solver=cr_jax.StaticsSolver())
     np.testing.assert_array_equal(explicit.tensions, default.tensions)
     with pytest.raises(ValueError, match="fails at the initial tensions"):
@@ -99,10 +100,18 @@ def test_rotation_vector():
         (([0.0, 0.0, 0.2], np.eye(3) * 2), {}, "rotation"),
         (([0.0, 0.0, 0.2],), {"max_tension": -1.0}, "max_tension"),
         (([0.0, 0.0, 0.2],), {"initial_tensions": [1.0, -1.0, 0.0]}, "initial_tensions"),
-        (([0.0, 0.0, 0.2],), {"tol": 0.0}, "tol"),
-        (([0.0, 0.0, 0.2],), {"friction": "sticky"}, "friction"),
+        (([0.0, 0.0, 0.2],), {"friction_bound": "sticky"}, "friction"),
     ],
 )
 def test_bad_input(args, kwargs, match):
     with pytest.raises(ValueError, match=match):
         inverse_statics(ROBOT, *args, **kwargs)
+
+
+@pytest.mark.parametrize(("settings", "match"), [
+    ({"tol": 0.0}, "tol"), ({"rotation_tol": -1.0}, "rotation_tol"),
+    ({"regularization": -1.0}, "regularization"), ({"max_steps": 0}, "max_steps"),
+    ({"rotation_weight": 0.0}, "rotation_weight")])
+def test_bad_options(settings, match):
+    with pytest.raises(ValueError, match=f"InverseOptions: {match}"):
+        cr_jax.InverseOptions(**settings)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import vee
+from cr_jax.model import vee
 
 
 def _random_state(robot, seed, q_scale=(4.0, 4.0, 0.2), rate_scale=(40.0, 40.0, 2.0)):
@@ -31,7 +31,9 @@ def _random_state(robot, seed, q_scale=(4.0, 4.0, 0.2), rate_scale=(40.0, 40.0, 
 
 def _kinetic_reference(robot, q, qd):
     """½ Σ m |ṗ|² + ½ ωᵀ I ω from the poses only (no partial velocities)."""
-    kin, dkin = jax.jvp(lambda x: cr_jax.forward_kinematics(x, robot.segment_length), (q,), (qd,))
+    kin, dkin = jax.jvp(
+        lambda x: cr_jax.model.forward_kinematics(x, robot.segment_length), (q,), (qd,)
+    )
     rot, drot = kin.rotations[1:], dkin.rotations[1:]
     omega = vee(jnp.einsum("nab,ncb->nac", drot, rot))
     body = jnp.einsum("nba,nb->na", rot, omega)
@@ -43,11 +45,11 @@ def _kinetic_reference(robot, q, qd):
 
 def _potential_reference(robot, q, tensions, tip_force):
     """Elastic + gravity + constant frictionless cable tensions (T·ℓ) + constant tip force."""
-    kin = cr_jax.forward_kinematics(q, robot.segment_length)
+    kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
     stiff = robot.stiffness
     elastic = 0.5 * jnp.sum(stiff * q * q)
     gravity = -jnp.sum(robot.disk_mass * (kin.positions[1:] @ robot.gravity))
-    cables = jnp.sum(tensions * cr_jax.cable_lengths(robot, kin))
+    cables = jnp.sum(tensions * cr_jax.model.cable_lengths(robot, kin))
     return elastic + gravity + cables - jnp.dot(tip_force, kin.positions[-1])
 
 
@@ -66,20 +68,23 @@ def _lagrange_forcing(robot, q, qd, tensions, tip_force):
 
 # Jitted once per robot shape and shared by the tests (eager autodiff would re-dispatch every
 # primitive; jit keeps the module at a few compilations).
-_mass = eqx.filter_jit(cr_jax.mass_matrix)
+_mass = eqx.filter_jit(cr_jax.model.mass_matrix)
 _hess_kinetic = eqx.filter_jit(jax.hessian(_kinetic_reference, argnums=2))
 _lagrange = eqx.filter_jit(_lagrange_forcing)
 
 
 @eqx.filter_jit
 def _forcing(robot, q, qd, tensions, friction="sat", damping=True, load=None):
-    return cr_jax.forcing_vector(robot, q, qd, tensions, friction=friction, damping=damping,
-                                load=load)
+    return cr_jax.model.forcing_vector(
+        robot, q, qd, tensions, cr_jax.ModelOptions(friction=friction, damping=damping, load=load)
+    )
 
 
 @eqx.filter_jit
 def _state(robot, q, qd, tensions, friction="sat", damping=True):
-    return cr_jax.kane_state(robot, q, qd, tensions, friction=friction, damping=damping)
+    return cr_jax.model.kane_state(
+        robot, q, qd, tensions, cr_jax.ModelOptions(friction=friction, damping=damping)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +120,7 @@ def test_mass_matrix_is_hessian_of_kinetic_energy(tiny_robot):
         m = _mass(robot, q)
         # Both are exact; the difference is roundoff of O(N) products (~1e-15 relative).
         np.testing.assert_allclose(m, hess, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(m))))
-        t = cr_jax.kinetic_energy(robot, q, qd)
+        t = cr_jax.model.kinetic_energy(robot, q, qd)
         np.testing.assert_allclose(t, 0.5 * qd.reshape(n3) @ m @ qd.reshape(n3), rtol=1e-12)
         np.testing.assert_allclose(t, _kinetic_reference(robot, q, qd), rtol=1e-12)
 
@@ -147,8 +152,9 @@ def test_velocity_products_are_quadratic_in_rates():
     zero_t = jnp.zeros(robot.n_cables)
 
     def vp(x):
-        return (_forcing(robot, q, x, zero_t, friction="none")
-                - _forcing(robot, q, 0 * x, zero_t, friction="none"))
+        return _forcing(robot, q, x, zero_t, friction="none") - _forcing(
+            robot, q, 0 * x, zero_t, friction="none"
+        )
 
     np.testing.assert_allclose(vp(3.0 * qd), 9.0 * vp(qd), rtol=1e-10,
                                atol=1e-14 * float(jnp.max(jnp.abs(vp(qd)))))
@@ -208,11 +214,16 @@ def test_friction_damping_matrix_is_exact_rate_jacobian(two_segment_robot):
     @jax.jit
     def both(x):
         def q_cable(z):  # forcing(T) − forcing(0) removes everything but the cable force
-            return (cr_jax.forcing_vector(robot, q, z, tensions, friction="sat", damping=False)
-                    - cr_jax.forcing_vector(robot, q, z, zero, friction="sat", damping=False))
+            return cr_jax.model.forcing_vector(
+                robot, q, z, tensions, cr_jax.ModelOptions(friction="sat", damping=False)
+            ) - cr_jax.model.forcing_vector(
+                robot, q, z, zero, cr_jax.ModelOptions(friction="sat", damping=False)
+            )
 
-        _, a_qd = cr_jax.jacobian_blocks(robot, q, x, tensions, friction="sat", damping=False)
-        return -jax.jacfwd(q_cable)(x).reshape(n3, n3), a_qd, cr_jax.mass_matrix(robot, q)
+        _, a_qd = cr_jax.model.jacobian_blocks(
+            robot, q, x, tensions, cr_jax.ModelOptions(friction="sat", damping=False)
+        )
+        return -jax.jacfwd(q_cable)(x).reshape(n3, n3), a_qd, cr_jax.model.mass_matrix(robot, q)
 
     exact, a_qd, m = both(qd)
     np.testing.assert_allclose(-m @ a_qd, exact, rtol=0,
@@ -224,10 +235,16 @@ def _acc_and_jacobians(robot, q, qd, tensions):
     """q̈, its exact Jacobians (forward mode) and the approximate Newton blocks, one compile."""
 
     def acc(x, xd):
-        return cr_jax.accelerations(robot, x, xd, tensions, friction="sat")
+        return cr_jax.model.accelerations(
+            robot, x, xd, tensions, cr_jax.ModelOptions(friction="sat")
+        )
 
-    return (acc(q, qd), jax.jacfwd(acc, 0)(q, qd), jax.jacfwd(acc, 1)(q, qd),
-            *cr_jax.jacobian_blocks(robot, q, qd, tensions, friction="sat"))
+    return (
+        acc(q, qd),
+        jax.jacfwd(acc, 0)(q, qd),
+        jax.jacfwd(acc, 1)(q, qd),
+        *cr_jax.model.jacobian_blocks(robot, q, qd, tensions, cr_jax.ModelOptions(friction="sat")),
+    )
 
 
 def test_jacobian_blocks_exact_at_rest(tiny_robot):
@@ -261,22 +278,22 @@ def test_finite_and_smooth_at_straight_robot(tiny_robot):
 
 def test_smooth_saturation():
     x = jnp.linspace(-2.0, 2.0, 4001)
-    s = cr_jax.smooth_saturation(x)
-    c = cr_jax.SMOOTH_CORNER
+    s = cr_jax.model.smooth_saturation(x)
+    c = cr_jax.model.SMOOTH_CORNER
     inside = np.abs(np.asarray(x)) <= 1 - c
     outside = np.abs(np.asarray(x)) >= 1 + c
     np.testing.assert_allclose(s[inside], x[inside], rtol=0, atol=1e-15)
     np.testing.assert_allclose(s[outside], np.sign(x[outside]), rtol=0, atol=1e-15)
-    assert float(jnp.max(jnp.abs(s - cr_jax.saturation(x)))) <= c / 4 + 1e-12
-    ds = jax.jit(jax.vmap(jax.grad(cr_jax.smooth_saturation)))(x)
+    assert float(jnp.max(jnp.abs(s - cr_jax.model.saturation(x)))) <= c / 4 + 1e-12
+    ds = jax.jit(jax.vmap(jax.grad(cr_jax.model.smooth_saturation)))(x)
     assert float(jnp.max(jnp.abs(jnp.diff(ds)))) < 0.01  # C¹: no jump in the slope
-    assert math.isclose(float(jax.grad(cr_jax.smooth_saturation)(0.0)), 1.0)
+    assert math.isclose(float(jax.grad(cr_jax.model.smooth_saturation)(0.0)), 1.0)
 
 
 def test_local_rates_match_forward_mode():
     """The hand-written arc rates of `chain_motion` equal forward mode through
     `local_transform`, on both sides of the series/closed-form switch (θ² = 1) and at θ = 0."""
-    from cr_jax import chain_motion, local_transform
+    from cr_jax.model import chain_motion, local_transform
 
     length = jnp.full((6,), 0.03)
     # θ² = L0² (β² + γ²): 0, tiny, just below/above the switch, large.
@@ -293,6 +310,7 @@ def test_local_rates_match_forward_mode():
         return jnp.einsum("nab,nb->na", w, qd), jnp.einsum("nab,nb->na", dp, qd)
 
     primal, tangent = jax.jit(lambda x, dx: jax.jvp(local, (x,), (dx,)))(q, qd)
+
     # Each subsegment alone (a one-subsegment chain: its proximal frame is the base frame), so
     # chain_motion returns exactly its local rates: ω = w q̇, ṗ, α⁰ and p̈⁰.
     def alone(qi, qdi, li):
@@ -313,7 +331,7 @@ def test_chain_motion_matches_nested_forward_mode(robot):
     length = robot.segment_length
 
     def pose(x):
-        kin = cr_jax.forward_kinematics(x, length)
+        kin = cr_jax.model.forward_kinematics(x, length)
         return kin.positions[1:], kin.rotations[1:]
 
     def rates(x):
@@ -321,11 +339,13 @@ def test_chain_motion_matches_nested_forward_mode(robot):
 
     @jax.jit  # one compilation instead of one per eager operation
     def both(q, qd):
-        ref_kin = cr_jax.forward_kinematics(q, length)
-        motion = cr_jax.chain_motion(q, qd, length)
-        v, w = cr_jax.partial_velocities(ref_kin)
-        masses = (cr_jax.mass_matrix_from(robot, ref_kin, v, w),
-                  cr_jax.mass_matrix_composite(robot, motion[0]))
+        ref_kin = cr_jax.model.forward_kinematics(q, length)
+        motion = cr_jax.model.chain_motion(q, qd, length)
+        v, w = cr_jax.model.partial_velocities(ref_kin)
+        masses = (
+            cr_jax.model.mass_matrix_from(robot, ref_kin, v, w),
+            cr_jax.model.mass_matrix_composite(robot, motion[0]),
+        )
         return jax.jvp(rates, (q,), (qd,)), motion, ref_kin, masses
 
     (((p, rot), (dp, drot)), (_, (ddp, ddrot))), motion, ref_kin, (m_ref, m) = both(q, qd)
@@ -361,9 +381,9 @@ def test_a_friction_law_is_one_class(tiny_robot):
     tensions = jnp.array([4.0, 1.0, 2.0])
     assert cr_jax.ModelOptions(friction=_ClipLaw()) == cr_jax.ModelOptions(friction=_ClipLaw())
     assert cr_jax.ModelOptions(friction=_ClipLaw()) != cr_jax.ModelOptions(friction="sat")
-    both = (eqx.filter_jit(cr_jax.kane_state), eqx.filter_jit(cr_jax.jacobian_blocks))
+    both = (eqx.filter_jit(cr_jax.model.kane_state), eqx.filter_jit(cr_jax.model.jacobian_blocks))
     for terms in both:
-        ours = terms(robot, q, qd, tensions, friction=_ClipLaw())
-        paper = terms(robot, q, qd, tensions, friction=cr_jax.SaturatedFriction())
+        ours = terms(robot, q, qd, tensions, cr_jax.ModelOptions(friction=_ClipLaw()))
+        paper = terms(robot, q, qd, tensions, cr_jax.ModelOptions(friction="sat"))
         for a, b in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(paper)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

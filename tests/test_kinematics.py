@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import arc_coefficients, generalized_forces_from_wrenches, hat, vee
+from cr_jax.model import arc_coefficients, generalized_forces_from_wrenches, hat, vee
 
 LENGTHS = jnp.array([0.030, 0.025, 0.035, 0.020])  # 4 subsegments, non-uniform on purpose
 N = 4
@@ -20,7 +20,7 @@ N = 4
 
 def flat_kinematics(q):
     """Every output of forward_kinematics in one vector (so one Jacobian covers them all)."""
-    k = cr_jax.forward_kinematics(q, LENGTHS)
+    k = cr_jax.model.forward_kinematics(q, LENGTHS)
     return jnp.concatenate([k.positions.ravel(), k.rotations.ravel(),
                             k.joint_angular.ravel(), k.joint_linear.ravel()])
 
@@ -34,7 +34,7 @@ _W = np.random.default_rng(7).standard_normal(((N + 1) * 12,))
 
 def weighted(q):
     """A scalar mixing all disk positions and rotations with fixed random weights."""
-    k = cr_jax.forward_kinematics(q, LENGTHS)
+    k = cr_jax.model.forward_kinematics(q, LENGTHS)
     return jnp.dot(jnp.asarray(_W), jnp.concatenate([k.positions.ravel(), k.rotations.ravel()]))
 
 
@@ -205,7 +205,7 @@ def test_second_derivatives_finite_and_continuous_at_zero():
 
 # -- arc_coefficients ---------------------------------------------------------------------------
 
-_SWITCH = cr_jax.SERIES_SWITCH_THETA2  # θ² where series give way to closed forms
+_SWITCH = cr_jax.model.SERIES_SWITCH_THETA2  # θ² where series give way to closed forms
 
 
 def _arc_derivative(order):

@@ -19,8 +19,22 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "cr_jax"
 
 #: Bottom to top. Top-level modules and subpackages of cr_jax.
-LAYERS = ("_config", "_validation", "_batching", "_model", "_statics", "_dynamics", "_io",
-          "_workflows", "_plots", "_paper", "cli")
+LAYERS = (
+    "_config",
+    "_validation",
+    "_status",
+    "_batching",
+    "_inputs",
+    "_model",
+    "_statics",
+    "_dynamics",
+    "_io",
+    "_workflows",
+    "_plots",
+    "_paper",
+    "cli",
+    "model",
+)
 MAX_LINES = 400
 #: Modules allowed past MAX_LINES, with the reason.
 LONG_MODULES: dict[str, str] = {}
@@ -139,8 +153,10 @@ def test_functions_have_readable_length():
 
 
 def test_tests_and_scripts_use_public_names():
-    pattern = re.compile(r"(from\s+cr_jax\.(?!cli\b)\w+|import\s+cr_jax\.\w+|cr_jax\._\w+"
-                         r"|\bcr\._\w+|from\s+cr_jax(\.cli)?\s+import\s+(\w+\s*,\s*)*_)")
+    pattern = re.compile(
+        r"(from\s+cr_jax\.(?!cli\b|model\b)\w+|import\s+cr_jax\.\w+|cr_jax\._\w+"
+        r"|\bcr\._\w+|from\s+cr_jax(\.cli)?\s+import\s+(\w+\s*,\s*)*_)"
+    )
     bad = []
     for folder in ("tests", "scripts", "examples"):
         for path in sorted((ROOT / folder).glob("*.py")):
@@ -175,3 +191,72 @@ def _stdlib() -> set[str]:
     import sys
 
     return set(sys.stdlib_module_names) | {"__future__"}
+
+
+# -- the public API: one entry point per job, few parameters, no loose keywords -----------------
+#: The most parameters a public function may take (options beyond them go in an options object).
+MAX_PUBLIC_PARAMETERS = 10
+#: Public functions allowed a `**` parameter, with the reason.
+KEYWORD_FACTORIES = {
+    "paper_robot": "the paper's robot with some of `Robot`'s fields replaced: its keywords are "
+                   "the fields of `Robot`, checked there",
+}
+#: The tokens that name an input kind in a function or result name.
+KIND_TOKENS = ("displacement", "tension")
+
+
+def _exported_names() -> set[str]:
+    """The names `cr_jax/__init__.py` and `cr_jax/model.py` re-export (`import x as x`)."""
+    names = set()
+    for path in (PACKAGE / "__init__.py", PACKAGE / "model.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                names |= {a.asname or a.name for a in node.names}
+    return names
+
+
+def _public_functions():
+    """(name, path, node) of every module-level function of cr_jax that is exported."""
+    exported = _exported_names()
+    for path in _modules():
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.FunctionDef) and node.name in exported:
+                yield node.name, path, node
+
+
+def _parameter_count(node: ast.FunctionDef) -> int:
+    a = node.args
+    return (len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + (a.vararg is not None)
+            + (a.kwarg is not None))
+
+
+def test_public_functions_take_few_parameters_and_no_loose_keywords():
+    bad = []
+    for name, path, node in _public_functions():
+        if _parameter_count(node) > MAX_PUBLIC_PARAMETERS:
+            bad.append(f"{path.relative_to(ROOT)}:{node.lineno} {name} takes "
+                       f"{_parameter_count(node)} parameters (> {MAX_PUBLIC_PARAMETERS}: use an "
+                       "options object)")
+        if node.args.kwarg is not None and name not in KEYWORD_FACTORIES:
+            bad.append(f"{path.relative_to(ROOT)}:{node.lineno} {name} takes "
+                       f"**{node.args.kwarg.arg} (name its parameters)")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_public_name_twice_for_the_two_input_kinds():
+    """One entry point per job for either input kind (`Tensions`, `Displacements`): no public
+    function `x_displacement` beside `x`, and no result type per kind. The inputs themselves
+    (`Tensions`, `Displacements`, the profile classes) are named by their kind."""
+    exported = _exported_names()
+    twins = []
+    for name in sorted(exported):
+        lower = name.lower()
+        for token in KIND_TOKENS:
+            for form in (f"_{token}", f"{token}_"):
+                stripped = lower.replace(form, "")
+                if stripped != lower and stripped in {n.lower() for n in exported}:
+                    twins.append(f"{name} beside {stripped}")
+        if name[0].isupper() and name.startswith(("Displacement", "Tension")) and name.endswith(
+                ("Solution", "Result", "Jacobian", "Statics")):
+            twins.append(f"{name}: a result type of one input kind")
+    assert not twins, "public names per input kind:\n" + "\n".join(twins)

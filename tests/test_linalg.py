@@ -31,7 +31,7 @@ OPTIONS = cr.ModelOptions(friction="smooth")
 
 
 def accelerations(q, qd, t):
-    return cr.accelerations(ROBOT, q, qd, t, OPTIONS)
+    return cr.model.accelerations(ROBOT, q, qd, t, OPTIONS)
 
 
 BATCHED = jax.jit(jax.vmap(accelerations))

@@ -91,7 +91,9 @@ def paper():
 def paper_rest(paper):
     """The zero-tension equilibria: MuJoCo's (qpos, tip) and cr_jax's frictionless solution."""
     robot = paper.robot
-    return paper.equilibrium(np.zeros(3)), cr.solve_statics(robot, np.zeros(3), friction="none")
+    return paper.equilibrium(np.zeros(3)), cr.solve_statics(
+        robot, np.zeros(3), friction_bound="none"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -133,19 +135,20 @@ def test_hinges_follow_cr_jax_coordinates_to_first_order(two_segment_robot):
     mj = MujocoRobot(robot)
     q = np.random.default_rng(0).uniform(-1.0, 1.0, (robot.n_disks, 3)) * [0.05, 0.05, 1e-3]
     mj.static_force((q * _angle_scale(robot)).ravel(), np.zeros(robot.n_cables))
-    kin = cr.forward_kinematics(q, robot.segment_length)
-    straight = cr.forward_kinematics(np.zeros_like(q), robot.segment_length)
+    kin = cr.model.forward_kinematics(q, robot.segment_length)
+    straight = cr.model.forward_kinematics(np.zeros_like(q), robot.segment_length)
     moved = np.max(np.abs(np.asarray(kin.positions - straight.positions)))
     assert moved > 1e-5
     np.testing.assert_allclose(mj.data.xpos[1:], kin.positions[1:], rtol=0, atol=1e-3 * moved)
-    np.testing.assert_allclose(mj.data.xmat[1:].reshape(-1, 3, 3), kin.rotations[1:],
-                               rtol=0, atol=1e-5)
-    holes = np.asarray(cr.hole_positions(robot, kin))
+    np.testing.assert_allclose(
+        mj.data.xmat[1:].reshape(-1, 3, 3), kin.rotations[1:], rtol=0, atol=1e-5
+    )
+    holes = np.asarray(cr.model.hole_positions(robot, kin))
     for j, tie in enumerate(robot.tie_disk):
         for i in range(tie + 1):
             site = mj.model.site(f"hole_{i}_{j + 1}").id
             np.testing.assert_allclose(mj.data.site_xpos[site], holes[i, j], atol=1e-3 * moved)
-    lengths = np.asarray(cr.cable_lengths(robot, kin))
+    lengths = np.asarray(cr.model.cable_lengths(robot, kin))
     np.testing.assert_allclose(mj.data.ten_length, lengths, rtol=0, atol=1e-3 * moved)
 
 
@@ -163,8 +166,10 @@ def test_a_tension_pulls_its_cable_in(paper):
     robot = paper.robot
     ctrl = np.array([0.2, 0.0, 0.0])
     (_, rest), (_, pulled) = paper.equilibrium(np.zeros(3)), paper.equilibrium(ctrl)
-    move_cr = np.asarray(cr.solve_statics(robot, ctrl, friction="none").disk_positions[-1]
-                         - cr.solve_statics(robot, np.zeros(3), friction="none").disk_positions[-1])
+    move_cr = np.asarray(
+        cr.solve_statics(robot, ctrl, friction_bound="none").disk_positions[-1]
+        - cr.solve_statics(robot, np.zeros(3), friction_bound="none").disk_positions[-1]
+    )
     move = pulled - rest
     assert move[0] > 5e-3
     np.testing.assert_allclose(move, move_cr, rtol=0, atol=0.02 * np.linalg.norm(move_cr))
@@ -182,7 +187,8 @@ def test_natural_frequencies_and_damping_match_modal_analysis(paper, paper_rest,
     omega = np.sqrt(lam[:2])
     np.testing.assert_allclose(omega / (2 * np.pi), modes.frequencies[:2], rtol=0.01)
     zeta = np.einsum("in,i,in->n", shapes[:, :2], paper.model.dof_damping, shapes[:, :2]) / (
-        2 * omega)
+        2 * omega
+    )
     np.testing.assert_allclose(zeta, modes.damping_ratios[:2], rtol=0.01)
 
 

@@ -58,8 +58,14 @@ def test_first_frequency_matches_fft_of_free_response(robot, modes):
     of disk 1's vertical (x0) displacement sits at the first in-plane frequency."""
     # Same options, sample count and solver as test_dynamics' conservative runs (one compile).
     ts = np.linspace(0.0, 2.0, 401)
-    res = cr_jax.simulate(robot, [0.0, 0.0, 0.0], ts=ts, initial="straight", friction="none",
-                       damping=False, solver="dopri8", rtol=1e-9)
+    res = cr_jax.simulate(
+        robot,
+        [0.0, 0.0, 0.0],
+        ts,
+        initial="straight",
+        model=cr_jax.ModelOptions(friction="none", damping=False),
+        integrator=cr_jax.Integrator(rtol=1e-9, solver="dopri8"),
+    )
     assert res.success
     x = np.asarray(res.disk_positions[:, 0, 0])
     x = (x - x.mean()) * np.hanning(x.size)

@@ -39,8 +39,8 @@ def test_job_writes_every_file_and_converges(paper_run):
     for name in FIGURES:
         data = (out / name).read_bytes()
         assert data[:8] == PNG_MAGIC and len(data) > 5_000, name
-    assert summary["all_converged"] is True and summary["failures"] == []
-    assert all(c["converged"] and c["residual"] < 1e-8 for c in summary["cases"])
+    assert summary["all_success"] is True and summary["failures"] == []
+    assert all(c["success"] and c["residual"] < 1e-8 for c in summary["cases"])
     # 1 gravity + 12 cable-1 + 3 cable-2 exact-friction solves, 8 with 3-iteration friction
     assert len(summary["cases"]) == 24
     assert summary["timings_s"]["total_s"] > 0

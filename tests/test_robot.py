@@ -177,12 +177,12 @@ def test_solve_statics_rejects_bad_tensions(paper_robot, tensions, match):
 @pytest.mark.parametrize("mode", ["sliding", "Loading", "", "static"])
 def test_solve_statics_rejects_bad_friction_mode(paper_robot, mode):
     with pytest.raises(ValueError, match=r"friction must be one of"):
-        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction=mode)
+        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction_bound=mode)
 
 
 def test_solve_statics_rejects_bad_friction_array(paper_robot):
     with pytest.raises(ValueError, match=r"friction array must broadcast"):
-        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction=np.zeros((3, 3)))
+        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction_bound=np.zeros((3, 3)))
 
 
 @pytest.mark.parametrize("value", [1.5, -2.0, math.nan])
@@ -191,7 +191,7 @@ def test_solve_statics_rejects_friction_factor_outside_unit_interval(paper_robot
     # |s| > 1 the capstan factor (1 + s t)/(1 - s t) is not a physical friction law (friction
     # would exceed the belt-friction bound), and NaN propagates silently into the equilibrium.
     with pytest.raises(ValueError, match=r"friction"):
-        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction=value)
+        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), friction_bound=value)
 
 
 @pytest.mark.parametrize("k", [0, -1, 2.7, 3.0, "3", True])
@@ -209,9 +209,9 @@ def test_solve_statics_rejects_bad_q0(paper_robot, shape):
 @pytest.mark.parametrize("settings", [dict(max_steps=0), dict(max_steps=-3), dict(atol=-1.0),
                                       dict(atol=math.nan), dict(max_step=0.0),
                                       dict(max_step=-0.5), dict(rtol=math.nan)])
-def test_solve_statics_rejects_bad_solver_keywords(paper_robot, settings):
+def test_solver_rejects_bad_settings(settings):
     with pytest.raises(ValueError, match=rf"StaticsSolver: {next(iter(settings))}"):
-        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), **settings)
+        cr_jax.StaticsSolver(**settings)
 
 
 def negative_modulus(robot):
@@ -256,7 +256,7 @@ def test_check_robot_cache_tells_robots_apart(paper_robot):
 def test_segment_tensions_iterated_rejects_zero_iterations(small_robot):
     eta = jnp.zeros((3, 3))
     with pytest.raises(ValueError, match=r"friction iterations must be >= 1"):
-        cr_jax.segment_tensions_iterated(small_robot, jnp.ones(3), eta, -jnp.ones((3, 3)), 0)
+        cr_jax.model.segment_tensions_iterated(small_robot, jnp.ones(3), eta, -jnp.ones((3, 3)), 0)
 
 
 # -- serialisation -------------------------------------------------------------------------------
@@ -385,7 +385,7 @@ def tip_x_of_e(e):
 
 def robot_jacobian(robot):
     """∂(tip position)/∂(every Robot leaf) at T_GRAD, loading friction (shared program)."""
-    s = cr_jax.friction_sign(robot, "loading")
+    s = cr_jax.model.friction_sign(robot, "loading")
     return helpers.statics_tip_jacfwd(robot, jnp.asarray(T_GRAD), s)[0]
 
 

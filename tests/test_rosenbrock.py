@@ -41,7 +41,7 @@ def _fixed(h):
 
 
 def _fixed_run(robot, tensions, h, model=FRICTIONLESS, initial="equilibrium"):
-    res = cr_jax.simulate(robot, tensions, ts=TS_SHORT, initial=initial, model=model,
+    res = cr_jax.simulate(robot, tensions, TS_SHORT, initial=initial, model=model,
                           integrator=_fixed(h))
     assert int(res.status) == 0
     return res
@@ -50,7 +50,7 @@ def _fixed_run(robot, tensions, h, model=FRICTIONLESS, initial="equilibrium"):
 @pytest.fixture(scope="module")
 def reference(robot):
     """The 5 N step with friction and damping, 1 s, Tsit5 at rtol 1e-10."""
-    res = cr_jax.simulate(robot, STEP, ts=TS, integrator=cr_jax.Integrator(rtol=1e-10))
+    res = cr_jax.simulate(robot, STEP, TS, integrator=cr_jax.Integrator(rtol=1e-10))
     assert int(res.status) == 0
     return np.asarray(res.tip_position)
 
@@ -62,7 +62,7 @@ def _adaptive(robot):
     """The 5 N step with friction and damping, 1 s, ROS34PW2 at rtol 1e-6 (run once)."""
     if not _ADAPTIVE:
         _ADAPTIVE["run"] = cr_jax.simulate(
-            robot, STEP, ts=TS, integrator=cr_jax.Integrator(solver="ros34pw2", rtol=1e-6))
+            robot, STEP, TS, integrator=cr_jax.Integrator(solver="ros34pw2", rtol=1e-6))
     return _ADAPTIVE["run"]
 
 

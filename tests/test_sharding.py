@@ -27,7 +27,7 @@ SCRIPT = textwrap.dedent("""
     robot = cr.paper_robot(n_disks=2)
     tensions = np.random.default_rng(0).uniform(0.0, 5.0, (7, 3))
     # chunk_size 3 is rounded up to 4, a multiple of the 2 devices; 7 rows make 2 chunks.
-    sweep = cr.sweep_statics(robot, tensions, chunk_size=3)
+    sweep = cr.sweep_statics(robot, tensions, batching=cr.Batching(chunk_size=3))
     jax.device_put = device_put
     shardings = [p for p in placed if isinstance(p, jax.sharding.NamedSharding)]
     assert len(shardings) == 2 and all(p.mesh.size == 2 for p in shardings), placed
@@ -49,7 +49,7 @@ SCRIPT = textwrap.dedent("""
     # still integrate the cable tensions (no initial equilibrium to compile).
     options = dict(integrator=integrator, initial="straight",
                    model=cr.ModelOptions(friction="none", energy=False))
-    batch = cr.simulate_batch(small, profiles, 0.02, chunk_size=3, **options)
+    batch = cr.simulate(small, profiles, 0.02, batching=cr.Batching(chunk_size=3), **options)
     jax.device_put = device_put
     shardings = [p for p in placed if isinstance(p, jax.sharding.NamedSharding)]
     assert shardings and all(p.mesh.size == 2 for p in shardings), placed
@@ -69,7 +69,7 @@ SCRIPT = textwrap.dedent("""
     paper = cr.paper_robot()  # 24 x 24 matrices: the hang needs kernels of some size
     qs, ts = rng.normal(size=(256, 8, 3)), rng.uniform(0.0, 5.0, (256, 3))
     def loop(q, t):
-        acc = jax.vmap(lambda q, v, t: cr.accelerations(paper, q, v, t))
+        acc = jax.vmap(lambda q, v, t: cr.model.accelerations(paper, q, v, t))
         v = jax.lax.fori_loop(0, 300, lambda i, v: v + 1e-6 * acc(q, v, t), q)
         sol = jax.vmap(lambda t: cr.solve_statics(paper, t, throw=False))(t)
         return v, sol.q

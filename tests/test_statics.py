@@ -6,21 +6,23 @@ from __future__ import annotations
 import math
 
 import helpers
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cr_jax
-from cr_jax import friction_sign
+from cr_jax.model import friction_sign
 
 MODES = ("none", "loading", "unloading")
 
 
 def solve(tensions, friction="loading", robot=None, **kw):
     robot = cr_jax.paper_robot() if robot is None else robot
-    return cr_jax.solve_statics(robot, jnp.asarray(tensions, dtype=jnp.float64),
-                                friction=friction, **kw)
+    return cr_jax.solve_statics(
+        robot, jnp.asarray(tensions, dtype=jnp.float64), friction_bound=friction, **kw
+    )
 
 
 def q_distance(a, b, robot) -> float:
@@ -30,7 +32,7 @@ def q_distance(a, b, robot) -> float:
 
 def check_equilibrium(robot, sol, tensions, mode):
     """converged, small reported residual, and Q(q*) ≈ 0 re-evaluated independently."""
-    assert bool(sol.converged), sol.message
+    assert bool(sol.success), sol.message
     angle = helpers.angle_scale(robot)
     stiffness_q = np.max(np.abs(np.asarray(robot.stiffness) * np.asarray(sol.q) / angle))
     tol = 1e-12 + 1e-10 * stiffness_q  # the solver's own stopping rule (N m per rad)
@@ -158,8 +160,15 @@ def test_cables_2_and_3_are_mirror_images_with_gravity(mode):
 # -- robustness ---------------------------------------------------------------------------------
 
 LOADS = [(t, 0.0, 0.0) for t in (0.5, 2.5, 5.0, 7.5, 10.0)] + [
-    (0.0, 10.0, 0.0), (0.0, 0.0, 10.0), (0.0, 3.0, 0.0),
-    (10.0, 10.0, 0.0), (3.0, 7.0, 10.0), (10.0, 10.0, 10.0), (0.0, 10.0, 10.0), (1.0, 0.0, 9.0)]
+    (0.0, 10.0, 0.0),
+    (0.0, 0.0, 10.0),
+    (0.0, 3.0, 0.0),
+    (10.0, 10.0, 0.0),
+    (3.0, 7.0, 10.0),
+    (10.0, 10.0, 10.0),
+    (0.0, 10.0, 10.0),
+    (1.0, 0.0, 9.0),
+]
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -191,12 +200,12 @@ def test_warm_start_takes_fewer_newton_steps(paper_robot):
     warm_array = solve((9.5, 0.5, 0.0), q0=np.asarray(near.q))
     for sol in (cold, warm, warm_array):
         check_equilibrium(paper_robot, sol, (9.5, 0.5, 0.0), "loading")
-    assert int(warm.iterations) < int(cold.iterations)
-    assert int(warm_array.iterations) == int(warm.iterations)
+    assert int(warm.num_steps) < int(cold.num_steps)
+    assert int(warm_array.num_steps) == int(warm.num_steps)
     assert q_distance(warm.q, cold.q, paper_robot) < 1e-8
     # Starting at the solution: at most one (tiny) step.
     again = solve((9.5, 0.5, 0.0), q0=cold)
-    assert int(again.iterations) <= 1
+    assert int(again.num_steps) <= 1
 
 
 QUASI_NEWTON_ONLY = dict(continuation=False)
@@ -208,17 +217,19 @@ def test_non_convergence_raises_or_reports_status(paper_robot):
         solve((10.0, 0.0, 0.0), solver=one_step)
     sol = solve((10.0, 0.0, 0.0), solver=one_step, throw=False)
     assert int(sol.status) == 1
-    assert not bool(sol.converged)
-    assert int(sol.iterations) == 1
+    assert not bool(sol.success)
+    assert int(sol.num_steps) == 1
     assert float(sol.residual) > 1e-6
-    assert sol.message == cr_jax.STATUS_MESSAGES[1] == "step limit reached without meeting " \
-        "the tolerance"
+    assert (
+        sol.message == cr_jax.RESULTS[cr_jax.RESULTS.max_steps_reached] == "step limit reached "
+        "without meeting the tolerance"
+    )
     # The limit bounds the whole solve: the continuation fallback (the default) gets the steps
     # the quasi-Newton solve left, none here.
-    sol = solve((10.0, 0.0, 0.0), max_steps=1, throw=False)
+    sol = solve((10.0, 0.0, 0.0), solver=cr_jax.StaticsSolver(max_steps=1), throw=False)
     assert (int(sol.status), int(sol.num_steps), float(sol.load_fraction)) == (1, 1, 1.0)
     # With 6 steps the quasi-Newton solve converges (status 0) within the limit.
-    sol = solve((10.0, 0.0, 0.0), max_steps=6, throw=False)
+    sol = solve((10.0, 0.0, 0.0), solver=cr_jax.StaticsSolver(max_steps=6), throw=False)
     assert int(sol.status) == 0 and int(sol.num_steps) <= 6
     assert q_distance(sol.q, solve((10.0, 0.0, 0.0)).q, paper_robot) < 1e-9
 
@@ -232,14 +243,20 @@ def test_restart_limit_has_its_own_status(paper_robot):
     assert sol.message == "line search failed repeatedly (restart limit)"
     with pytest.raises(cr_jax.NonConvergenceError, match="restart limit"):
         solve((500.0, 0.0, 0.0), solver=quasi_newton)
-    # The codes 0-2 keep their meaning.
-    assert [cr_jax.STATUS_MESSAGES[k].split()[0] for k in range(7)] == [
-        "converged", "step", "non-finite", "invalid", "line", "no", "no"]
+    # The status codes are the positions of the RESULTS members, whatever the solve.
+    names = ("successful", "max_steps_reached", "non_finite", "invalid_input",
+             "line_search_failed", "continuation_failed", "implausible_shape")
+    for code, name in enumerate(names):
+        coded = eqx.tree_at(lambda s: s.status, sol, jnp.asarray(code, jnp.int32))
+        assert bool(coded.result == getattr(cr_jax.RESULTS, name)), name
+        assert coded.message == cr_jax.RESULTS[getattr(cr_jax.RESULTS, name)]
 
 
 @jax.jit
 def batch_solve(robot, tensions, s):
-    return jax.vmap(lambda t: cr_jax.solve_statics(robot, t, friction=s, throw=False))(tensions)
+    return jax.vmap(lambda t: cr_jax.solve_statics(robot, t, friction_bound=s, throw=False))(
+        tensions
+    )
 
 
 def test_vmap_over_tensions(paper_robot):
@@ -269,8 +286,8 @@ def test_invalid_row_under_vmap_gets_a_status_not_an_error(paper_robot):
     assert np.all(np.isinf(np.asarray(sols.residual)[1:3]))
     for field in ("q", "disk_positions", "disk_rotations", "segment_tensions"):
         assert np.all(np.isfinite(np.asarray(getattr(sols, field)))), field
-    assert sols.message == cr_jax.STATUS_MESSAGES[3]
-    assert cr_jax.STATUS_MESSAGES[3].startswith("invalid input (non-finite or negative tensions)")
+    assert sols.message == cr_jax.RESULTS[cr_jax.RESULTS.invalid_input]
+    assert sols.message.startswith("invalid input (non-finite or negative inputs)")
     for k in (0, 3):
         single = helpers.paper_solution(tuple(float(x) for x in batch[k]), "loading")
         assert q_distance(sols.q[k], single.q, paper_robot) < 1e-9
@@ -309,7 +326,7 @@ def test_tip_jacobian_forward_reverse_and_central_differences(paper_robot, mode)
 
 
 def tip_x(robot, tensions, s):
-    return cr_jax.solve_statics(robot, tensions, friction=s, throw=False).tip_position[0]
+    return cr_jax.solve_statics(robot, tensions, friction_bound=s, throw=False).tip_position[0]
 
 
 @jax.jit
@@ -338,13 +355,16 @@ def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
     tensions = jnp.array([2.0, 0.0, 0.0])
     force = jnp.array([0.0, 0.3, -0.2])  # N, base frame
     load = cr_jax.ExternalLoad.tip(robot, force=force)
-    sol = cr_jax.solve_statics(robot, tensions, friction="none", load=load)
+    sol = cr_jax.solve_statics(robot, tensions, friction_bound="none", load=load)
 
     def potential(q):
-        kin = cr_jax.forward_kinematics(q, robot.segment_length)
-        return (cr_jax.elastic_energy(robot, q) + cr_jax.gravity_energy(robot, kin)
-                + jnp.dot(tensions, cr_jax.cable_lengths(robot, kin))
-                - jnp.dot(force, kin.positions[-1]))
+        kin = cr_jax.model.forward_kinematics(q, robot.segment_length)
+        return (
+            cr_jax.model.elastic_energy(robot, q)
+            + cr_jax.model.gravity_energy(robot, kin)
+            + jnp.dot(tensions, cr_jax.model.cable_lengths(robot, kin))
+            - jnp.dot(force, kin.positions[-1])
+        )
 
     length = robot.segment_length
     per_radian = jnp.stack([length, length, jnp.ones_like(length)], -1)  # q -> rad of bend/twist
@@ -356,20 +376,6 @@ def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
 
 
 # -- solver settings (StaticsSolver) ------------------------------------------------------------
-
-
-def test_solver_object_equals_the_keywords(paper_robot):
-    settings = dict(atol=1e-13, rtol=1e-11, max_steps=50, max_step=0.3)
-    by_keywords = solve((6.0, 1.0, 0.0), **settings)
-    by_object = solve((6.0, 1.0, 0.0), solver=cr_jax.StaticsSolver(**settings))
-    for field in ("q", "disk_positions", "residual", "num_steps", "status"):
-        np.testing.assert_array_equal(np.asarray(getattr(by_object, field)),
-                                      np.asarray(getattr(by_keywords, field)))
-    # The defaults are StaticsSolver's, and `iterations` is the older name of `num_steps`.
-    default = solve((6.0, 1.0, 0.0))
-    explicit = solve((6.0, 1.0, 0.0), solver=cr_jax.StaticsSolver())
-    np.testing.assert_array_equal(np.asarray(explicit.q), np.asarray(default.q))
-    assert int(default.iterations) == int(default.num_steps) > 0
 
 
 @pytest.mark.parametrize(
@@ -396,10 +402,9 @@ def test_invalid_solver_settings_raise(settings, match):
         cr_jax.StaticsSolver(**settings)
 
 
-def test_solver_and_keywords_together_raise(paper_robot):
-    with pytest.raises(ValueError, match="not both"):
-        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), solver=cr_jax.StaticsSolver(),
-                             atol=1e-10)
+def test_solver_must_be_a_statics_solver(paper_robot):
+    with pytest.raises(TypeError):  # the tolerances are fields of StaticsSolver, not keywords
+        cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), atol=1e-10)
     with pytest.raises(ValueError, match="StaticsSolver"):
         cr_jax.solve_statics(paper_robot, (1.0, 0.0, 0.0), solver={"atol": 1e-10})
     with pytest.raises(ValueError, match="StaticsSolver"):

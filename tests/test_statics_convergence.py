@@ -3,7 +3,7 @@ otherwise: a property test over random robots (the generator of scripts/statics_
 fixed seed), solved batched under `vmap` with the default solver.
 
 Every status is checked against an independent evaluation: the residual from
-`cr_jax.generalized_forces` (at the reported load fraction), and the shape's plausibility from
+`cr_jax.model.generalized_forces` (at the reported load fraction), and the shape's plausibility from
 the disk poses with numpy.
 """
 
@@ -28,7 +28,7 @@ study = helpers.load_script("statics_convergence")
 def scaled_residual(robot, q, tensions, s, fraction):
     """max |Q| (N m per radian) at load fraction `fraction`: tensions and gravity scaled."""
     scaled = eqx.tree_at(lambda r: r.gravity, robot, fraction * robot.gravity)
-    forces = cr_jax.generalized_forces(scaled, q, fraction * tensions, friction=s)
+    forces = cr_jax.model.generalized_forces(scaled, q, fraction * tensions, friction=s)
     length = robot.segment_length[:, None]
     return jnp.max(jnp.abs(forces * jnp.concatenate([1 / length, 1 / length,
                                                         jnp.ones_like(length)], axis=1)))

@@ -31,7 +31,7 @@ def _run(times, values, robot=ROBOT, **kwargs):
 
 
 def _tip_x(tensions, friction, robot=ROBOT) -> float:
-    return float(cr.solve_statics(robot, tensions, friction=friction).tip_position[0])
+    return float(cr.solve_statics(robot, tensions, friction_bound=friction).tip_position[0])
 
 
 def _random_states(key, n, robot):
@@ -40,8 +40,11 @@ def _random_states(key, n, robot):
     q = jax.random.normal(kq, (n,) + shape) * jnp.array([3.0, 3.0, 0.05])
     qd = jax.random.normal(kv, (n,) + shape) * jnp.array([30.0, 30.0, 0.5])
     # ζ up to 3x the band (|ζ/β| > 1: the clip after a load drop) around the β of ~5 N.
-    zeta = jax.random.uniform(kz, (n, robot.n_disks - 1, robot.n_cables), minval=-1.0,
-                              maxval=1.0) * 3.0 * jnp.sqrt(1.0 + 2.0 * 0.004 * 5.0 / 1e-3)
+    zeta = (
+        jax.random.uniform(kz, (n, robot.n_disks - 1, robot.n_cables), minval=-1.0, maxval=1.0)
+        * 3.0
+        * jnp.sqrt(1.0 + 2.0 * 0.004 * 5.0 / 1e-3)
+    )
     tensions = jax.random.uniform(kt, (n, robot.n_cables), maxval=8.0)
     return q, qd, zeta, tensions
 
@@ -49,11 +52,17 @@ def _random_states(key, n, robot):
 @jax.jit
 def _power_terms(robot, q, qd, zeta, tensions):
     """(-P_fric, Ė_b, D, accelerations, ζ̇) of the stiction law at one state."""
-    st = cr.kane_state(robot, q, qd, tensions, STICTION, friction_state=zeta)
-    stored_rate = jax.jvp(lambda z: cr.presliding_energy(robot, z), (zeta,),
-                          (st.friction_state_rate,))[1]
-    return (-st.power_friction, stored_rate, st.power_dissipation, st.accelerations(),
-            st.friction_state_rate)
+    st = cr.model.kane_state(robot, q, qd, tensions, STICTION, friction_state=zeta)
+    stored_rate = jax.jvp(
+        lambda z: cr.model.presliding_energy(robot, z), (zeta,), (st.friction_state_rate,)
+    )[1]
+    return (
+        -st.power_friction,
+        stored_rate,
+        st.power_dissipation,
+        st.accelerations(),
+        st.friction_state_rate,
+    )
 
 
 def test_friction_never_generates_energy_on_random_states():
@@ -72,9 +81,11 @@ def test_friction_never_generates_energy_on_random_states():
 def test_zero_friction_is_frictionless_exactly():
     robot = cr.paper_robot(n_disks=4, friction_coefficient=0.0)
     q, qd, zeta, tensions = _random_states(jax.random.PRNGKey(1), 8, robot)
-    _, _, dissipation, qdd, zeta_rate = jax.vmap(
-        _power_terms, in_axes=(None, 0, 0, 0, 0))(robot, q, qd, zeta, tensions)
-    frictionless = jax.jit(jax.vmap(lambda *a: cr.accelerations(robot, *a, friction="none")))(
+    _, _, dissipation, qdd, zeta_rate = jax.vmap(_power_terms, in_axes=(None, 0, 0, 0, 0))(
+        robot, q, qd, zeta, tensions
+    )
+    none = cr.ModelOptions(friction="none")
+    frictionless = jax.jit(jax.vmap(lambda *a: cr.model.accelerations(robot, *a, none)))(
         q, qd, tensions)
     # The same equations; the two compiled programs only round differently (~1e-13).
     np.testing.assert_allclose(np.asarray(qdd), np.asarray(frictionless), rtol=1e-11,
@@ -85,22 +96,24 @@ def test_zero_friction_is_frictionless_exactly():
 @jax.jit
 def _coupling_matrices(robot, q, qd, tensions, zeta):
     """A, B of `PreslidingCoupling` and their forward-mode counterparts, and K_p."""
-    _, _, coupling = cr.newton_blocks(robot, q, qd, tensions, STICTION, zeta)
+    _, _, coupling = cr.model.newton_blocks(robot, q, qd, tensions, STICTION, zeta)
     n3 = 3 * robot.n_disks
 
     def rate_of(v):
-        return cr.kane_state(robot, q, v.reshape(q.shape), tensions, STICTION,
-                             friction_state=zeta).friction_state_rate
+        return cr.model.kane_state(
+            robot, q, v.reshape(q.shape), tensions, STICTION, friction_state=zeta
+        ).friction_state_rate
 
     def force_of(z):
-        st = cr.kane_state(robot, q, qd, tensions, STICTION, friction_state=z)
+        st = cr.model.kane_state(robot, q, qd, tensions, STICTION, friction_state=z)
         return st.mass_matrix @ st.accelerations().reshape(n3)
 
     a_exact = jax.jacfwd(rate_of)(qd.reshape(n3)).reshape(-1, n3)
     b_exact = jax.jacfwd(force_of)(zeta).reshape(n3, -1)
     a_ours = jax.vmap(coupling.rate, out_axes=-1)(jnp.eye(n3)).reshape(-1, n3)
     b_ours = jax.vmap(coupling.force, out_axes=-1)(
-        jnp.eye(zeta.size).reshape((zeta.size,) + zeta.shape)).reshape(n3, -1)
+        jnp.eye(zeta.size).reshape((zeta.size,) + zeta.shape)
+    ).reshape(n3, -1)
     return a_exact, b_exact, a_ours, b_ours, coupling.stiffness()
 
 
@@ -111,8 +124,13 @@ def test_presliding_coupling_matches_autodiff():
     q, qd, _, _ = _random_states(jax.random.PRNGKey(2), 1, robot)
     q, qd = q[0] * 0.3, qd[0]
     tensions = jnp.array([4.0, 1.0, 2.0])
-    beta = cr.presliding_scale(robot, cr.contact_angles(cr.cable_segments(
-        robot, cr.forward_kinematics(q, robot.segment_length))[0]), tensions)
+    beta = cr.model.presliding_scale(
+        robot,
+        cr.model.contact_angles(
+            cr.model.cable_segments(robot, cr.model.forward_kinematics(q, robot.segment_length))[0]
+        ),
+        tensions,
+    )
     zeta = 0.5 * beta * jnp.asarray(np.random.default_rng(3).uniform(-1, 1, beta.shape))
     a_exact, b_exact, a_ours, b_ours, k_ours = _coupling_matrices(robot, q, qd, tensions, zeta)
     assert np.max(np.abs(a_exact)) > 0 and np.max(np.abs(b_exact)) > 0
@@ -203,7 +221,7 @@ def test_statics_with_history_follow_the_slow_dynamics(ramp_result):
     same law gives the rest states of the slow dynamics (to the dynamics' overshoot)."""
     _, values = _ramps()
     history = cr.solve_statics_history(ROBOT, values)
-    assert history.all_converged
+    assert history.all_success
     x_static = np.asarray(history.tip_position[:, 0])
     x_dynamic = np.asarray(ramp_result.tip_position[:, 0])
     for k, sample, tensions in ((60, 150, [5.0, 0, 0]), (-1, -1, [2.0, 0, 0])):
@@ -214,9 +232,10 @@ def test_statics_with_history_follow_the_slow_dynamics(ramp_result):
     smooth = eqx.tree_at(lambda r: r.friction_coefficient, ROBOT, jnp.asarray(0.0, jnp.float64))
     free = cr.solve_statics_history(smooth, values)
     for k in (30, 60, 120):
-        ref = cr.solve_statics(smooth, values[k], friction="none")
-        np.testing.assert_allclose(np.asarray(free.tip_position[k]),
-                                   np.asarray(ref.tip_position), atol=1e-10)
+        ref = cr.solve_statics(smooth, values[k], friction_bound="none")
+        np.testing.assert_allclose(
+            np.asarray(free.tip_position[k]), np.asarray(ref.tip_position), atol=1e-10
+        )
     with pytest.raises(ValueError, match="negative tension"):
         cr.solve_statics_history(ROBOT, -values)
 
@@ -229,13 +248,14 @@ def test_step_rests_inside_the_band_at_the_statics_of_its_friction_state(step_re
     s_end = np.asarray(res.friction_factor[-1])
     assert np.max(np.abs(s_end)) > 0.3  # the contacts hold friction at rest
     # The rest state is the static equilibrium whose contacts hold these friction factors.
-    held = cr.solve_statics(ROBOT, [5.0, 0.0, 0.0], friction=s_end)
-    np.testing.assert_allclose(np.asarray(held.tip_position), np.asarray(res.tip_position[-1]),
-                               atol=1e-9)
+    held = cr.solve_statics(ROBOT, [5.0, 0.0, 0.0], friction_bound=s_end)
+    np.testing.assert_allclose(
+        np.asarray(held.tip_position), np.asarray(res.tip_position[-1]), atol=1e-9
+    )
 
 
 def test_start_at_the_loading_bound_stays_there():
-    start = cr.solve_statics(ROBOT, [5.0, 0.0, 0.0], friction="loading")
+    start = cr.solve_statics(ROBOT, [5.0, 0.0, 0.0], friction_bound="loading")
     times = np.linspace(0.0, DURATION, SAMPLES)
     values = np.zeros((SAMPLES, 3))
     values[:, 0] = 5.0
@@ -252,10 +272,22 @@ def test_stiction_inputs_are_checked():
     with pytest.raises(ValueError, match="friction_iterations must be None"):
         cr.ModelOptions(friction="stiction", friction_iterations=3)
     with pytest.raises(ValueError, match="initial_friction"):
-        cr.simulate(ROBOT, [1.0, 0, 0], 0.01, friction="sat", initial_friction="loading")
+        cr.simulate(
+            ROBOT,
+            [1.0, 0, 0],
+            0.01,
+            initial_friction="loading",
+            model=cr.ModelOptions(friction="sat"),
+        )
     with pytest.raises(ValueError, match="friction_state must have shape"):
-        cr.kane_state(ROBOT, jnp.zeros((4, 3)), jnp.zeros((4, 3)), jnp.ones(3), STICTION,
-                      friction_state=jnp.zeros(3))
+        cr.model.kane_state(
+            ROBOT,
+            jnp.zeros((4, 3)),
+            jnp.zeros((4, 3)),
+            jnp.ones(3),
+            STICTION,
+            friction_state=jnp.zeros(3),
+        )
     with pytest.raises(ValueError, match="presliding_length"):
         cr.paper_robot(presliding_length=0.0)
 

@@ -7,15 +7,14 @@ Modules, bottom to top: `_profiles` (tension and displacement profiles) and `_pr
 stretch, their energy and stiffness); `_state` (scaled state, vector field, approximate
 Jacobian); `_diffrax_adapter` (all reliance on diffrax internals); `_chord` (`KaneChord`, the
 Newton of the ESDIRK solvers); `_rosenbrock` (`KaneRosenbrock`, the linearly implicit solver);
-`_options` (`Integrator`, the legacy-keyword shim; `ModelOptions` lives in `_model`); `_solve`
-(solvers, the one `diffeqsolve` call); `_results`; `_setup` (checks and initial state shared by
-the entry points); the entry points `_simulate`, `_simulate_displacement`, `_batch`,
-`_trajectory`.
+`_options` (`Integrator`; `ModelOptions` lives in `_model`); `_solve` (solvers, the one
+`diffeqsolve` call); `_results`; `_setup` (checks and initial state shared by the entry
+points); `_run` (one compiled integration and its result); `_single` (one run, and the checks
+and start of a displacement drive), `_batch` (a batch in chunks); the entry points `_simulate`
+(`simulate`) and `_trajectory` (`tip_trajectory_fn`).
 """
 
 from ._batch import DEFAULT_CHUNK as DEFAULT_CHUNK
-from ._batch import simulate_batch as simulate_batch
-from ._batch import simulate_batch_displacement as simulate_batch_displacement
 from ._chord import KaneChord as KaneChord
 from ._options import DEFAULT_SOLVER as DEFAULT_SOLVER
 from ._options import DERIVATIVE_DT0 as DERIVATIVE_DT0
@@ -45,6 +44,5 @@ from ._rosenbrock import KaneRosenbrock as KaneRosenbrock
 from ._setup import initial_state as initial_state
 from ._setup import output_times as output_times
 from ._simulate import simulate as simulate
-from ._simulate_displacement import simulate_displacement as simulate_displacement
 from ._solve import make_solver as make_solver
 from ._trajectory import tip_trajectory_fn as tip_trajectory_fn

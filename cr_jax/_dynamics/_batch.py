@@ -1,8 +1,8 @@
-"""Dynamics over batches of input profiles: `simulate_batch` (tensions) and
-`simulate_batch_displacement` (base displacements, as `simulate_displacement`).
+"""Dynamics over batches of inputs (`simulate` given a batch of tensions or displacements):
+`simulate_many`.
 
-One `simulate` per profile of a batch, run by `vmap` over the traced inputs of the integration
-in chunks of `chunk_size` profiles (every chunk has the same shape, the last one is padded by
+One run per member of a batch, by `vmap` over the traced inputs of the integration in chunks of
+`Batching.chunk_size` members (every chunk has the same shape, the last one is padded by
 repeating its last profile, so one compilation serves any batch size and memory stays bounded
 by the chunk). `profiles` is a (B, C) array of constant tensions (a step at t = 0 from the
 initial state), a list of profiles of one type (same static fields: step time, ramp start and
@@ -24,10 +24,17 @@ import math
 import equinox as eqx
 import jax
 
-from .._batching import Progress, batch_sharding, concatenate, default_workers, map_chunks
-from .._model import ModelOptions, Robot
+from .._batching import (
+    Batching,
+    Progress,
+    batch_sharding,
+    concatenate,
+    default_workers,
+    map_chunks,
+)
+from .._model import Robot
 from .._validation import any_tracer, check_positive_int
-from ._options import DERIVATIVE_DT0, Integrator
+from ._options import DERIVATIVE_DT0
 from ._profile_batch import (
     as_profile_batch,
     batch_jump_times,
@@ -37,14 +44,9 @@ from ._profile_batch import (
 )
 from ._profiles import DISPLACEMENT, SampledProfile
 from ._results import BatchSimulationResult, as_batch_result
-from ._setup import initial_traceable, initial_vector, jump_times_between, prepare
-from ._simulate import run_simulation
-from ._simulate_displacement import (
-    check_below_rest,
-    check_extensible,
-    start_state,
-    tendon_rest_lengths,
-)
+from ._run import run_simulation
+from ._setup import initial_traceable, initial_vector, jump_times_between
+from ._single import check_below_rest, check_extensible, start_state, tendon_rest_lengths
 from ._solve import solve_settings
 from ._tendon import DisplacementDrive
 
@@ -67,113 +69,29 @@ def _run_batch(robot, profiles, rest_lengths, model, y0, times, jump_ts, setting
 _run_batch_jit = eqx.filter_jit(_run_batch)
 
 
-def simulate_batch(
-    robot: Robot,
-    profiles,
-    duration: float | None = None,
-    *,
-    ts=None,
-    sample_rate: float = 1000.0,
-    initial="equilibrium",
-    model: ModelOptions | None = None,
-    integrator: Integrator | None = None,
-    chunk_size: int = DEFAULT_CHUNK,
-    workers: int | None = None,
-    progress: bool | None = None,
-    **legacy,
-) -> BatchSimulationResult:
-    """Simulate the robot once per tension profile of a batch (same options for all).
-
-    **Arguments:**
-    - `profiles`: a (B, C) array of constant tensions N (applied from t = 0), a list of B
-      profiles of one type and the same static fields, or a batched profile (every array leaf
-      with a leading axis B; see `stack_profiles`).
-    - `duration`, `ts`, `sample_rate`, `initial`, `model`, `integrator`, `**legacy`: as in
-      `simulate`, shared by the batch (`max_steps` is per profile).
-    - `chunk_size`: profiles per `vmap` call (memory ~ chunk_size x outputs; one compilation
-      for any B). With several local devices (GPUs, or `XLA_FLAGS=
-      --xla_force_host_platform_device_count=K` on CPU) each chunk is split evenly across
-      them (`jax.sharding`, a 1-D mesh over the batch; `chunk_size` is rounded up to a
-      multiple of the device count).
-    - `workers`: chunks run at once on a single CPU device, one per core (default: the cores
-      this process may use; 1 on GPUs and with several devices). A batch smaller than
-      `workers * chunk_size` is cut into `workers` equal chunks. The results do not depend
-      on it: every member's arithmetic is its own.
-    - `progress`: progress bar on stderr (default: for >= 20 simulated seconds).
-
-    Under `jax.jit`/`vmap`/`grad` (traced profiles, robot or load) the whole batch is one
-    `vmap` without chunks or value checks (`dt0` then defaults to `DERIVATIVE_DT0`); read
-    `status`. For derivatives `tip_trajectory_fn` (with its largest step) is the safer tool.
-
-    **Returns:** a `BatchSimulationResult` (numpy-backed when called eagerly); a failed
-    integration is reported per profile in `status` (its unreached samples are NaN).
-    """
-    prep = prepare("simulate_batch", robot, duration, ts, sample_rate, model, integrator, legacy)
-    batched, b = as_profile_batch(robot, profiles)
-    traced = any_tracer(batched, robot, prep.model, initial)
-    if not traced:  # all checks before the (compiled) initial equilibrium
-        check_batch_values(batched, prep.times)
-        chunk, workers = _chunking(b, chunk_size, workers)
-    q0, qd0 = initial_traceable(robot, initial)
-    y0 = initial_vector(robot, q0, qd0, prep.model)
-    if traced:
-        return _traced_batch(robot, batched, b, None, prep, y0)
-    return _chunked_batch("simulate_batch", robot, batched, b, None, prep, y0, chunk, workers,
-                          progress)
-
-
-def simulate_batch_displacement(
-    robot: Robot,
-    profiles,
-    duration: float | None = None,
-    *,
-    ts=None,
-    sample_rate: float = 1000.0,
-    initial="equilibrium",
-    pretension=None,
-    model: ModelOptions | None = None,
-    integrator: Integrator | None = None,
-    chunk_size: int = DEFAULT_CHUNK,
-    workers: int | None = None,
-    progress: bool | None = None,
-) -> BatchSimulationResult:
-    """`simulate_displacement` once per displacement profile of a batch (motors; same robot,
-    pre-tension and options for all), in chunks as `simulate_batch`.
-
-    **Arguments:**
-    - `profiles`: a (B, C) array of constant base displacements m (applied from t = 0), a list
-      of B displacement profiles of one type and the same static fields (`StepDisplacement`,
-      `RampDisplacement`, ...), or a batched one (every array leaf with a leading axis B;
-      `stack_profiles`). Finite; no cable pulled in by its whole rest length (checked at the
-      output times).
-    - `initial`, `pretension`: as in `simulate_displacement` (a `DisplacementSolution`, q or
-      (q, q̇) as well), shared by the batch.
-    - `duration`, `ts`, `sample_rate`, `model`, `integrator`, `chunk_size`, `workers`,
-      `progress`: as in `simulate_batch`.
-
-    The robot's cables must be extensible (`Robot(tendon_stiffness=...)`), as for
-    `simulate_displacement`. Under `jax.jit`/`vmap`/`grad` the whole batch is one `vmap` (as in
-    `simulate_batch`).
-
-    **Returns:** a `BatchSimulationResult` whose members are those of `simulate_displacement`
-    (`applied_tensions` are the tendons' base tensions, with `displacements`, `slack` and
-    `elongation`).
-    """
-    entry = "simulate_batch_displacement"
-    prep = prepare(entry, robot, duration, ts, sample_rate, model, integrator, {})
-    check_extensible(robot, entry)
-    batched, b = as_profile_batch(robot, profiles, DISPLACEMENT)
-    rest = tendon_rest_lengths(robot, pretension)
+def simulate_many(robot: Robot, kind, values, pretension, prep, initial,
+                  batching: Batching) -> BatchSimulationResult:
+    """`simulate` over a batch (the arguments as there; `kind` TENSION or DISPLACEMENT, `prep`
+    what `prepare` checked): the batch in compiled chunks, or one traced `vmap`."""
+    displaced = kind == DISPLACEMENT
+    if displaced:
+        check_extensible(robot)
+    batched, b = as_profile_batch(robot, values, kind)
+    rest = tendon_rest_lengths(robot, pretension) if displaced else None
     traced = any_tracer(batched, robot, prep.model, initial, rest)
-    if not traced:
-        check_batch_values(batched, prep.times, DISPLACEMENT)
-        check_below_rest(batch_values(batched, prep.times), prep.times, rest, "profiles")
-        chunk, workers = _chunking(b, chunk_size, workers)
-    q0, qd0, _ = start_state(robot, initial, pretension)
+    if not traced:  # all checks before the (compiled) initial equilibrium
+        check_batch_values(batched, prep.times, kind)
+        if displaced:
+            check_below_rest(batch_values(batched, prep.times), prep.times, rest, "profiles")
+        chunk, workers = _chunking(b, batching.chunk(DEFAULT_CHUNK), batching.workers)
+    if displaced:
+        q0, qd0, _ = start_state(robot, initial, pretension)
+    else:
+        q0, qd0 = initial_traceable(robot, initial)
     y0 = initial_vector(robot, q0, qd0, prep.model)
     if traced:
         return _traced_batch(robot, batched, b, rest, prep, y0)
-    return _chunked_batch(entry, robot, batched, b, rest, prep, y0, chunk, workers, progress)
+    return _chunked_batch(robot, batched, b, rest, prep, y0, chunk, workers, batching.progress)
 
 
 def _chunking(b: int, chunk_size, workers) -> tuple[int, int]:
@@ -201,13 +119,13 @@ def _traced_batch(robot, batched, b, rest_lengths, prep, y0) -> BatchSimulationR
                                       prep.times, jump_ts, settings))
 
 
-def _chunked_batch(entry, robot, batched, b, rest_lengths, prep, y0, chunk, workers,
+def _chunked_batch(robot, batched, b, rest_lengths, prep, y0, chunk, workers,
                    progress) -> BatchSimulationResult:
     """The concrete batch in compiled chunks of `chunk` members, `workers` at once."""
     jump_ts = jump_times_between(batch_jump_times(batched, b), prep.t0, prep.t1)
     enabled = (b * (prep.t1 - prep.t0) >= PROGRESS_THRESHOLD) if progress is None \
         else bool(progress)
-    bar = Progress(b, entry, enabled)
+    bar = Progress(b, "simulate", enabled)
     sharding = batch_sharding()
 
     def run(piece):

@@ -10,8 +10,10 @@ change them, and `check_compatibility` (run by tests/test_dynamics.py, public as
   finder for the stage equations (its `_implicit_relation_f` / `_implicit_relation_k`) —
   `stage_equation`;
 - the bar hooks `_init_bar` / `_step_bar` / `_close_bar` of `diffrax.TextProgressMeter`,
-  overridden to print to stderr — `StderrProgressMeter`;
-- the integer code of a `diffrax.RESULTS` item (`._value`) — `result_code`.
+  overridden to print to stderr — `StderrProgressMeter`.
+
+`result_code` turns a `diffrax.RESULTS` item into cr_jax's own status code (`RESULTS`) by
+public comparisons only.
 
 Where a structure is not recognised at run time, `KaneChord` falls back to diffrax's own
 `VeryChord` (exact Jacobian: correct, only slower), so a user is never given wrong numbers.
@@ -28,6 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
+
+from .._status import CODES
 
 try:  # private; `None` makes KaneChord fall back to VeryChord's exact Newton matrix.
     from diffrax._root_finder._verychord import _VeryChordState as VeryChordState
@@ -78,8 +82,12 @@ def chord_state(linear_state, y: jax.Array):
 
 
 def result_code(result) -> jax.Array:
-    """The integer code of a `diffrax.RESULTS` item (0 = successful)."""
-    return result._value
+    """The `RESULTS` code of an integration's `diffrax.RESULTS` item: successful, step limit
+    reached, else integration failed (diffrax's own message says why)."""
+    ok = result == diffrax.RESULTS.successful
+    budget = result == diffrax.RESULTS.max_steps_reached
+    return jnp.where(ok, CODES["successful"], jnp.where(
+        budget, CODES["max_steps_reached"], CODES["integration_failed"])).astype(jnp.int32)
 
 
 class StderrProgressMeter(diffrax.TextProgressMeter):
@@ -161,11 +169,5 @@ def check_compatibility() -> None:
     for hook in ("_init_bar", "_step_bar", "_close_bar"):
         if not callable(getattr(diffrax.TextProgressMeter, hook, None)):
             _fail(f"diffrax.TextProgressMeter.{hook}")
-    try:
-        code = int(np.asarray(result_code(diffrax.RESULTS.successful)))
-    except (AttributeError, TypeError, ValueError):
-        code = None
-    if code != 0:
-        _fail("the integer code (._value) of diffrax.RESULTS items")
     _check_stage_equations()
     _check_solver_passes_stage_arguments()

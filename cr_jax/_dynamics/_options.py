@@ -2,19 +2,16 @@
 `Integrator` (solver, tolerances or a step-size controller, first and largest step, step
 budget, adjoint). What is integrated is a `ModelOptions` (friction law, damping, friction
 iterations, energy bookkeeping, external load), defined with the model in `cr_jax._model`
-because Kane's terms take it too. `simulate`, `simulate_batch`, `tip_trajectory_fn` and
-`cr-jax simulate` take them as `model=` and `integrator=`; `options_from` is the one shim that
-still accepts their fields as keyword arguments (the signatures before the options objects).
+because Kane's terms take it too. `simulate`, `tip_trajectory_fn` and `cr-jax simulate` take
+them as `model=` and `integrator=`.
 
-The friction of the dynamics is a friction *law* (`FrictionLaw`: how the belt friction depends
-on the sliding rate), not the friction *bound* of the statics (`solve_statics(friction=
-"loading" | "unloading" | "none" | s)`): the two share the keyword `friction` for backwards
-compatibility only.
+The friction of the dynamics is a friction *law* (`ModelOptions(friction=...)`: how the belt
+friction depends on the sliding rate), not the friction *bound* of the statics
+(`solve_statics(friction_bound="loading" | "unloading" | "none" | s)`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Literal
 
@@ -22,7 +19,6 @@ import diffrax
 import equinox as eqx
 import numpy as np
 
-from .._model import ModelOptions
 from .._validation import check_positive_int
 from ._rosenbrock import KaneRosenbrock
 
@@ -163,41 +159,3 @@ class Integrator(eqx.Module):
 #: keep derivatives through the solve finite and accurate (see `DERIVATIVE_DT0`,
 #: `DERIVATIVE_DTMAX`).
 DERIVATIVE_INTEGRATOR = Integrator(dt0=DERIVATIVE_DT0, dtmax=DERIVATIVE_DTMAX)
-
-MODEL_FIELDS = tuple(f.name for f in dataclasses.fields(ModelOptions))
-INTEGRATOR_FIELDS = tuple(f.name for f in dataclasses.fields(Integrator))
-
-
-def _merge(entry: str, name: str, cls, given, default, keywords: dict):
-    if given is None:
-        return dataclasses.replace(default, **keywords) if keywords else default
-    if not isinstance(given, cls):
-        raise ValueError(f"{entry}: {name} must be a cr_jax.{cls.__name__}, got "
-                         f"{type(given).__name__}")
-    if keywords:
-        raise ValueError(f"{entry}: {', '.join(sorted(keywords))} given both as keyword and in "
-                         f"{name}=; pass each option one way")
-    return given
-
-
-def options_from(entry: str, model, integrator, legacy: dict, *,
-                 default_model: ModelOptions = ModelOptions(),
-                 default_integrator: Integrator = Integrator(),
-                 ) -> tuple[ModelOptions, Integrator]:
-    """The (`ModelOptions`, `Integrator`) of a call of `entry` ("simulate", ...).
-
-    The one shim for the keyword arguments of the signatures before the options objects: every
-    field of `ModelOptions` and `Integrator` may still be given as a keyword (`legacy`), which
-    replaces that field of the entry point's default. An option given both ways, or an unknown
-    keyword, is a `ValueError`; so is a bad value (checked by the options objects).
-    """
-    unknown = sorted(set(legacy) - set(MODEL_FIELDS) - set(INTEGRATOR_FIELDS))
-    if unknown:
-        raise ValueError(f"{entry}: unknown keyword argument(s) {', '.join(unknown)}; options "
-                         f"are fields of model=ModelOptions({', '.join(MODEL_FIELDS)}) or "
-                         f"integrator=Integrator({', '.join(INTEGRATOR_FIELDS)})")
-    model = _merge(entry, "model", ModelOptions, model, default_model,
-                   {k: v for k, v in legacy.items() if k in MODEL_FIELDS})
-    integrator = _merge(entry, "integrator", Integrator, integrator, default_integrator,
-                        {k: v for k, v in legacy.items() if k in INTEGRATOR_FIELDS})
-    return model, integrator

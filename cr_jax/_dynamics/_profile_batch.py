@@ -1,13 +1,13 @@
-"""Batches of input profiles (tensions, or displacements for `simulate_batch_displacement`):
-one profile whose array leaves carry a leading batch axis B.
+"""Batches of input profiles (tensions or displacements): one profile whose array leaves carry
+a leading batch axis B.
 
-`simulate_batch` takes a (B, C) array of constant tensions, a list of profiles of one type and
-the same static fields, or such a batched profile (`simulate_batch_displacement` the same of
-displacements); `as_profile_batch` turns any of them into the batched profile,
-`check_batch_values` checks every member at the boundary, `batch_jump_times` merges the
-members' jump times (every member steps onto all of them) and `chunk_of` cuts a
-fixed-size, padded chunk for one compiled `vmap`. `check_profile_values` is the same check for
-the one profile of `simulate` and `tip_trajectory_fn`.
+`simulate` runs a batch given a (B, C) array of constants, a list of profiles of one type and
+the same static fields, or such a batched profile (`is_batched_profile`); `as_profile_batch`
+turns any of them into the batched profile, `check_batch_values` checks every member at the
+boundary, `batch_jump_times` merges the members' jump times (every member steps onto all of
+them) and `chunk_of` cuts a fixed-size, padded chunk for one compiled `vmap`.
+`check_profile_values` is the same check for the one profile of `simulate` and
+`tip_trajectory_fn`.
 """
 
 from __future__ import annotations
@@ -41,8 +41,7 @@ def _arrays(tree):
 def stack_profiles(profiles) -> InputProfile:
     """One batched profile from a list of profiles of the same type and static fields (step
     time, ramp start/duration, sample count): every array leaf gets a leading batch axis.
-    Tension profiles (for `simulate_batch`) or displacement profiles (for
-    `simulate_batch_displacement`), all of the first one's kind."""
+    Tension or displacement profiles, all of the first one's kind (for `simulate`)."""
     profiles = list(profiles)
     if not profiles:
         raise ValueError("profiles: the batch is empty")
@@ -50,8 +49,11 @@ def stack_profiles(profiles) -> InputProfile:
     base = profile_classes(first.kind)[0] if isinstance(first, InputProfile) else None
     for k, p in enumerate(profiles):
         if base is None or not isinstance(p, base):
-            expected = "a TensionProfile or DisplacementProfile" if base is None else \
-                f"a {base.__name__} (as profiles[0])"
+            expected = (
+                "a TensionProfile or DisplacementProfile"
+                if base is None
+                else f"a {base.__name__} (as profiles[0])"
+            )
             raise ValueError(f"profiles[{k}]: expected {expected}, got {type(p).__name__}")
     ref = jax.tree_util.tree_structure(profiles[0])
     shapes0 = [np.shape(x) for x in jax.tree_util.tree_leaves(profiles[0])]
@@ -60,7 +62,8 @@ def stack_profiles(profiles) -> InputProfile:
             raise ValueError(
                 f"profiles[{k}] ({type(p).__name__}) differs from profiles[0] "
                 f"({type(profiles[0]).__name__}) in type or static fields (step time, ramp "
-                "start/duration, function): a batch shares them")
+                "start/duration, function): a batch shares them"
+            )
         shapes = [np.shape(x) for x in jax.tree_util.tree_leaves(p)]
         if shapes != shapes0:
             raise ValueError(f"profiles[{k}]: array shapes {shapes} differ from profiles[0] "
@@ -81,8 +84,18 @@ def _batch_size(profiles: InputProfile) -> int:
         raise ValueError(
             f"profiles: every array leaf of a batched {type(profiles).__name__} needs the same "
             f"leading batch axis, got shapes {[tuple(x.shape) for x in leaves]} (use "
-            "stack_profiles to build one from a list)")
+            "stack_profiles to build one from a list)"
+        )
     return int(sizes.pop())
+
+
+def is_batched_profile(profile: InputProfile) -> bool:
+    """True for a batched built-in profile: its `values` carry a leading batch axis ((B, C), or
+    (B, K, C) sampled). Function profiles (no array leaves) are single."""
+    values = getattr(profile, "values", None)
+    if not eqx.is_array(values):
+        return False
+    return values.ndim > (2 if isinstance(profile, SampledProfile) else 1)
 
 
 def member_profile(profiles: InputProfile, k: int) -> InputProfile:
@@ -97,8 +110,11 @@ def as_profile_batch(robot: Robot, profiles, kind: InputKind = TENSION
     base, constant, _ = profile_classes(kind)
     if isinstance(profiles, InputProfile):
         batched = profiles
-    elif isinstance(profiles, (list, tuple)) and profiles and any(
-            isinstance(p, InputProfile) for p in profiles):
+    elif (
+        isinstance(profiles, (list, tuple))
+        and profiles
+        and any(isinstance(p, InputProfile) for p in profiles)
+    ):
         batched = stack_profiles(profiles)
     else:
         if any_tracer(profiles):
@@ -109,13 +125,15 @@ def as_profile_batch(robot: Robot, profiles, kind: InputKind = TENSION
         template = constant(np.zeros(robot.n_cables))
         batched = eqx.tree_at(lambda p: p.values, template, t)
     if not isinstance(batched, base):
-        raise ValueError(f"profiles: expected {kind.quantity} ({base.__name__}s), got a "
-                         f"{type(batched).__name__}")
+        raise ValueError(
+            f"profiles: expected {kind.quantity} ({base.__name__}s), got a {type(batched).__name__}"
+        )
     b = _batch_size(batched)
     one = member_profile(batched, 0)
     if one.n_cables != robot.n_cables:
-        raise ValueError(f"profiles: the robot has {robot.n_cables} cables, the profiles give "
-                         f"{one.n_cables}")
+        raise ValueError(
+            f"profiles: the robot has {robot.n_cables} cables, the profiles give {one.n_cables}"
+        )
     out = jax.eval_shape(one, jnp.zeros(()))
     if getattr(out, "shape", None) != (robot.n_cables,):
         raise ValueError(f"profiles: a profile must return ({robot.n_cables},) "
@@ -140,8 +158,9 @@ def _check_leaves(batched: InputProfile, label, kind: InputKind = TENSION) -> No
             continue
         if not np.all(np.isfinite(x)):
             k = _first_bad(~np.isfinite(x))
-            raise ValueError(f"{label(k)} ({name}.{field}): values must be finite, got "
-                             f"{x[k].tolist()}")
+            raise ValueError(
+                f"{label(k)} ({name}.{field}): values must be finite, got {x[k].tolist()}"
+            )
         if kind.non_negative and field in _VALUE_FIELDS and np.any(x < 0):
             k = _first_bad(x < 0)
             raise ValueError(f"{label(k)} ({name}.{field}): {kind.quantity} must be >= 0 "
@@ -150,8 +169,7 @@ def _check_leaves(batched: InputProfile, label, kind: InputKind = TENSION) -> No
         t = np.asarray(batched.times)
         if np.any(np.diff(t, axis=-1) <= 0):
             k = _first_bad(np.diff(t, axis=-1) <= 0)
-            raise ValueError(f"{label(k)} ({name}.times): times must be strictly "
-                             "increasing")
+            raise ValueError(f"{label(k)} ({name}.times): times must be strictly increasing")
 
 
 def _check_at_times(evaluate, times: jax.Array, label, kind: InputKind = TENSION) -> None:
@@ -178,6 +196,7 @@ def check_batch_values(batched: InputProfile, times: jax.Array,
     """Finite leaves; tension fields >= 0 (for tensions); sampled times increasing; the values
     at the output times `times` (s) finite (tensions also >= 0; covers custom profiles).
     Errors name the first bad profile."""
+
     def label(k):
         return f"profiles[{k}]"
 
@@ -191,11 +210,12 @@ def batch_values(batched: InputProfile, times: jax.Array) -> jax.Array:
 
 
 def check_profile_values(profile: InputProfile, times: jax.Array, name: str) -> None:
-    """`check_batch_values` for the one concrete profile of `simulate`, `simulate_displacement`
-    and `tip_trajectory_fn` (`name`: its argument, for messages; the rules of its `kind`):
-    before integrating, so that a negative or NaN tension (a NaN displacement) is an input
-    error, not a silent clamp or a run to the step limit.
+    """`check_batch_values` for the one concrete profile of `simulate` and `tip_trajectory_fn`
+    (`name`: its argument, for messages; the rules of its `kind`): before integrating, so that
+    a negative or NaN tension (a NaN displacement) is an input error, not a silent clamp or a
+    run to the step limit.
     """
+
     def label(k):
         return name
 
@@ -226,6 +246,7 @@ def _arrays_vary_jumps(batched) -> bool:
 def chunk_of(batched: InputProfile, start: int, size: int) -> InputProfile:
     """Members start .. start + size - 1 of a batched profile, padded to `size` members by
     repeating the last one (every chunk has one shape: one compilation)."""
+
     def piece(x):
         if not eqx.is_array(x):
             return x
@@ -235,4 +256,3 @@ def chunk_of(batched: InputProfile, start: int, size: int) -> InputProfile:
         return p
 
     return jax.tree_util.tree_map(piece, batched)
-

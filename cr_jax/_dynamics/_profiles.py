@@ -104,7 +104,7 @@ class TensionProfile(InputProfile):
 class DisplacementProfile(InputProfile):
     """Base displacements of the cables as a function of time: `profile(t)` -> (C,) m,
     positive = pulled in by the motor since the straight robot at zero input, negative = paid
-    out (`simulate_displacement`).
+    out (`simulate` of `Displacements`).
 
     Subclasses: `ConstantDisplacement`, `StepDisplacement`, `RampDisplacement`,
     `SampledDisplacement`, `FunctionDisplacement` (the same shapes as the tension profiles).

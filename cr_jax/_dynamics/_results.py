@@ -11,10 +11,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ._diffrax_adapter import result_code
-
-#: diffrax's status code of a run that used up its step budget.
-MAX_STEPS_REACHED = int(result_code(diffrax.RESULTS.max_steps_reached))
+from .._status import CODES, status_item, status_message
 #: Where the step budget is set, appended to diffrax's advice to raise `max_steps`.
 MAX_STEPS_HINT = " (`Integrator(max_steps=...)`; `cr-jax simulate --max-steps N`)"
 
@@ -24,7 +21,7 @@ class Energies(eqx.Module):
 
     `kinetic`, `elastic`, `gravity` (potential, −Σ m g·p), `cable_work` (work done on the robot by
     the actuators, ∫ −Σ T_app ℓ̇ dt; in a displacement run the motors' work on the cables,
-    ∫ Σ Δ̇ (T + ½ c T²) dt, see `simulate_displacement`), `external_work`, `friction_loss` and
+    ∫ Σ Δ̇ (T + ½ c T²) dt, see `simulate`), `external_work`, `friction_loss` and
     `damping_loss` (energy dissipated so far, >= 0), `presliding` (the energy stored in the
     presliding states of the "stiction" friction law, 0 for the other laws), `tendon` (the
     elastic energy of the stretched tendons, Σ ½ c T² × unstretched length, in a displacement
@@ -71,13 +68,14 @@ class SimulationResult(eqx.Module):
       the other laws; the last row starts a continuation, `simulate(initial_friction=...)`).
     - `energies`: `Energies` (None if `energy=False`).
     - `num_steps`, `num_accepted_steps`, `num_rejected_steps`: solver statistics.
-    - Driven by displacements (`simulate_displacement`; None otherwise): `displacements`
+    - Driven by displacements (`Displacements`; None otherwise): `displacements`
       (T, C) m, the input Δ(t); `slack` (T, C) bool, cables slack at the sample;
       `elongation` (T, C) m, each cable's stretch. `applied_tensions` are then the base
       tensions the tendons carry.
-    - `status`: diffrax result code (0 = success); `reached` (T,) bool: outputs actually computed
-      (a failed run fills the others with NaN). `message` describes the status (for a run
-      that used up its step budget, where to raise it).
+    - `status`: the code of a `RESULTS` item (0 = success; `result` is the item); `reached`
+      (T,) bool: outputs actually computed (a failed run fills the others with NaN). `message`
+      describes the status (for a run that used up its step budget, where to raise it; for
+      another failure, diffrax's own message, from `diffrax_result`).
     """
 
     ts: jax.Array
@@ -98,7 +96,7 @@ class SimulationResult(eqx.Module):
     num_rejected_steps: jax.Array
     status: jax.Array
     reached: jax.Array
-    result: Any
+    diffrax_result: Any
     displacements: jax.Array | None = None
     slack: jax.Array | None = None
     elongation: jax.Array | None = None
@@ -108,12 +106,18 @@ class SimulationResult(eqx.Module):
         return bool(np.asarray(self.status) == 0)
 
     @property
+    def result(self):
+        """`status` as a `RESULTS` item."""
+        return status_item(self.status)
+
+    @property
     def message(self) -> str:
-        if self.success:
-            return "successful"
-        message = diffrax.RESULTS[self.result]
-        if int(np.asarray(self.status)) == MAX_STEPS_REACHED:
+        code = int(np.asarray(self.status))
+        message = status_message(code)
+        if code == CODES["max_steps_reached"]:
             message += MAX_STEPS_HINT
+        elif code == CODES["integration_failed"]:
+            message += f" ({diffrax.RESULTS[self.diffrax_result]})"
         return message
 
     @property

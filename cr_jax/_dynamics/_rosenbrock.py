@@ -4,8 +4,8 @@ solver.
 Why. The stiffness of the equations of motion is in a few places that a cheap matrix captures:
 the elastic modes (−M⁻¹K, up to ~600 Hz for the paper's robot), the Kelvin–Voigt damping and,
 near rest, the friction band, a viscous damper of slope 1/ḋ_sat (−M⁻¹C with C = C_damp + C_fric,
-real eigenvalues down to ~−10⁴ 1/s). Explicit Runge–Kutta steps are bounded by the last one
-(~0.2 ms); ESDIRK steps are not, but each one iterates Newton on 4-7 stages. A Rosenbrock
+strongly negative real eigenvalues). Explicit Runge–Kutta steps are bounded by the last one;
+ESDIRK steps are not, but each one iterates Newton on 4-7 stages. A Rosenbrock
 method solves one linear system per stage instead, and a *W*-method keeps its order for any
 approximation of the Jacobian, so the matrix may be the cheap one:
 

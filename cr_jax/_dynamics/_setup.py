@@ -1,5 +1,5 @@
-"""The preparation shared by `simulate`, `simulate_batch` and `tip_trajectory_fn`: the checks of
-the robot, the options (`options_from`) and the output times in one place (`prepare`), the
+"""The preparation shared by `simulate` and `tip_trajectory_fn`: the checks of the robot, the
+options and the output times in one place (`prepare`), the
 tension profile checked at the output times (`checked_profile`), the initial state
 (`initial_state`, `initial_traceable`, `initial_vector`) and the jump times handed to the
 step-size controller (`jump_times_between`)."""
@@ -15,7 +15,7 @@ import numpy as np
 from .._model import ModelOptions, Robot, check_robot, friction_sign, friction_state_from_factor
 from .._statics import StaticsSolution, solve_statics
 from .._validation import any_tracer, check_configuration
-from ._options import Integrator, options_from
+from ._options import Integrator
 from ._profile_batch import check_profile_values
 from ._profiles import TENSION, InputKind, InputProfile, as_input_profile
 from ._solve import SolveSettings, solve_settings
@@ -34,7 +34,7 @@ def initial_state(robot: Robot, initial="equilibrium") -> tuple[jax.Array, jax.A
     n = robot.n_disks
     if isinstance(initial, str):
         if initial == "equilibrium":
-            sol = solve_statics(robot, jnp.zeros(robot.n_cables), friction="none")
+            sol = solve_statics(robot, jnp.zeros(robot.n_cables), friction_bound="none")
             return sol.q, jnp.zeros((n, 3))
         if initial == "straight":
             q = jnp.zeros((n, 3)).at[:, 0].set(PAPER_STRAIGHT_BETA)
@@ -54,7 +54,8 @@ def initial_traceable(robot: Robot, initial) -> tuple[jax.Array, jax.Array]:
     """(q0, q̇0) like `initial_state`, also when the robot (or `initial`) is traced: the
     "equilibrium" start is then solved inside the trace (differentiable)."""
     if isinstance(initial, str) and initial == "equilibrium" and any_tracer(robot):
-        sol = solve_statics(robot, jnp.zeros(robot.n_cables), friction="none", throw=False)
+        sol = solve_statics(robot, jnp.zeros(robot.n_cables), friction_bound="none",
+                            throw=False)
         return sol.q, jnp.zeros((robot.n_disks, 3))
     if not isinstance(initial, str) and any_tracer(initial):
         if isinstance(initial, (tuple, list)) and len(initial) == 2:
@@ -101,23 +102,25 @@ def checked_profile(robot: Robot, values, times: jax.Array, name: str,
     return profile
 
 
-def output_times(duration=None, ts=None, sample_rate: float = 1000.0) -> jax.Array:
-    """Output times (s): `ts` as given (increasing, >= 2 points), else 0..duration sampled at
-    `sample_rate` Hz.
+def output_times(times, sample_rate: float = 1000.0) -> jax.Array:
+    """Output times (s): `times` itself if it is an array of them (increasing, >= 2 points),
+    else 0..`times` (a duration, s) sampled at `sample_rate` Hz.
 
     Computed on the host (numpy), so they are concrete also under `jit` and the same for every
     entry point (`jnp.linspace` under `jax.ensure_compile_time_eval` differs in the last bit).
     """
-    if ts is not None:
-        t = np.asarray(ts, dtype=np.float64)
+    if times is None:
+        raise ValueError("times: give a duration (s) or the output times (s)")
+    if np.ndim(times) > 0:
+        t = np.asarray(times, dtype=np.float64)
         if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-            raise ValueError("ts must be a finite, strictly increasing 1-D array of >= 2 times")
+            raise ValueError("times: output times must be a finite, strictly increasing 1-D "
+                             "array of >= 2 times")
         return jnp.asarray(t)
-    if duration is None:
-        raise ValueError("give either duration (s) or ts (output times, s)")
-    duration = float(duration)
+    duration = float(times)
     if not np.isfinite(duration) or duration <= 0:
-        raise ValueError(f"duration must be a positive number of seconds, got {duration}")
+        raise ValueError(f"times: a duration must be a positive number of seconds, got "
+                         f"{duration}")
     if not sample_rate > 0:
         raise ValueError(f"sample_rate must be > 0 Hz, got {sample_rate}")
     n = max(2, int(round(duration * sample_rate)) + 1)
@@ -142,17 +145,26 @@ class Prepared(NamedTuple):
     settings: SolveSettings
 
 
-def prepare(entry: str, robot, duration, ts, sample_rate, model, integrator, legacy: dict, *,
+def _options(entry: str, name: str, cls, given, default):
+    if given is None:
+        return default
+    if not isinstance(given, cls):
+        raise ValueError(f"{entry}: {name} must be a cr_jax.{cls.__name__}, got "
+                         f"{type(given).__name__}")
+    return given
+
+
+def prepare(entry: str, robot, times, sample_rate, model, integrator, *,
             default_integrator: Integrator = Integrator()) -> Prepared:
     """The checks and options every entry point (`entry`: its name, for messages) starts
-    with: the robot, the options (`options_from`, with the entry's default `Integrator`) and
-    the output times (concrete also under `jit`)."""
+    with: the robot, the options (`model` default `ModelOptions()`, `integrator` default
+    `default_integrator`) and the output times (concrete also under `jit`)."""
     if not isinstance(robot, Robot):
         raise ValueError(f"{entry}: robot must be a cr_jax.Robot")
     check_robot(robot)  # a Robot edited with eqx.tree_at skipped Robot.__init__'s checks
-    model, integrator = options_from(entry, model, integrator, legacy,
-                                     default_integrator=default_integrator)
+    model = _options(entry, "model", ModelOptions, model, ModelOptions())
+    integrator = _options(entry, "integrator", Integrator, integrator, default_integrator)
     with jax.ensure_compile_time_eval():  # concrete also under jit
-        times = output_times(duration, ts, sample_rate)
+        times = output_times(times, sample_rate)
         t0, t1 = float(times[0]), float(times[-1])
     return Prepared(times, t0, t1, model, integrator, solve_settings(integrator))

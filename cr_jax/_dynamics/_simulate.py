@@ -1,159 +1,136 @@
-"""Time integration of Kane's equations (paper Section V) with diffrax: `simulate`.
+"""`simulate`: time integration of Kane's equations (paper Section V) with diffrax, the one entry
+point of the dynamics for either input kind and for single runs or batches.
 
-`simulate` integrates M_wgt(q) q̈ = V_wgt(q, q̇, T(t)) (see `kane_state`) as a first-order
-system in a radian-scaled state (`_state`) with an adaptive diffrax solver (`_solve`: the choice
-of solver). What is integrated is a `ModelOptions`, how an `Integrator` (`_options`).
-
-Cable tensions are any `TensionProfile` (constant, step, ramp, sampled, or a JAX-traceable
-function of time); their known discontinuities are handed to the step-size controller as jump
-times so the solver steps exactly onto them instead of rejecting steps to find them.
-
-Energy bookkeeping integrates the powers of `KaneState` alongside the motion: cable (actuator)
-work W_c = ∫ −Σ T_app ℓ̇ dt, friction loss ∫ −P_fric dt ≥ 0, damping loss ∫ −P_damp dt ≥ 0 and
-external work ∫ P_ext dt, so that kinetic + elastic + gravitational energy − W_c − W_ext +
-losses is constant along any exact solution (`Energies.balance`).
+It integrates M_wgt(q) q̈ = V_wgt(q, q̇, T(t)) (see `kane_state`) as a first-order system in a
+radian-scaled state (`_state`) with a diffrax solver (`_solve`). What is integrated is a
+`ModelOptions`, how an `Integrator` (`_options`). The inputs are typed (`Tensions`,
+`Displacements`, or a profile, which carries its kind); under displacements each tendon is a
+massless spring in series with the robot and the base tensions follow from its stretch at every
+evaluation of the vector field (`_tendon`). Known discontinuities of the input are handed to the
+step-size controller as jump times, so the solver steps onto them instead of rejecting steps to
+find them. A batch of inputs (a (B, C) array, a list of profiles, a batched profile) runs in
+compiled chunks (`_batch`); one input runs once (`_single`).
 """
 
 from __future__ import annotations
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .._model import ModelOptions, Robot, observables
-from ._diffrax_adapter import result_code
+from .._batching import as_batching
+from .._inputs import Displacements, Tensions, as_inputs
+from .._model import ModelOptions, Robot
+from ._batch import simulate_many
 from ._options import Integrator
-from ._results import Energies, IntegrationError, SimulationResult
-from ._setup import (
-    checked_profile,
-    initial_traceable,
-    initial_vector,
-    jump_times_between,
-    prepare,
-)
-from ._solve import SolveSettings, integrate
-from ._state import energy_size, split_extras, unpack_state
-from ._tendon import DisplacementDrive, tendon_state
+from ._profile_batch import is_batched_profile
+from ._profiles import DISPLACEMENT, TENSION, DisplacementProfile, InputProfile
+from ._results import BatchSimulationResult, IntegrationError, SimulationResult
+from ._setup import prepare
+from ._single import simulate_single
 
 
-def _observe(robot, ys, ts, drive, model: ModelOptions):
-    """Coordinates, applied tensions, observables, energies and (driven by displacements) the
-    `TendonState` at the output times; the samples the solver did not reach (not finite) are
-    NaN."""
-    reached = jnp.all(jnp.isfinite(ys), axis=-1)
-    ys = jnp.where(reached[:, None], ys, ys[:1])  # evaluate on finite values only
-
-    def one(t, y):
-        q, qd, extra = unpack_state(robot, y)
-        zeta, acc = split_extras(robot, model, extra)
-        tendon = None
-        if isinstance(drive, DisplacementDrive):
-            tendon = tendon_state(robot, drive, model, t, q, qd, zeta)
-            tensions = tendon.tensions
-        else:
-            tensions = jnp.maximum(drive(t), 0.0)
-        obs = observables(robot, q, qd, tensions, model, friction_state=zeta)
-        return q, qd, zeta, acc, tensions, obs, tendon
-
-    out = jax.vmap(one)(ts, ys)
-
-    def mask(a):
-        if a.dtype == bool:
-            return a & reached.reshape((-1,) + (1,) * (a.ndim - 1))
-        return jnp.where(reached.reshape((-1,) + (1,) * (a.ndim - 1)), a, jnp.nan)
-
-    q, qd, zeta, acc, applied, obs, tendon = jax.tree_util.tree_map(mask, out)
-    energies = None
-    if model.energy:
-        ext = acc[:, 3] if energy_size(model) > 3 else jnp.zeros_like(acc[:, 0])
-        friction_loss, stored = acc[:, 1], jnp.zeros_like(obs.kinetic)
-        if tendon is not None:  # what the tendons took in and did not store (`_tendon`)
-            stored = tendon.energy
-            friction_loss = friction_loss - (stored - stored[0])
-        energies = Energies(
-            kinetic=obs.kinetic, elastic=obs.elastic, gravity=obs.gravity,
-            cable_work=acc[:, 0], external_work=ext, friction_loss=friction_loss,
-            damping_loss=acc[:, 2], presliding=obs.presliding_energy, tendon=stored,
-        )
-    return q, qd, zeta, applied, obs, energies, reached, tendon
+def input_kind(inputs):
+    """(kind, values, pretension) of `simulate`'s `inputs`: a profile or a list of profiles
+    carries its kind; anything else untyped means tensions."""
+    if not isinstance(inputs, (Tensions, Displacements)):
+        first = inputs[0] if isinstance(inputs, (list, tuple)) and inputs else inputs
+        if isinstance(first, DisplacementProfile):
+            inputs = Displacements(inputs)
+    inputs = as_inputs(inputs, "simulate")
+    if isinstance(inputs, Displacements):
+        return DISPLACEMENT, inputs.values, inputs.pretension
+    return TENSION, inputs.values, None
 
 
-@eqx.filter_jit
-def run_simulation(robot, drive, model: ModelOptions, y0, ts, jump_ts,
-                   settings: SolveSettings, progress: bool = False) -> SimulationResult:
-    """One integration and its `SimulationResult` (compiled; also traceable under `vmap`);
-    `drive` a `TensionProfile` or a `DisplacementDrive`."""
-    sol = integrate(robot, drive, model, y0, ts, jump_ts, settings, progress)
-    q, qd, zeta, applied, obs, energies, reached, tendon = _observe(robot, sol.ys, ts, drive,
-                                                                    model)
-    displaced = {} if tendon is None else dict(
-        displacements=tendon.displacements, slack=tendon.slack, elongation=tendon.elongation)
-    return SimulationResult(
-        ts=ts, q=q, qd=qd, disk_positions=obs.positions, disk_rotations=obs.rotations,
-        applied_tensions=applied, segment_tensions=obs.segment_tensions,
-        friction_factor=obs.friction_factor, power_friction=obs.power_friction,
-        power_damping=obs.power_damping, power_cable=obs.power_cable, friction_state=zeta,
-        energies=energies,
-        num_steps=sol.stats["num_steps"], num_accepted_steps=sol.stats["num_accepted_steps"],
-        num_rejected_steps=sol.stats["num_rejected_steps"], status=result_code(sol.result),
-        reached=reached, result=sol.result, **displaced,
-    )
+def is_batch(values) -> bool:
+    """A batch of inputs: a list of profiles, a batched profile or a (B, C) array."""
+    if isinstance(values, (list, tuple)):  # (an empty list: an empty batch, an error)
+        return (not values or any(isinstance(v, InputProfile) for v in values)
+                or np.ndim(values) == 2)
+    if isinstance(values, InputProfile):
+        return is_batched_profile(values)
+    if callable(values):
+        return False
+    return jnp.ndim(values) == 2
 
 
-def raise_if_failed(entry: str, result: SimulationResult, throw: bool) -> SimulationResult:
-    """`result`, or with `throw` an `IntegrationError` if the integration failed."""
-    if throw and not result.success:
-        raise IntegrationError(f"{entry}: integration failed ({result.message}) after "
+def raise_if_failed(result, throw: bool):
+    """`result` (one run or a batch), or with `throw` an `IntegrationError` if an integration
+    failed."""
+    if not throw:
+        return result
+    if isinstance(result, BatchSimulationResult):
+        if not result.all_success:
+            raise IntegrationError(f"simulate: {result.message} (first: {result.messages[0]}); "
+                                   "read `status` with throw=False")
+    elif not result.success:
+        raise IntegrationError(f"simulate: integration failed ({result.message}) after "
                                f"{int(result.num_steps)} steps")
     return result
 
 
 def simulate(
     robot: Robot,
-    tensions,
-    duration: float | None = None,
+    inputs,
+    times,
     *,
-    ts=None,
     sample_rate: float = 1000.0,
     initial="equilibrium",
     initial_friction=None,
     model: ModelOptions | None = None,
     integrator: Integrator | None = None,
-    progress: bool = False,
-    throw: bool = False,
-    **legacy,
-) -> SimulationResult:
-    """Simulate the robot's motion under applied cable tensions.
+    batching=None,
+    throw: bool = True,
+) -> SimulationResult | BatchSimulationResult:
+    """Simulate the robot's motion under its cable inputs: one run, or one per member of a
+    batch.
 
     **Arguments:**
-    - `tensions`: a `TensionProfile`, a JAX-traceable `t -> (C,)` function, or constant (C,) N
-      (see `as_profile`); finite and >= 0 (cables cannot push): checked at the output times
-      before integrating (`ValueError` naming the time and the cable) unless traced.
-    - `duration` (s) with `sample_rate` (Hz, default 1 kHz) or explicit output times `ts` (s);
-      the integration runs from ts[0] to ts[-1].
-    - `initial`: see `initial_state` (default: zero-tension static equilibrium, at rest).
+    - `inputs`: `Tensions` (N, >= 0: cables cannot push) or `Displacements` (m, positive =
+      pulled in by the motor, with the `pretension` N that sets the tendons' rest lengths;
+      the robot's cables must be extensible, `Robot(tendon_stiffness=...)`), holding a
+      profile (`StepTension`, `RampDisplacement`, ... or a JAX-traceable `t -> (C,)` function)
+      or constant values (C,); a bare profile carries its kind, a bare array means tensions.
+      A batch: a (B, C) array of constants (applied from t = 0), a list of B profiles of one
+      type and the same static fields, or a batched profile (every array leaf with a leading
+      axis B; `stack_profiles`). Checked at the output times before integrating (a
+      `ValueError` naming the time and the cable) unless traced.
+    - `times`: the duration (s), sampled from 0 at `sample_rate` (Hz, default 1 kHz), or the
+      output times (T,) s themselves; the integration runs from the first to the last.
+    - `initial`: see `initial_state` (default: the zero-input static equilibrium, at rest;
+      under displacements the frictionless displacement equilibrium with the pre-tension).
     - `initial_friction`: the friction factors the contacts start with, for the "stiction"
-      law only (see `initial_vector`: None = unstressed, "loading", "unloading", a number or
-      an (N-1, C) array in [-1, 1]).
+      law and single runs only (see `initial_vector`: None = unstressed, "loading",
+      "unloading", a number or an (N-1, C) array in [-1, 1]).
     - `model`: the equations (`ModelOptions`: friction law, damping, friction iterations,
       energy bookkeeping, load); default `ModelOptions()`.
     - `integrator`: the integration (`Integrator`: solver, tolerances or step-size controller,
-      dt0, dtmax, max_steps, adjoint); default `Integrator()` (Tsit5, rtol 1e-6). For
-      derivatives prefer `tip_trajectory_fn` (a small first step and a largest step that keep
-      them finite and accurate).
-    - `progress`: print progress to stderr; `throw`: raise `IntegrationError` if the solver
-      fails (else read `result.status`).
-    - `**legacy`: the fields of `ModelOptions` and `Integrator` as keywords (`friction=`,
-      `rtol=`, `solver=`, ...), as before the options objects; not together with `model=` /
-      `integrator=` for the same object.
+      dt0, dtmax, max_steps, adjoint); default `Integrator()`. For derivatives prefer
+      `tip_trajectory_fn` (a small first step and a largest step that keep them finite and
+      accurate).
+    - `batching`: a `Batching` (chunk size, default 32 runs; workers; progress bar, by
+      default for batches of >= 20 simulated seconds). Under `jax.jit`/`vmap`/`grad` a batch
+      is one `vmap` without chunks or value checks.
+    - `throw`: raise `IntegrationError` if an integration failed (the default, as in the
+      statics); False returns the result to read `status` from (a failed run's unreached
+      samples are NaN).
 
-    **Returns:** a `SimulationResult`.
+    **Returns:** a `SimulationResult`, or for a batch a `BatchSimulationResult` (its fields
+    with a leading batch axis). Under displacements `applied_tensions` are the tendons' base
+    tensions, with `displacements`, `slack` and `elongation` (T, C); in `energies`, `tendon`
+    is the tendons' elastic energy and `cable_work` the motors' work ∫ Σ Δ̇ (T + ½ c T²) dt,
+    so that the balance closes (a jump of Δ inside the run is an instantaneous motor stroke
+    whose work is not integrated: use a ramp for the books).
     """
-    prep = prepare("simulate", robot, duration, ts, sample_rate, model, integrator, legacy)
-    profile = checked_profile(robot, tensions, prep.times, "tensions")
-    q0, qd0 = initial_traceable(robot, initial)
-    y0 = initial_vector(robot, q0, qd0, prep.model, profile(prep.t0), initial_friction)
-    jump_ts = jump_times_between(profile.jump_times, prep.t0, prep.t1)
-    result = run_simulation(robot, profile, prep.model, y0, prep.times, jump_ts, prep.settings,
-                            bool(progress))
-    return raise_if_failed("simulate", result, throw)
+    kind, values, pretension = input_kind(inputs)
+    batching = as_batching(batching)
+    prep = prepare("simulate", robot, times, sample_rate, model, integrator)
+    if is_batch(values):
+        if initial_friction is not None:
+            raise ValueError("simulate: initial_friction is for single runs (the batch starts "
+                             "from unstressed contacts)")
+        result = simulate_many(robot, kind, values, pretension, prep, initial, batching)
+    else:
+        result = simulate_single(robot, kind, values, pretension, prep, initial,
+                                 initial_friction, bool(batching.progress))
+    return raise_if_failed(result, throw)

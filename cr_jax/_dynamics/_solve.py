@@ -1,26 +1,23 @@
-"""The solvers and the one call of `diffrax.diffeqsolve` that `simulate`, `simulate_batch` and
-`tip_trajectory_fn` share.
+"""The solvers and the one call of `diffrax.diffeqsolve` that `simulate` and `tip_trajectory_fn`
+share.
 
-Solvers. The problem is stiff: bending/torsion modes up to ~600 Hz beside a ~4 Hz first mode,
-and near rest the saturated friction is a viscous damper with rates ~2·10⁴ 1/s (slope 1/ḋ_sat,
-5 N). The stiff solvers are the ESDIRK methods Kvaerno3/4/5 with `KaneChord`, a chord-Newton
-whose matrix comes from the analytic `jacobian_blocks` (~2 vector-field evaluations instead of
-a 48-column forward-mode Jacobian). For the paper's robot the explicit Tsit5 is nevertheless
-the fastest (benchmark, c1 at rtol 1e-6: Tsit5 ~6,800 steps at ~0.12 ms, Kvaerno5 ~3,600 steps
-at ~1.6 ms, i.e. ~7x slower): lightly damped 25-150 Hz modes, excited by a step in tension and
-still ringing after 1 s, bound the step for accuracy anyway (frictionless: ~2,100 Tsit5 or
-~1,500 Kvaerno5 steps), so an implicit step (~15 stage evaluations plus a Jacobian) buys
-little. The friction band costs Tsit5 its extra, stability-limited steps (a real eigenvalue
-~ −1.4·10⁴ 1/s near rest, h ≈ 0.17 ms); PID gains and controller limits move the count by
-only ±2%, and Dopri5/Dopri8/Bosh3 need as many or more evaluations. `DEFAULT_SOLVER` is
-therefore "tsit5"; choose "kvaerno5" for stiffer friction (smaller ḋ_sat, larger tensions) or
-stiffer robots, where explicit steps shrink with the stiffness and implicit ones do not.
+Solvers. The problem is stiff: bending/torsion modes far above the first mode, and near rest
+the saturated friction is a viscous damper of slope 1/ḋ_sat. The stiff solvers are the ESDIRK
+methods Kvaerno3/4/5 with `KaneChord`, a chord-Newton whose matrix comes from the analytic
+`jacobian_blocks` (a few vector-field evaluations instead of a forward-mode Jacobian of the
+whole state), and the linearly implicit `KaneRosenbrock` (ROS34PW2). For the paper's robot the
+explicit Tsit5 is nevertheless competitive at tight tolerances: its lightly damped modes,
+excited by a step in tension and ringing for seconds, bound the step for accuracy anyway, so
+an implicit step (many stage evaluations plus a Jacobian) buys little there; the friction band
+costs Tsit5 its extra, stability-limited steps. `DEFAULT_SOLVER` is therefore "tsit5"; choose
+"ros34pw2" (also with a fixed step) or "kvaerno5" for stiffer friction (smaller ḋ_sat, larger
+tensions) or stiffer robots, where explicit steps shrink with the stiffness and implicit ones
+do not. What each costs, at equal accuracy against MuJoCo, is measured by
+`scripts/bench_work_precision.py` and `scripts/bench_dynamics.py` (docs/guide/performance.md).
 
-Cost per step. A Tsit5 step is 6 evaluations of `vector_field` (~12-16 µs each for the 8-disk
-robot on a shared 2-core machine: ~85 small XLA kernels, latency- not flop-bound; see
-`kane_state`) plus diffrax's bookkeeping (stage combinations, error norm, controller, dense
-output at the sample times; ~8 µs per step for a trivial vector field of the same size).
-Measured ~85-150 µs per step in all, depending on the machine's load.
+Cost per step. A Tsit5 step is 6 evaluations of `vector_field` (many small XLA kernels:
+latency-bound, not flop-bound; see `kane_state`) plus diffrax's bookkeeping (stage
+combinations, error norm, controller, dense output at the sample times).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Displacement-driven (motor) dynamics: the tendon as a massless spring in series with the
-robot (`simulate_displacement`). The equations of the stretch are those of the displacement
+robot (`simulate` of `Displacements`). The equations of the stretch are those of the displacement
 statics (`cr_jax._statics._stretch`); here the base tension is a function of the state.
 
 Cable j has the rest length Λ_j (unstretched, inside the robot, at zero input) and the base

@@ -8,7 +8,7 @@ Measurement files (CSV, one row per measured equilibrium):
   base tension, N, >= 0) and/or displacements `D1_<u>, ..., DC_<u>` (how far the motor has
   pulled each cable in at the base since the straight robot, unit `<u>` in `m`, `mm` or `cm`;
   negative = paid out). With displacements the fit's model is displacement control
-  (`solve_statics_displacement`) and measured tensions, if present too, are data.
+  (`solve_statics` of `Displacements`) and measured tensions, if present too, are data.
 - `friction` (optional): `loading`, `unloading` or `none` (any letter case) — the friction bound
   of the sample (loading = the tension was increasing when the shape was recorded). Default:
   `loading`.
@@ -20,7 +20,7 @@ Measurement files (CSV, one row per measured equilibrium):
   unless `allow_missing=True`: then a blank (or `nan`) position cell marks that disk of that row
   as missing (any blank component drops the whole marker); a row with no marker left is an
   error, and inputs and tensions are never missing.
-- Any other column (e.g. `sample`, `residual_Nm`, `converged`) is ignored, so the CSV that
+- Any other column (e.g. `sample`, `residual_Nm`, `success`) is ignored, so the CSV that
   `cr-jax sweep` writes is itself a valid measurement file.
 
 The file is UTF-8 text, with or without a byte-order mark (Excel's "CSV UTF-8"). Bad files

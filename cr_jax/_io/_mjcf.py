@@ -179,7 +179,7 @@ def to_mjcf(robot: Robot, *, timestep: float = 5e-4, integrator: str = "RK4",
       cable's moments are 5-6 % larger and the tip lies 9.6 mm from cr_jax's frictionless
       equilibrium (its tip moves 150 mm).
     - *No friction.* MuJoCo's tendons have no belt friction where the cable wraps over a disk:
-      the tension is the same along the whole cable (cr_jax with `friction="none"`, a
+      the tension is the same along the whole cable (cr_jax with `friction_bound="none"`, a
       frictionless robot); cr_jax's static friction bounds and dynamic friction (sat(ḋ/ḋ_sat))
       have no counterpart here.
     - *Tension as the input*, in both: no cable stretch. The actuator's range clamps a

@@ -27,7 +27,7 @@ def sweep_columns(n_cables: int, n_disks: int, displacement_unit: str | None = N
     cols = ["step", *inputs, *(f"T{j}_N" for j in cables), *slack, "friction"]
     cols += ["tip_x_m", "tip_y_m", "tip_z_m"]
     cols += [f"disk{i + 1}_{a}_m" for i in range(n_disks) for a in "xyz"]
-    return cols + ["residual_Nm", "iterations", "converged"]
+    return cols + ["residual_Nm", "num_steps", "success"]
 
 
 def _write_comment(fh, comment: str | None) -> None:
@@ -43,11 +43,11 @@ def _flag(value) -> str:
 def write_sweep_csv(result: SweepResult, path, comment: str | None = None, *,
                     displacement_unit: str = "m") -> pathlib.Path:
     """One row per equilibrium: step, tensions, friction mode, tip and every disk position (m),
-    residual (N m per rad), solver steps and converged (true/false). Non-converged rows keep the
-    solver's last iterate and say `converged=false`. A displacement sweep (`result.
-    displacements` set) also has the displacements in `displacement_unit` ("m", "cm" or "mm")
-    and the slack flags (`sweep_columns`); its T columns are the tensions solved for, so the
-    file is still a measurement file (`read_measurements`)."""
+    residual (N m per rad), solver steps (`num_steps`) and `success` (true/false). Rows that did
+    not converge keep the solver's last iterate and say `success=false`. A displacement sweep
+    (`result.displacements` set) also has the displacements in `displacement_unit` ("m", "cm"
+    or "mm") and the slack flags (`sweep_columns`); its T columns are the tensions solved for,
+    so the file is still a measurement file (`read_measurements`)."""
     path = pathlib.Path(path)
     pos = np.asarray(result.disk_positions)
     b, n, _ = pos.shape
@@ -66,8 +66,8 @@ def write_sweep_csv(result: SweepResult, path, comment: str | None = None, *,
         w.writerow(sweep_columns(c, n, displacement_unit if displaced else None))
         tens = np.asarray(result.tensions)
         res = np.asarray(result.residual)
-        its = np.asarray(result.iterations)
-        conv = np.asarray(result.converged)
+        its = np.asarray(result.num_steps)
+        conv = np.asarray(result.success)
         for k in range(b):
             row = [k] + ([f"{x:.10g}" for x in disp[k]] if displaced else [])
             row += [f"{x:.10g}" for x in tens[k]]

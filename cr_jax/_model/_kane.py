@@ -182,7 +182,6 @@ def kane_state(
     options: ModelOptions | None = None,
     *,
     friction_state: jax.Array | None = None,
-    **keywords,
 ) -> KaneState:
     """Mass matrix, forcing vector and power terms at (q, q̇) for applied tensions (C,) N.
 
@@ -197,10 +196,8 @@ def kane_state(
       `ModelOptions()`.
     - `friction_state`: the friction law's state, ζ (N-1, C) of the "stiction" law (default
       zeros); ignored by the laws without a state.
-    - `**keywords`: the same fields one by one (`friction=`, `damping=`, ...), instead of
-      `options`.
     """
-    options = model_options(options, **keywords)
+    options = model_options(options)
     damping, load = options.damping, options.load
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
@@ -291,12 +288,12 @@ class Observables(eqx.Module):
 
 
 def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
-                options: ModelOptions | None = None, *, friction_state: jax.Array | None = None,
-                **keywords) -> Observables:
+                options: ModelOptions | None = None, *, friction_state: jax.Array | None = None
+                ) -> Observables:
     """Poses, tensions, energies and powers at (q, q̇) — one first-order forward-mode pass.
     `options` and `friction_state` as in `kane_state` (its load is not used: no external power
     is reported)."""
-    options = model_options(options, **keywords)
+    options = model_options(options)
     damping = options.damping
     length = robot.segment_length
     applied = jnp.maximum(jnp.asarray(tensions, dtype=q.dtype), 0.0)
@@ -332,12 +329,14 @@ def observables(robot: Robot, q: jax.Array, qd: jax.Array, tensions: jax.Array,
 
 
 
-def forcing_vector(robot: Robot, q, qd, tensions, options=None, **keywords) -> jax.Array:
-    """V_wgt(q, q̇) (N, 3) of eq. 48; options as in `kane_state`."""
-    return kane_state(robot, q, qd, tensions, options, **keywords).forcing
+def forcing_vector(robot: Robot, q, qd, tensions, options: ModelOptions | None = None
+                   ) -> jax.Array:
+    """V_wgt(q, q̇) (N, 3) of eq. 48; `options` as in `kane_state`."""
+    return kane_state(robot, q, qd, tensions, options).forcing
 
 
-def accelerations(robot: Robot, q, qd, tensions, options=None, **keywords) -> jax.Array:
-    """q̈ (N, 3) solving M_wgt q̈ = V_wgt; options as in `kane_state`."""
-    return kane_state(robot, q, qd, tensions, options, **keywords).accelerations()
+def accelerations(robot: Robot, q, qd, tensions, options: ModelOptions | None = None
+                  ) -> jax.Array:
+    """q̈ (N, 3) solving M_wgt q̈ = V_wgt; `options` as in `kane_state`."""
+    return kane_state(robot, q, qd, tensions, options).accelerations()
 

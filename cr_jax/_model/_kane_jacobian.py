@@ -108,7 +108,6 @@ def jacobian_blocks(
     options: ModelOptions | None = None,
     *,
     friction_state: jax.Array | None = None,
-    **keywords,
 ) -> tuple[jax.Array, jax.Array]:
     """Approximation of ∂q̈/∂q and ∂q̈/∂q̇ (3N, 3N each) for implicit solvers' Newton steps.
 
@@ -119,10 +118,10 @@ def jacobian_blocks(
     (Kelvin–Voigt and the 1/ḋ_sat slope of the friction). Dropped: the velocity-product terms
     and ∂s/∂q, small beside the stiff elastic and friction terms at the speeds of this robot.
     It only steers Newton's iterations; the residual they drive to zero is the exact equation
-    of motion. `options` (or its fields as keywords) and `friction_state` as in `kane_state`
+    of motion. `options` and `friction_state` as in `kane_state`
     (the "stiction" law's presliding state is held fixed: its coupling is not in the blocks).
     """
-    options = model_options(options, **keywords)
+    options = model_options(options)
     load = options.load
     friction_iterations = options.friction_iterations
     length = robot.segment_length

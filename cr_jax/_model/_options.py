@@ -1,6 +1,6 @@
 """`ModelOptions`: which equations of motion Kane's terms describe (friction law, damping,
 friction iterations, energy bookkeeping, external load), as one `eqx.Module`. `kane_state`,
-`jacobian_blocks` and `observables` take it, and the dynamics (`simulate`, `simulate_batch`,
+`jacobian_blocks` and `observables` take it, and the dynamics (`simulate`,
 `tip_trajectory_fn`) pass it through as `model=`."""
 
 from __future__ import annotations
@@ -56,19 +56,15 @@ class ModelOptions(eqx.Module):
             raise ValueError("load must be a cr_jax.ExternalLoad or None")
 
 
-def model_options(options: ModelOptions | None = None, **keywords) -> ModelOptions:
-    """The `ModelOptions` of a call: `options` as given, or one made from its fields given as
-    `keywords` (`friction=`, `damping=`, ...; the older form). Both at once, a wrong type or
-    an unknown keyword is a `ValueError`."""
+def model_options(options: ModelOptions | None = None) -> ModelOptions:
+    """The `ModelOptions` of a call: `options` as given, `ModelOptions()` for None; anything
+    else is a one-line `ValueError`."""
     if options is None:
-        unknown = sorted(set(keywords) - set(ModelOptions.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"unknown model options {unknown}; the fields of ModelOptions are "
-                             f"{list(ModelOptions.__dataclass_fields__)}")
-        return ModelOptions(**keywords)
+        return DEFAULT_MODEL
     if not isinstance(options, ModelOptions):
-        raise ValueError(f"options must be a ModelOptions, got {type(options).__name__}")
-    if keywords:
-        raise ValueError(f"give the model options either as a ModelOptions or as "
-                         f"{', '.join(sorted(keywords))}, not both")
+        raise ValueError(f"options must be a cr_jax.ModelOptions, got {type(options).__name__}")
     return options
+
+
+#: `ModelOptions()`, shared by the calls that give none.
+DEFAULT_MODEL = ModelOptions()

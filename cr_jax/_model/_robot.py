@@ -121,7 +121,7 @@ class Robot(eqx.Module):
       E_t A_t (C,) N instead (`inf` = inextensible; the property `tendon_stiffness` gives it
       back); the leaf is the compliance so that an inextensible cable is a finite 0, not an
       `inf` that would turn derivatives into NaN. Only displacement-controlled statics
-      (`solve_statics_displacement`) uses it.
+      (`solve_statics` of `Displacements`) uses it.
     """
 
     segment_length: jax.Array

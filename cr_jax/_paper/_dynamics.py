@@ -47,9 +47,9 @@ from typing import Any
 import jax
 import numpy as np
 
-from .._dynamics import SimulationResult, StepTension, simulate
+from .._dynamics import Integrator, SimulationResult, StepTension, simulate
 from .._io import to_jsonable
-from .._model import Robot, paper_robot
+from .._model import ModelOptions, Robot, paper_robot
 from .._statics import solve_statics
 from .._workflows import ModalResult, modal_analysis
 from ._analysis import (
@@ -77,11 +77,13 @@ class CaseRunner:
         self.runs: dict[str, Any] = {}
         self.failures: list[str] = []
 
-    def __call__(self, name, tensions, t_end, sample_rate, **options) -> SimulationResult:
-        """Simulate `t_end` s with output at `sample_rate` Hz, recording it under `name`."""
+    def __call__(self, name, tensions, t_end, sample_rate, initial,
+                 model: ModelOptions | None = None) -> SimulationResult:
+        """Simulate `t_end` s with output at `sample_rate` Hz from `initial` with the equations
+        `model`, recording it under `name`."""
         t0 = time.perf_counter()
-        res = simulate(self.robot, tensions, t_end, sample_rate=sample_rate, rtol=self.rtol,
-                       **options)
+        res = simulate(self.robot, tensions, t_end, sample_rate=sample_rate, initial=initial,
+                       model=model, integrator=Integrator(rtol=self.rtol), throw=False)
         res = jax.block_until_ready(res)
         dt = time.perf_counter() - t0
         self.timings[f"{name}_s"] = dt
@@ -120,10 +122,10 @@ def static_references(robot: Robot):
     frictionless equilibrium. Returns (statics dict, zero-tension modes, cable-1 modes)."""
     zero = np.zeros(robot.n_cables)
     statics = {
-        "zero": solve_statics(robot, zero, friction="none", throw=False),
-        "cable1": {m: solve_statics(robot, step_tensions(robot, 0), friction=m, throw=False)
+        "zero": solve_statics(robot, zero, friction_bound="none", throw=False),
+        "cable1": {m: solve_statics(robot, step_tensions(robot, 0), friction_bound=m, throw=False)
                    for m in FRICTION_MODES},
-        "cable2": {m: solve_statics(robot, step_tensions(robot, 1), friction=m, throw=False)
+        "cable2": {m: solve_statics(robot, step_tensions(robot, 1), friction_bound=m, throw=False)
                    for m in FRICTION_MODES},
     }
     modes_zero = modal_analysis(robot, zero, q=statics["zero"])
@@ -324,7 +326,7 @@ def reproduce_dynamics(
     run = CaseRunner(robot, rtol, log or (lambda _msg: None))
     # 1. zero actuation at the paper's FFT resampling rate (dense output of the solver)
     zero = run("zero_actuation", np.zeros(robot.n_cables), duration, FFT_RATE,
-               initial="straight", damping=False)
+               initial="straight", model=ModelOptions(damping=False))
     # 2./3. the 5 N steps (one compilation for both: same profile type and output grid)
     c1 = run("cable1_step", StepTension(step_tensions(robot, 0)), settle_duration, 1000.0,
              initial="equilibrium")
@@ -333,7 +335,7 @@ def reproduce_dynamics(
     # 4. Fig. 14 again with friction that holds at rest (the "stiction" law; Tsit5, which is
     # faster than ROS34PW2 for this lightly damped robot: README, bench_dynamics --frictions)
     c1s = run("cable1_step_stiction", StepTension(step_tensions(robot, 0)), settle_duration,
-              1000.0, initial="equilibrium", friction="stiction")
+              1000.0, initial="equilibrium", model=ModelOptions(friction="stiction"))
     timings = run.timings
     t0 = time.perf_counter()
     statics, modes_zero, modes_c1 = static_references(robot)

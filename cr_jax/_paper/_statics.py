@@ -67,7 +67,7 @@ class CaseSolver:
     def __call__(self, name, tensions, friction, friction_iterations=None):
         """Solve and record one case; returns (solution, wall time s)."""
         t0 = time.perf_counter()
-        sol = solve_statics(self.robot, tensions, friction=friction,
+        sol = solve_statics(self.robot, tensions, friction_bound=friction,
                             friction_iterations=friction_iterations, throw=False)
         sol = jax.block_until_ready(sol)
         dt = time.perf_counter() - t0
@@ -77,9 +77,9 @@ class CaseSolver:
                "total_twist_deg": _twist_deg(sol),
                **solution_record(sol)}
         self.cases.append(to_jsonable(rec))
-        if not rec["converged"]:
+        if not rec["success"]:
             self.failures.append(f"{name}: {rec['message']} (residual {rec['residual']:.3e} N m, "
-                                 f"{rec['iterations']} solver steps)")
+                                 f"{rec['num_steps']} solver steps)")
         return sol, dt
 
 
@@ -240,7 +240,7 @@ def reproduce_statics(
         "cases": solve.cases,
         "checks": checks,
         "failures": solve.failures,
-        "all_converged": not solve.failures,
+        "all_success": not solve.failures,
         "timings_s": timings,
         "files": sorted(p.name for p in files) + ["summary.json", "report.md"],
     }
@@ -268,7 +268,7 @@ def _report(summary: dict[str, Any]) -> str:
         tip = c["tip_position"]
         xyz = " | ".join("nan" if v is None else f"{1e3 * v:.2f}" for v in tip)
         bend = "nan" if c["tip_bend_deg"] is None else f"{c['tip_bend_deg']:.2f}"
-        lines.append(f"| {c['name']} | {c['converged']} | {c['iterations']} | {xyz} | {bend} |")
+        lines.append(f"| {c['name']} | {c['success']} | {c['num_steps']} | {xyz} | {bend} |")
     lines += ["", "## Checks", ""]
     lines += [f"- {k}: {v}" for k, v in summary["checks"].items()]
     lines += ["", f"Failures: {summary['failures'] or 'none'}", "",

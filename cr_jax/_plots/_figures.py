@@ -33,7 +33,7 @@ def sweep_figure(result: SweepResult, cable: int, title: str | None = None):
     values = [(tip[:, 0], "tip x0 (mm)"), (tip[:, 2], "tip z0 (mm)"),
               (tip_bend_angles(result), "tip bend in x0-z0 (deg)")]
     labels = result.friction_labels
-    conv = np.asarray(result.converged)
+    conv = np.asarray(result.success)
     colors = {"loading": "tab:blue", "unloading": "tab:red", "none": "tab:gray",
               "custom": "tab:green"}
     fig, axes = new_figure(3, width=4.6, height=4.0, title=title)

@@ -4,21 +4,21 @@ derivatives.
 `_options` (StaticsSolver) -> `_solution` (StaticsSolution, status codes) -> `_residual` (Q and
 its scale) -> `_broyden` (quasi-Newton), `_plausibility` (disk collisions) -> `_load_path` (the
 quasi-Newton solve with its fallback, load continuation from straight, in one loop) and
-`_implicit` (implicit JVP) -> `_solve` (solve_statics) -> `_compiled` (compile_statics: a fixed
-robot's solve as a compiled callable), `_history` (solve_statics_history: a tension sequence with
-the contacts' friction carried along). Displacement control: `_stretch` (cable stretch and slack
-complementarity) -> `_displacement_solution`, `_joint_newton` (its quasi-Newton solve) ->
-`_displacement` (solve_statics_displacement) -> `_compiled` (compile_statics_displacement).
+`_implicit` (implicit JVP) -> `_solve` (the solve under tensions). Displacement control:
+`_stretch` (cable stretch and slack complementarity) -> `_joint_newton` (its quasi-Newton solve)
+-> `_displacement` (the solve under displacements). Then `_entry` (solve_statics, dispatching on
+the input kind), `_compiled` (compile_statics: a fixed robot's solve as a compiled callable of
+either kind), `_history` (solve_statics_history: a tension sequence with the contacts' friction
+carried along).
 """
 
-from ._compiled import CompiledDisplacementStatics as CompiledDisplacementStatics
 from ._compiled import CompiledStatics as CompiledStatics
 from ._compiled import compile_statics as compile_statics
-from ._compiled import compile_statics_displacement as compile_statics_displacement
 from ._displacement import displacement_arguments as displacement_arguments
 from ._displacement import pretension_argument as pretension_argument
-from ._displacement import solve_statics_displacement as solve_statics_displacement
-from ._displacement_solution import DisplacementSolution as DisplacementSolution
+from ._displacement import OverconstrainedWarning as OverconstrainedWarning
+from ._displacement import solve_displaced as solve_displaced
+from ._displacement import warn_if_overconstrained as warn_if_overconstrained
 from ._history import HistorySolution as HistorySolution
 from ._history import solve_statics_history as solve_statics_history
 from ._options import StaticsSolver as StaticsSolver
@@ -29,12 +29,12 @@ from ._solution import IMPLAUSIBLE_SHAPE as IMPLAUSIBLE_SHAPE
 from ._solution import INVALID_INPUT as INVALID_INPUT
 from ._solution import NON_FINITE as NON_FINITE
 from ._solution import RESTART_LIMIT as RESTART_LIMIT
-from ._solution import STATUS_MESSAGES as STATUS_MESSAGES
 from ._solution import STEP_LIMIT as STEP_LIMIT
 from ._solution import NonConvergenceError as NonConvergenceError
 from ._solution import StaticsSolution as StaticsSolution
 from ._solution import check_converged as check_converged
-from ._solve import solve_statics as solve_statics
+from ._entry import solve_statics as solve_statics
+from ._solve import solve_tensioned as solve_tensioned
 from ._solve import statics_arguments as statics_arguments
 from ._stretch import GAP_STIFFNESS as GAP_STIFFNESS
 from ._stretch import SLACK_SMOOTHING as SLACK_SMOOTHING

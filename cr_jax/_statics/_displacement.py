@@ -1,4 +1,4 @@
-"""`solve_statics_displacement`: the static equilibrium for given base displacements of the
+"""`solve_statics` under `Displacements`: the static equilibrium for given base displacements of the
 cables (position-controlled motors), with extensible tendons and slack cables; the equations
 are in `_stretch.py`.
 
@@ -16,6 +16,7 @@ factors and the load: jacfwd/jacrev/grad/vmap all work through the solve.
 
 from __future__ import annotations
 
+import warnings
 from functools import partial
 
 import jax
@@ -23,7 +24,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model import (
-    ExternalLoad,
     Robot,
     check_robot,
     forward_kinematics,
@@ -40,7 +40,6 @@ from .._validation import (
     check_tensions,
 )
 from ._broyden import MAX_RESTARTS
-from ._displacement_solution import DisplacementSolution
 from ._joint_newton import joint_quasi_newton, tension_model
 from ._options import StaticsSolver, resolve_solver
 from ._plausibility import flag_implausible
@@ -118,14 +117,14 @@ def displacement_program(robot, displacements, pretension, s, load, q0, t0, iter
     _, _, seg, gap, elongation = displacement_equations(q, tensions, params, iterations)
     kin = forward_kinematics(q, robot.segment_length)
     status = flag_implausible(robot, jax.lax.stop_gradient(kin), solver, status)
-    statics = StaticsSolution(q=q, disk_positions=kin.positions[1:],
-                              disk_rotations=kin.rotations[1:], segment_tensions=seg,
-                              residual=res, num_steps=k, status=status, load_fraction=fraction)
     # The smoothed complementarity leaves a slack cable μ²/(k g) >= 0; a rounding below 0
     # is cut off so the reported tensions are valid inputs of the tension solve.
-    return DisplacementSolution(statics=statics, tensions=jnp.maximum(tensions, 0.0),
-                                slack=GAP_STIFFNESS * gap > tensions, gap=gap,
-                                elongation=elongation)
+    return StaticsSolution(q=q, disk_positions=kin.positions[1:],
+                           disk_rotations=kin.rotations[1:], segment_tensions=seg,
+                           residual=res, num_steps=k, status=status, load_fraction=fraction,
+                           tensions=jnp.maximum(tensions, 0.0),
+                           slack=GAP_STIFFNESS * gap > tensions, gap=gap,
+                           elongation=elongation)
 
 
 
@@ -232,40 +231,12 @@ def pretension_argument(robot: Robot, pretension, throw=True):
     return check_tensions(robot, pretension, "pretension", check_traced=throw)
 
 
-def solve_statics_displacement(
-    robot: Robot,
-    displacements,
-    *,
-    friction="loading",
-    friction_iterations: int | None = None,
-    pretension=None,
-    load: ExternalLoad | None = None,
-    q0=None,
-    solver: StaticsSolver | None = None,
-    throw: bool = True,
-) -> DisplacementSolution:
-    """Static equilibrium of `robot` for base displacements (C,) m of its cables (positive =
-    pulled in by the motor), with the tendon stiffness `robot.tendon_stiffness` (inextensible
-    by default) and slack cables (see `DisplacementSolution`; the equations are in the
-    docstring of `cr_jax._statics._stretch`, the README and docs/model.md).
-
-    **Arguments:**
-    - `displacements` (C,) m: how far each cable has been pulled in at the base since the
-      straight robot at zero input (negative = paid out; past the slack point the cable goes
-      slack instead of pushing).
-    - `pretension`: None (0), a scalar or (C,) N >= 0: the tension of each cable at the
-      straight robot at zero displacement (it shortens the rest length of an extensible cable;
-      an inextensible one is just taut there).
-    - `friction`, `friction_iterations`, `load`, `solver`, `throw`: as in `solve_statics`
-      (`StaticsSolver`; its `continuation` fallback here follows the displacements from 0 to
-      their full value, `load_fraction` the fraction reached).
-    - `q0`: a start (N, 3), or a previous `DisplacementSolution` (its q and tensions).
-
-    **Returns:** a `DisplacementSolution`. With `throw=True` a failed solve raises
-    `NonConvergenceError` (with its status, residual and steps); with `throw=False` read
-    `status` (under `vmap`, a member with non-finite input gets status 3).
-    """
-    args = displacement_arguments(robot, displacements, friction, friction_iterations,
+def solve_displaced(robot: Robot, displacements, pretension, friction_bound,
+                    friction_iterations, load, q0, solver: StaticsSolver | None,
+                    throw: bool) -> StaticsSolution:
+    """`solve_statics` under `Displacements` (the arguments as there, `displacements` and
+    `pretension` the fields of the input)."""
+    args = displacement_arguments(robot, displacements, friction_bound, friction_iterations,
                                   pretension, q0, throw)
     displacements, pretension, s, iterations, start, t0 = args
     solver = resolve_solver(solver)
@@ -277,6 +248,30 @@ def solve_statics_displacement(
 
     traced = any_tracer(robot, displacements, pretension, s, load, start, t0, solver)
     sol = solve_with_fallback(compiled, solver, traced)
-    if throw:
-        return check_converged(sol, sol.statics, "solve_statics_displacement")
-    return sol
+    if not traced:
+        warn_if_overconstrained(robot, sol, "solve_statics")
+    return check_converged(sol, sol, "solve_statics") if throw else sol
+
+
+def warn_if_overconstrained(robot: Robot, sol: StaticsSolution, entry: str) -> None:
+    """A one-line warning when displacements over-constrain the robot: every cable taut and
+    inextensible at a converged equilibrium (`sol`, batched or not; concrete). Then the
+    cable lengths alone fix more than the shape's freedom, the tensions are whatever closes
+    the geometry, and other equilibria may solve the same input (the tension solve at the
+    tensions found can converge to another shape)."""
+    if any_tracer(robot.tendon_compliance, sol.status) or np.any(
+            np.asarray(robot.tendon_compliance) != 0):
+        return
+    taut = np.all(~np.asarray(sol.slack), axis=-1) & (np.asarray(sol.status) == CONVERGED)
+    if np.any(taut):
+        count = "" if np.ndim(taut) == 0 else f" ({int(np.sum(taut))} of {np.size(taut)} rows)"
+        warnings.warn(f"{entry}: every cable is taut and inextensible{count}, so the "
+                      "displacements over-constrain the robot and its equilibrium need not be "
+                      "unique; give the tendons a finite axial stiffness, "
+                      "Robot(tendon_stiffness=E_t A_t) in N", OverconstrainedWarning,
+                      stacklevel=3)
+
+
+class OverconstrainedWarning(UserWarning):
+    """Displacement inputs that over-constrain the robot (every cable taut and inextensible):
+    the equilibrium found need not be the only one."""

@@ -50,7 +50,7 @@ from .._model import (
 )
 from .._validation import any_tracer, check_positive_int, check_tension_batch
 from ._residual import angle_scale
-from ._solve import solve_statics
+from ._entry import solve_statics
 
 #: Newton iterations per equilibrium of `solve_statics_history`, and its tolerance on the
 #: residuals in state units (rad for the coordinates, via the elastic stiffness; ζ itself).
@@ -68,7 +68,7 @@ class HistorySolution(eqx.Module):
       `friction_state` (K, N-1, C): the "stiction" law's ζ (to start `simulate` from,
       `initial_friction=friction_factor[k]`).
     - `residual` (K,): the largest residual left, in state units (rad, or ζ); `iterations`
-      (K,); `converged` (K,) bool. Row 0 is the start (`solve_statics` with
+      (K,); `success` (K,) bool. Row 0 is the start (`solve_statics` with
       `initial_friction`).
     """
 
@@ -80,11 +80,11 @@ class HistorySolution(eqx.Module):
     friction_state: jax.Array
     residual: jax.Array
     iterations: jax.Array
-    converged: jax.Array
+    success: jax.Array
 
     @property
-    def all_converged(self) -> bool:
-        return bool(np.all(np.asarray(self.converged)))
+    def all_success(self) -> bool:
+        return bool(np.all(np.asarray(self.success)))
 
 
 def _distal_lengths(robot: Robot, q: jax.Array) -> jax.Array:
@@ -200,7 +200,7 @@ def _history_from_start(robot: Robot, tensions, s0, q_start, start_converged,
     return HistorySolution(tensions=tensions, q=q, disk_positions=positions,
                            tip_position=positions[:, -1], friction_factor=factors,
                            friction_state=zeta, residual=residual, iterations=iterations,
-                           converged=converged)
+                           success=converged)
 
 
 def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=None,
@@ -214,11 +214,11 @@ def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=N
       fine: the law is taken implicitly.
     - `initial_friction`: the friction factors at the first row, as `solve_statics`' friction
       (None or "none" = unstressed contacts, "loading", "unloading", a number or an (N-1, C)
-      array in [-1, 1]); row 0 is `solve_statics(robot, tensions[0], friction=...)`.
+      array in [-1, 1]); row 0 is `solve_statics(robot, tensions[0], friction_bound=...)`.
     - `q0`: initial guess of row 0 (as in `solve_statics`).
     - `max_iterations`: Newton iterations per row.
 
-    **Returns:** a `HistorySolution`; read `converged` (a row that did not converge says so
+    **Returns:** a `HistorySolution`; read `success` (a row that did not converge says so
     with its `residual`, and the rows after it start from it).
 
     Traceable (jit, vmap) and differentiable (implicit derivatives, module docstring).
@@ -228,6 +228,6 @@ def solve_statics_history(robot: Robot, tensions, *, initial_friction=None, q0=N
     t = tensions if any_tracer(tensions) else check_tension_batch(robot, tensions)
     check_positive_int("max_iterations", max_iterations)
     s0 = friction_sign(robot, "none" if initial_friction is None else initial_friction)
-    start = solve_statics(robot, t[0], friction=s0, q0=q0)
-    return _history_from_start(robot, jnp.asarray(t), jnp.asarray(s0), start.q, start.converged,
+    start = solve_statics(robot, t[0], friction_bound=s0, q0=q0)
+    return _history_from_start(robot, jnp.asarray(t), jnp.asarray(s0), start.q, start.success,
                                int(max_iterations))

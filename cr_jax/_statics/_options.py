@@ -2,9 +2,7 @@
 diffrax's and optimistix's solvers: settings are fields, checked once when it is made).
 
 Every entry point that solves statics (`solve_statics`, the sweeps, continuation, the Jacobians,
-inverse statics, modal analysis, identification) takes `solver=StaticsSolver(...)`;
-`solve_statics` also keeps its older keywords `atol`, `rtol`, `max_steps`, `max_step`, turned
-into a `StaticsSolver` by `resolve_solver`.
+inverse statics, modal analysis, identification) takes `solver=StaticsSolver(...)`.
 """
 
 from __future__ import annotations
@@ -105,19 +103,14 @@ class StaticsSolver(eqx.Module):
                              f"got {_shown(steps)}")
 
 
-def resolve_solver(solver: StaticsSolver | None = None, **keywords) -> StaticsSolver:
-    """The solver settings of a call: `solver` (default `StaticsSolver()`), or a `StaticsSolver`
-    made from the individual `keywords` of `solve_statics` (`atol`, `rtol`, `max_steps`,
-    `max_step`; None means not given). Giving both is a `ValueError`."""
-    given = {name: value for name, value in keywords.items() if value is not None}
+def resolve_solver(solver: StaticsSolver | None = None) -> StaticsSolver:
+    """The solver settings of a call: `solver`, or `StaticsSolver()` for None; anything else
+    is a one-line `ValueError`."""
     if solver is None:
-        # Making a StaticsSolver costs ~0.15 ms (converters and checks): the default is made once.
-        return StaticsSolver(**given) if given else DEFAULT_SOLVER
+        # Making a StaticsSolver runs its converters and checks: the default is made once.
+        return DEFAULT_SOLVER
     if not isinstance(solver, StaticsSolver):
         raise ValueError(f"solver must be a StaticsSolver, got {type(solver).__name__}")
-    if given:
-        raise ValueError(f"give the solver settings either as solver= or as {', '.join(given)}"
-                         ", not both")
     return solver
 
 

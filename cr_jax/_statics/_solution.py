@@ -7,31 +7,17 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from .._status import CODES, status_item, status_message
 from .._validation import is_tracer
 
-#: `StaticsSolution.status` codes (each failure names its cause, so that later causes, such as a
-#: failed continuation or a self-intersecting shape, get codes of their own).
-CONVERGED = 0
-STEP_LIMIT = 1
-NON_FINITE = 2
-INVALID_INPUT = 3
-RESTART_LIMIT = 4
-CONTINUATION_FAILED = 5
-IMPLAUSIBLE_SHAPE = 6
-
-#: `StaticsSolution.status` codes and what they mean.
-STATUS_MESSAGES = {
-    CONVERGED: "converged",
-    STEP_LIMIT: "step limit reached without meeting the tolerance",
-    NON_FINITE: "non-finite residual (the robot folded onto itself or the input is non-physical)",
-    INVALID_INPUT: "invalid input (non-finite or negative tensions): not solved",
-    RESTART_LIMIT: "line search failed repeatedly (restart limit)",
-    CONTINUATION_FAILED: "no equilibrium connected to the straight robot: the load continuation "
-                         "stopped short of the full load (a fold of the load path)",
-    IMPLAUSIBLE_SHAPE: "no plausible equilibrium: the shape, or the loading path from straight "
-                       "to it, has neighbouring disks colliding or the backbone passing through "
-                       "itself",
-}
+#: `StaticsSolution.status` codes: those of `RESULTS` (each failure names its cause).
+CONVERGED = CODES["successful"]
+STEP_LIMIT = CODES["max_steps_reached"]
+NON_FINITE = CODES["non_finite"]
+INVALID_INPUT = CODES["invalid_input"]
+RESTART_LIMIT = CODES["line_search_failed"]
+CONTINUATION_FAILED = CODES["continuation_failed"]
+IMPLAUSIBLE_SHAPE = CODES["implausible_shape"]
 
 
 class NonConvergenceError(RuntimeError):
@@ -40,14 +26,14 @@ class NonConvergenceError(RuntimeError):
 
 class StaticsSolution(eqx.Module):
     """A static equilibrium (a batch of them, with a leading batch axis on every field, from
-    `vmap` or inside a `SweepResult`).
+    `vmap` or inside a `SweepResult`), for either input kind (`Tensions`, `Displacements`).
 
     - `q` (N, 3): (β [1/m], γ [1/m], ε [rad]) per subsegment.
     - `disk_positions` (N, 3) m and `disk_rotations` (N, 3, 3) of disks 1..N, base frame.
     - `segment_tensions` (N, C) N: tension in every cable segment (0 past the tie disk).
     - `residual` (): max |Q| scaled to N m per radian of subsegment bend/twist.
-    - `num_steps` (): quasi-Newton steps taken (`iterations` is the older name; not to be
-      confused with `friction_iterations`, the rounds of the friction fixed point).
+    - `num_steps` (): quasi-Newton steps taken (not to be confused with
+      `friction_iterations`, the rounds of the friction fixed point).
     - `status` (): 0 converged; 1 step limit (`StaticsSolver.max_steps`) reached; 2 non-finite
       residual; 3 invalid input: non-finite or negative tensions in a traced call with
       `throw=False` (a member of a `vmap` batch; eagerly such tensions are a `ValueError`), not
@@ -60,11 +46,24 @@ class StaticsSolution(eqx.Module):
       through itself (`StaticsSolver.min_hole_gap`), or the load continuation's path from
       straight reached such a shape at `load_fraction` (`q` is that shape: the rest of the
       path is not physical). Statuses 1, 2 and 4 are the quasi-Newton
-      solve's own, reported when `StaticsSolver(continuation=False)`. `STATUS_MESSAGES` holds
-      the messages.
+      solve's own, reported when `StaticsSolver(continuation=False)`. The codes are those of
+      `RESULTS` (the item: `result`; its text: `message`).
     - `load_fraction` (): the fraction of the applied loads (tensions, gravity, external load)
       the solve stopped at: 1, unless the load continuation stopped short (status 1, 5 or 6),
       and then `q` is the equilibrium at that fraction.
+    - `tensions` (C,) N: the applied base tension of each cable: the input under `Tensions`;
+      under `Displacements` the tension each cable ends up with (>= 0; a slack cable has ~0:
+      below 1e-12 N at 1 mm of slack, see `SLACK_SMOOTHING`). The tension solve at these
+      tensions gives the same equilibrium.
+
+    Under `Displacements` also (None under `Tensions`), from the joint (q, T) solve, whose
+    `residual` is the largest of the equilibrium rows, N m per radian, and of the
+    complementarity rows as the moment of their tension error at the hole radius, N m:
+    - `slack` (C,) bool: the cable is slack (its spare length, not its tension, is what the
+      complementarity leaves positive).
+    - `gap` (C,) m: the spare unstretched length of each cable (0 where taut, > 0 where slack).
+    - `elongation` (C,) m: the stretch of each cable inside the robot (0 for an inextensible
+      one), the sum over its segments of d_i c T_i / (1 + c T_i).
     """
 
     q: jax.Array
@@ -75,14 +74,14 @@ class StaticsSolution(eqx.Module):
     num_steps: jax.Array
     status: jax.Array
     load_fraction: jax.Array
+    tensions: jax.Array
+    slack: jax.Array | None = None
+    gap: jax.Array | None = None
+    elongation: jax.Array | None = None
 
     @property
-    def iterations(self) -> jax.Array:
-        """Quasi-Newton steps taken: the older name of `num_steps`."""
-        return self.num_steps
-
-    @property
-    def converged(self) -> jax.Array:
+    def success(self) -> jax.Array:
+        """True where the solve converged (status 0)."""
         return self.status == 0
 
     @property
@@ -96,9 +95,14 @@ class StaticsSolution(eqx.Module):
         return self.disk_rotations[..., -1, :, :]
 
     @property
+    def result(self):
+        """`status` as a `RESULTS` item (unbatched solutions)."""
+        return status_item(self.status)
+
+    @property
     def message(self) -> str:
-        """The meaning of `status` (of the highest code in a batch)."""
-        return STATUS_MESSAGES[int(np.max(np.asarray(self.status)))]
+        """The meaning of `status` (of the highest code in a batch), from `RESULTS`."""
+        return status_message(self.status)
 
 
 def check_converged(result, solution: StaticsSolution, what: str, consequence: str = ""):

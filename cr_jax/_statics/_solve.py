@@ -14,7 +14,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._model import (
-    ExternalLoad,
     Robot,
     cable_state,
     check_robot,
@@ -70,6 +69,7 @@ def solve_program(robot, tensions, s, load, q0, iterations, solver, phases):
     # Tensions that are not finite or negative get here only traced with `throw=False` (e.g. one
     # row of a vmapped batch): that member is not solved (status INVALID_INPUT) and computes
     # with zero tensions, so no NaN reaches the other members or any derivative.
+    given = tensions
     invalid = ~jnp.all(jnp.isfinite(tensions) & (tensions >= 0))
     tensions = jnp.where(invalid, 0.0, tensions)
     params = (robot, tensions, s, load)
@@ -97,6 +97,7 @@ def solve_program(robot, tensions, s, load, q0, iterations, solver, phases):
         num_steps=k,
         status=status,
         load_fraction=fraction,
+        tensions=given,
     )
 
 
@@ -104,7 +105,8 @@ def solve_program(robot, tensions, s, load, q0, iterations, solver, phases):
 # Every argument is a pytree of arrays (the robot's routing and `solver.continuation` are
 # static fields, part of the tree structure) but `iterations` and `phases`; the settings in
 # `solver` are numpy scalars (see `StaticsSolver`): traced, not static, so changing them does
-# not recompile. `jax.jit` dispatches a call ~0.1 ms faster than `eqx.filter_jit`.
+# not recompile. `jax.jit`, not `eqx.filter_jit`: it dispatches a call with less Python work
+# (scripts/bench_statics.py measures a call).
 solve_compiled = jax.jit(solve_program, static_argnums=(5, 7))
 
 #: Statuses after which an eager solve runs the load continuation (`StaticsSolver.continuation`).
@@ -116,7 +118,7 @@ def solve_with_fallback(compiled, solver: StaticsSolver, traced: bool):
     compiled solve (`warm`: from the caller's start, else from straight). Traced (under `jit`,
     `vmap` or a derivative), the continuation is part of the compiled program. Eagerly it is
     compiled and run only for a solve that needs it, so that a first solve compiles no path it
-    does not use (the continuation adds ~3 s of compilation)."""
+    does not use (the continuation is a large part of the compile time)."""
     if not solver.continuation:
         return compiled(QUASI_NEWTON, solver, True)
     if traced:
@@ -130,46 +132,13 @@ def solve_with_fallback(compiled, solver: StaticsSolver, traced: bool):
     return eqx.tree_at(lambda r: r.num_steps, retry, retry.num_steps + sol.num_steps)
 
 
-def solve_statics(
-    robot: Robot,
-    tensions,
-    *,
-    friction="loading",
-    friction_iterations: int | None = None,
-    load: ExternalLoad | None = None,
-    q0=None,
-    solver: StaticsSolver | None = None,
-    throw: bool = True,
-    atol: float | None = None,
-    rtol: float | None = None,
-    max_steps: int | None = None,
-    max_step: float | None = None,
-) -> StaticsSolution:
-    """Static equilibrium of `robot` under applied base tensions (C,) N.
-
-    **Arguments:**
-    - `friction`: the friction *bound* of quasi-static belt friction: "loading" (s = -1, the
-      tension is being raised), "unloading" (s = +1, being lowered), "none" (s = 0), or the
-      factor s itself, a number in [-1, 1] or an (N-1, C) array of them (one per cable and
-      disk). (The dynamics take a friction *law* instead; a distinct vocabulary.)
-    - `friction_iterations`: None for the exact limit of the friction fixed point, else the paper's
-      number of friction rounds (1 = constant tension, the paper uses 3).
-    - `load`: optional `ExternalLoad` (base-frame forces/moments on the disks).
-    - `q0`: initial guess (N, 3) or a previous `StaticsSolution` (warm start); default straight.
-    - `solver`: the solver settings, a `StaticsSolver` (tolerances, step limits, the load-
-      continuation fallback used when the quasi-Newton solve fails, the plausibility check);
-      default `StaticsSolver()`.
-    - `throw`: raise `NonConvergenceError` if not converged (use False under `vmap` and read
-      `status`; then a member with non-finite or negative tensions gets status 3 instead of
-      failing the whole batch).
-    - `atol`, `rtol`, `max_steps`, `max_step`: the fields of `StaticsSolver`, given one by one
-      (the older form; not together with `solver`).
-
-    **Returns:** a `StaticsSolution`.
-    """
-    tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
+def solve_tensioned(robot: Robot, tensions, friction_bound, friction_iterations, load, q0,
+                    solver: StaticsSolver | None, throw: bool) -> StaticsSolution:
+    """`solve_statics` under `Tensions` (the arguments as there, `tensions` their values)."""
+    tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction_bound,
                                                     friction_iterations, q0, throw)
-    solver = resolve_solver(solver, atol=atol, rtol=rtol, max_steps=max_steps, max_step=max_step)
+    solver = resolve_solver(solver)
+
     def compiled(phases, settings, warm):
         return solve_compiled(robot, tensions, s, load, q0 if warm else None, iterations,
                               settings, phases)

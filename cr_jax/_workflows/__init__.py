@@ -11,10 +11,8 @@ from ._derivatives import derivative_kernel as derivative_kernel
 from ._derivatives import manipulability as manipulability
 from ._derivatives import parameter_jacobian as parameter_jacobian
 from ._derivatives import parameter_jacobians as parameter_jacobians
-from ._derivatives import tip_jacobian as tip_jacobian
 from ._derivatives import tip_jacobians as tip_jacobians
-from ._displacement_jacobian import DisplacementJacobian as DisplacementJacobian
-from ._displacement_jacobian import displacement_tip_jacobian as displacement_tip_jacobian
+from ._displacement_jacobian import tip_jacobian as tip_jacobian
 from ._fit_options import FitOptions as FitOptions
 from ._fit_result import FIT_FLAG_MULTIPLE as FIT_FLAG_MULTIPLE
 from ._fit_result import FitResult as FitResult
@@ -22,6 +20,7 @@ from ._fit_robust import FIT_LOSSES as FIT_LOSSES
 from ._fit_specs import FIT_PARAMETERS as FIT_PARAMETERS
 from ._identify import IMPLAUSIBLE_RMS as IMPLAUSIBLE_RMS
 from ._identify import fit_parameters as fit_parameters
+from ._inverse import InverseOptions as InverseOptions
 from ._inverse import InverseResult as InverseResult
 from ._inverse import inverse_statics as inverse_statics
 from ._inverse import rotation_vector as rotation_vector
@@ -35,5 +34,4 @@ from ._paths import tension_path as tension_path
 from ._sweep import SweepResult as SweepResult
 from ._sweep import sweep_grid as sweep_grid
 from ._sweep import sweep_statics as sweep_statics
-from ._sweep import sweep_statics_displacement as sweep_statics_displacement
 from ._sweep import tip_bend_angles as tip_bend_angles

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._batching import Progress, concatenate, progress_enabled
 from .._model import ExternalLoad, Robot, check_robot
-from .._statics import StaticsSolver, resolve_solver, solve_statics
+from .._statics import StaticsSolver, resolve_solver, solve_tensioned
 from .._validation import (
     any_tracer,
     check_configuration,
@@ -37,8 +37,7 @@ def _continuation_scan(robot, tensions, s, q0, load, iterations, solver):
 
     def body(q, xs):
         t, s_k = xs
-        sol = solve_statics(robot, t, friction=s_k, friction_iterations=iterations, load=load,
-                            q0=q, solver=solver, throw=False)
+        sol = solve_tensioned(robot, t, s_k, iterations, load, q, solver, False)
         # Continue from the last converged equilibrium if this one failed.
         return jnp.where(sol.status == 0, sol.q, q), sol
 
@@ -55,14 +54,14 @@ def _padded(block: np.ndarray, size: int) -> np.ndarray:
 
 
 def continuation(
-    robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
+    robot: Robot, tensions, *, friction_bound="loading", friction_iterations: int | None = None,
     load: ExternalLoad | None = None, q0=None, solver: StaticsSolver | None = None,
     block_size: int = DEFAULT_BLOCK, progress: bool | None = None,
 ) -> SweepResult:
     """Equilibria along an ordered tension path (K, C) N, each warm-started from the previous one.
 
     **Arguments:**
-    - `friction`: the friction bound (as in `solve_statics`) for the whole path, or one per
+    - `friction_bound`: the friction bound (as in `solve_statics`) for the whole path, or one per
       step: a list of K mode names, K factors (K,), or (K, N-1, C). Use "loading" while tensions
       increase and "unloading" while they decrease (see `hysteresis_loop`).
     - `friction_iterations`, `load`, `solver` (a `StaticsSolver`): as in `solve_statics`.
@@ -80,11 +79,11 @@ def continuation(
     q_start = check_configuration(robot, q0)
     if q_start is None:
         q_start = jnp.zeros((robot.n_disks, 3))
-    if any_tracer(tensions, q_start, robot, load, friction, solver):
+    if any_tracer(tensions, q_start, robot, load, friction_bound, solver):
         raise ValueError("continuation runs eagerly (a host loop over compiled blocks); to "
                          "differentiate along a path, lax.scan over solve_statics yourself")
     t = check_tension_batch(robot, tensions)
-    s = np.asarray(per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
+    s = np.asarray(per_step_friction(robot, friction_bound, t.shape[0]), dtype=np.float64)
     block = check_positive_int("block_size", block_size)
     n = t.shape[0]
     bar = Progress(n, "continuation", progress_enabled(progress, n))
@@ -101,12 +100,16 @@ def continuation(
 
 
 def hysteresis_loop(robot: Robot, cable: int, stop: float, steps: int, *, start: float = 0.0,
-                    base=None, **kwargs) -> SweepResult:
-    """Loading (tension of `cable` from start up to stop, "loading" bound) then unloading (back
-    down, "unloading" bound), by continuation: 2 x `steps` equilibria (`steps` >= 2). `kwargs` go to
-    `continuation` (`friction_iterations`, `load`, `q0`, `solver`, `block_size`, `progress`)."""
+                    base=None, friction_iterations: int | None = None,
+                    solver: StaticsSolver | None = None, progress: bool | None = None
+                    ) -> SweepResult:
+    """Loading (tension of `cable` (0-based) from `start` up to `stop` N, "loading" bound, the
+    other cables at `base` (C,) N, default 0) then unloading (back down, "unloading" bound), by
+    `continuation` from straight: 2 x `steps` equilibria (`steps` >= 2);
+    `friction_iterations`, `solver`, `progress` as there."""
     path, modes = cycle_path(robot, cable, start, stop, steps, base)
-    return continuation(robot, path, friction=modes, **kwargs)
+    return continuation(robot, path, friction_bound=modes, friction_iterations=friction_iterations,
+                        solver=solver, progress=progress)
 
 
 def loop_area(tension: np.ndarray, coordinate: np.ndarray, steps: int) -> float:

@@ -28,15 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._batching import chunked_map
-from .._model import ExternalLoad, Robot, check_robot, friction_sign
+from .._batching import as_batching, chunked_map
+from .._model import Robot, check_robot, friction_sign
 from .._statics import (
     StaticsSolution,
     StaticsSolver,
     check_converged,
     resolve_solver,
-    solve_statics,
-    statics_arguments,
+    solve_tensioned,
 )
 from .._validation import any_tracer, check_friction_iterations, check_tension_batch, check_tensions
 from ._paths import per_step_friction
@@ -62,13 +61,18 @@ def _vee_rate(d_rot: jax.Array, rot: jax.Array) -> jax.Array:
 
 
 class TipJacobian(eqx.Module):
-    """Tip Jacobians with respect to the applied tensions at an equilibrium.
+    """Tip Jacobians with respect to the inputs u at an equilibrium: the tensions T (C,) N
+    under `Tensions`, the base displacements Δ (C,) m under `Displacements`.
 
-    - `position` (3, C) m/N: ∂p_tip/∂T (base frame).
-    - `orientation` (3, C) rad/N: spatial angular-velocity Jacobian, dR_tip = hat(orientation dT)
-      R_tip (rotation vector of the change, base frame).
-    - `rotation` (3, 3, C) 1/N: ∂R_tip/∂T, the full matrix derivative.
+    - `position` (3, C) m/N or m/m: ∂p_tip/∂u (base frame).
+    - `orientation` (3, C) rad/N or rad/m: spatial angular-velocity Jacobian, dR_tip =
+      hat(orientation du) R_tip (rotation vector of the change, base frame).
+    - `rotation` (3, 3, C) 1/N or 1/m: ∂R_tip/∂u, the full matrix derivative.
     - `solution`: the `StaticsSolution` they were evaluated at.
+    - `stiffness_position` (3, C) m/N and `stiffness_orientation` (3, C) rad/N, under
+      `Displacements` only (else None): the same with respect to each cable's axial stiffness
+      E_t A_t (0 for an inextensible cable: the limit of the derivative as the stiffness
+      grows without bound).
 
     Batched results (from `tip_jacobians`) have a leading batch axis on every field.
     """
@@ -77,10 +81,12 @@ class TipJacobian(eqx.Module):
     orientation: jax.Array
     rotation: jax.Array
     solution: StaticsSolution
+    stiffness_position: jax.Array | None = None
+    stiffness_orientation: jax.Array | None = None
 
     @property
     def full(self) -> jax.Array:
-        """(6, C): position rows on top of orientation rows (m/N, rad/N)."""
+        """(6, C): position rows on top of orientation rows."""
         return jnp.concatenate([self.position, self.orientation], axis=-2)
 
 
@@ -118,33 +124,13 @@ def tip_derivatives(solve, inputs) -> TipJacobian:
 
 def _tip_jacobian(robot, tensions, s, load, q0, iterations, solver):
     return tip_derivatives(
-        lambda t: solve_statics(robot, t, friction=s, friction_iterations=iterations, load=load,
-                                q0=q0, solver=solver, throw=False), tensions)
+        lambda t: solve_tensioned(robot, t, s, iterations, load, q0, solver, False), tensions)
 
 
-_tip_jacobian_compiled = eqx.filter_jit(_tip_jacobian)
+tip_jacobian_tensioned = eqx.filter_jit(_tip_jacobian)
 
 #: Appended to the error of a derivative at an equilibrium that was not found.
 AT_NON_EQUILIBRIUM = "; derivatives at a non-equilibrium are meaningless"
-
-
-def tip_jacobian(
-    robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
-    load: ExternalLoad | None = None, q0=None, solver: StaticsSolver | None = None,
-    throw: bool = True,
-) -> TipJacobian:
-    """Jacobians of the tip position (3, C) m/N and orientation (3, C) rad/N with respect to the
-    applied tensions (C,) N, at the equilibrium `solve_statics` finds (implicit differentiation).
-
-    Arguments as in `solve_statics` (`friction` is the friction bound; `solver` a
-    `StaticsSolver`). With `throw=True` a failed solve raises `NonConvergenceError`; with
-    `throw=False` read `result.solution.status`.
-    Pure: usable under `jit`, `vmap` (use `throw=False`) and differentiable again.
-    """
-    tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction,
-                                                    friction_iterations, q0, throw)
-    out = _tip_jacobian_compiled(robot, tensions, s, load, q0, iterations, resolve_solver(solver))
-    return check_converged(out, out.solution, "tip_jacobian", AT_NON_EQUILIBRIUM) if throw else out
 
 
 # -- the parameter-derivative kernel ------------------------------------------------------------
@@ -188,8 +174,7 @@ def _full_derivatives(robot, tensions, s, iterations, solver):
     def f(z):
         t, leaves = z
         r = eqx.tree_at(_leaf_list, robot, list(leaves))
-        sol = solve_statics(r, t, friction=s, friction_iterations=iterations, solver=solver,
-                            throw=False)
+        sol = solve_tensioned(r, t, s, iterations, None, None, solver, False)
         return (sol.disk_positions, sol.disk_rotations), sol
 
     leaves = tuple(_leaf_list(robot))
@@ -230,48 +215,58 @@ def derivative_kernel(robot: Robot, tensions, s, friction_iterations=None, progr
 
 
 def parameter_jacobians(
-    robot: Robot, tensions, *, friction="loading", friction_iterations: int | None = None,
-    solver: StaticsSolver | None = None, throw: bool = True, progress=None,
+    robot: Robot, tensions, *, friction_bound="loading", friction_iterations: int | None = None,
+    solver: StaticsSolver | None = None, batching=None, throw: bool = True,
 ) -> ParameterJacobian:
     """`ParameterJacobian` for a batch of tensions (B, C) N (leading batch axis B).
 
-    `friction`: one friction bound for all, or one per sample (a list of B mode names, or (B,)
-    factors); `friction_iterations`, `solver`: as in `solve_statics`; `progress`: a progress
-    bar on stderr (default: for B >= 20,000).
+    `friction_bound`: one friction bound for all, or one per sample (a list of B mode names,
+    or (B,) factors); `friction_iterations`, `solver`: as in `solve_statics`; `batching`: a
+    `Batching` whose `progress` asks for a progress bar on stderr (default: for B >= 20,000;
+    the chunks are `KERNEL_CHUNK` equilibria); `throw`: raise `NonConvergenceError` if an
+    equilibrium was not found (False: read `result.solution.status`).
     """
     t = check_tension_batch(robot, tensions)
-    s = np.asarray(per_step_friction(robot, friction, t.shape[0]), dtype=np.float64)
-    out = derivative_kernel(robot, t, s, friction_iterations, progress, solver)
+    s = np.asarray(per_step_friction(robot, friction_bound, t.shape[0]), dtype=np.float64)
+    out = derivative_kernel(robot, t, s, friction_iterations, as_batching(batching).progress,
+                            solver)
     if throw:
         check_converged(out, out.solution, "parameter_jacobians", AT_NON_EQUILIBRIUM)
     return out
 
 
-def parameter_jacobian(robot: Robot, tensions, *, friction="loading", **kwargs
-                       ) -> ParameterJacobian:
+def parameter_jacobian(
+    robot: Robot, tensions, *, friction_bound="loading", friction_iterations: int | None = None,
+    solver: StaticsSolver | None = None, throw: bool = True,
+) -> ParameterJacobian:
     """Derivatives of all disk positions (N, 3) and rotations at the equilibrium for tensions (C,)
     N with respect to the tensions and to `PARAMETER_LEAVES`: Young's and shear moduli (N,) Pa,
     friction coefficient (), disk masses (N,) kg, hole radii (C,) m and gravity (3,) m/s².
 
-    `friction` is the friction bound (as in `solve_statics`); `kwargs` go to
-    `parameter_jacobians` (`friction_iterations`, `solver`, `throw`).
+    The arguments as in `solve_statics` (`friction_bound`, `friction_iterations`, `solver`,
+    `throw`).
 
     Example: `parameter_jacobian(robot, T).tip("youngs_modulus")` is (3, N) m/Pa.
     """
-    s = np.asarray(friction_sign(robot, friction), dtype=np.float64)
+    s = np.asarray(friction_sign(robot, friction_bound), dtype=np.float64)
     out = parameter_jacobians(robot, np.asarray(check_tensions(robot, tensions))[None],
-                              friction=s[None], **kwargs)
+                              friction_bound=s[None], friction_iterations=friction_iterations,
+                              solver=solver, throw=throw)
     return jax.tree_util.tree_map(lambda x: x[0], out)
 
 
-def tip_jacobians(robot: Robot, tensions, *, throw: bool = False, **kwargs) -> TipJacobian:
+def tip_jacobians(
+    robot: Robot, tensions, *, friction_bound="loading", friction_iterations: int | None = None,
+    solver: StaticsSolver | None = None, batching=None, throw: bool = True,
+) -> TipJacobian:
     """`TipJacobian`s for a batch of tensions (B, C) N (e.g. a workspace map), leading axis B.
 
-    Evaluated by the shared derivative kernel (chunks of `KERNEL_CHUNK`); `kwargs` go to
-    `parameter_jacobians` (`friction`, `friction_iterations`, `solver`, `progress`). Default
-    `throw=False`: read `result.solution.status`.
+    Evaluated by the shared derivative kernel (chunks of `KERNEL_CHUNK`); the arguments as in
+    `parameter_jacobians` (with `throw=False`, read `result.solution.status`).
     """
-    out = parameter_jacobians(robot, tensions, throw=throw, **kwargs)
+    out = parameter_jacobians(robot, tensions, friction_bound=friction_bound,
+                              friction_iterations=friction_iterations, solver=solver,
+                              batching=batching, throw=throw)
     rot = out.solution.disk_rotations[:, -1]
     d_rot = out.rotations["tensions"][:, -1]
     return TipJacobian(position=out.positions["tensions"][:, -1],

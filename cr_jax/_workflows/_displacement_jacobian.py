@@ -1,6 +1,6 @@
-"""The tip Jacobian of displacement-controlled statics: with respect to the cable displacements
-and the tendon stiffnesses, from the implicit derivatives of `solve_statics_displacement`
-(forward mode through `tip_derivatives`, the machinery of the tension Jacobian); and the
+"""`tip_jacobian`, for either input kind: under `Displacements` with respect to the cable
+displacements and the tendon stiffnesses, from the implicit derivatives of the displacement
+solve (forward mode through `tip_derivatives`, the machinery of the tension Jacobian); and the
 identification's kernel: every disk position and tension with respect to the robot's parameters
 at a batch of displacement-controlled equilibria (`displacement_derivative_kernel`)."""
 
@@ -14,86 +14,75 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._batching import chunked_map
+from .._inputs import Displacements, as_inputs
 from .._model import ExternalLoad, Robot, check_robot
 from .._statics import (
-    DisplacementSolution,
+    StaticsSolution,
     StaticsSolver,
     check_converged,
     displacement_arguments,
     resolve_solver,
-    solve_statics_displacement,
+    solve_displaced,
+    statics_arguments,
 )
 from .._validation import any_tracer, check_friction_iterations
-from ._derivatives import AT_NON_EQUILIBRIUM, KERNEL_CHUNK, PARAMETER_LEAVES, tip_derivatives
-
-
-@final
-class DisplacementJacobian(eqx.Module):
-    """Tip Jacobians at a displacement-controlled equilibrium (leading batch axes under
-    `vmap`).
-
-    - `position` (3, C) m/m and `orientation` (3, C) rad/m: ∂p_tip/∂Δ and the spatial
-      angular-velocity Jacobian (dR_tip = hat(orientation dΔ) R_tip) with respect to the base
-      displacements; `rotation` (3, 3, C) 1/m: ∂R_tip/∂Δ.
-    - `stiffness_position` (3, C) m/N and `stiffness_orientation` (3, C) rad/N: the same with
-      respect to each cable's axial stiffness E_t A_t (0 for an inextensible cable: the limit
-      of the derivative as the stiffness grows without bound).
-    - `solution`: the `DisplacementSolution`.
-    """
-
-    position: jax.Array
-    orientation: jax.Array
-    rotation: jax.Array
-    stiffness_position: jax.Array
-    stiffness_orientation: jax.Array
-    solution: DisplacementSolution
-
-    @property
-    def full(self) -> jax.Array:
-        """(6, C): the displacement Jacobian's position rows on top of its orientation rows."""
-        return jnp.concatenate([self.position, self.orientation], axis=-2)
+from ._derivatives import (
+    AT_NON_EQUILIBRIUM,
+    KERNEL_CHUNK,
+    PARAMETER_LEAVES,
+    TipJacobian,
+    tip_derivatives,
+    tip_jacobian_tensioned,
+)
 
 
 @eqx.filter_jit
-def _displacement_jacobian(robot, displacements, settings):
+def _displacement_jacobian(robot, displacements, pretension, s, load, q0, iterations, solver):
     c = robot.n_cables
 
     def solve(z):
         # z = (Δ (C,), tendon compliance (C,)): one forward pass for both Jacobians.
         r = eqx.tree_at(lambda x: x.tendon_compliance, robot, z[c:])
-        return solve_statics_displacement(r, z[:c], **settings, throw=False)
+        return solve_displaced(r, z[:c], pretension, s, iterations, load, q0, solver, False)
 
     tip = tip_derivatives(solve, jnp.concatenate([displacements, robot.tendon_compliance]))
     # d/d(E_t A_t) = d/dc · dc/d(E_t A_t) = −c² d/dc (0 for c = 0: no inf reaches the chain).
     chain = -robot.tendon_compliance**2
-    return DisplacementJacobian(
+    return TipJacobian(
         position=tip.position[:, :c], orientation=tip.orientation[:, :c],
-        rotation=tip.rotation[..., :c], stiffness_position=tip.position[:, c:] * chain,
-        stiffness_orientation=tip.orientation[:, c:] * chain, solution=tip.solution)
+        rotation=tip.rotation[..., :c], solution=tip.solution,
+        stiffness_position=tip.position[:, c:] * chain,
+        stiffness_orientation=tip.orientation[:, c:] * chain)
 
 
-def displacement_tip_jacobian(
-    robot: Robot, displacements, *, friction="loading", friction_iterations: int | None = None,
-    pretension=None, load: ExternalLoad | None = None, q0=None,
-    solver: StaticsSolver | None = None, throw: bool = True,
-) -> DisplacementJacobian:
-    """Jacobians of the tip position and orientation with respect to the base displacements
-    (C,) m and the tendon stiffnesses E_t A_t (C,) N at the equilibrium
-    `solve_statics_displacement` finds (implicit differentiation; arguments as there).
+def tip_jacobian(
+    robot: Robot, inputs, *, friction_bound="loading", friction_iterations: int | None = None,
+    load: ExternalLoad | None = None, q0=None, solver: StaticsSolver | None = None,
+    throw: bool = True,
+) -> TipJacobian:
+    """Jacobians of the tip position (3, C) and orientation (3, C) with respect to the inputs
+    at the equilibrium `solve_statics` finds (implicit differentiation): m/N and rad/N under
+    `Tensions` (a plain array means tensions); m/m and rad/m under `Displacements`, with the
+    Jacobians with respect to the tendon stiffnesses E_t A_t (C,) N too.
 
-    With `throw=True` a failed solve raises `NonConvergenceError`; with `throw=False` read
-    `result.solution.status`. Pure: usable under `jit`, `vmap` (use `throw=False`).
+    Arguments as in `solve_statics` (`solver` a `StaticsSolver`). With `throw=True` a failed
+    solve raises `NonConvergenceError`; with `throw=False` read `result.solution.status`.
+    Pure: usable under `jit`, `vmap` (use `throw=False`) and differentiable again.
     """
-    # Checked here, before anything is traced: bad input is a one-line ValueError.
-    displacements = displacement_arguments(robot, displacements, friction, friction_iterations,
-                                           pretension, q0, throw)[0]
-    settings = dict(friction=friction, friction_iterations=friction_iterations,
-                    pretension=pretension, load=load, q0=q0, solver=resolve_solver(solver))
-    out = _displacement_jacobian(robot, jnp.asarray(displacements), settings)
-    if throw:
-        return check_converged(out, out.solution.statics, "displacement_tip_jacobian",
-                               AT_NON_EQUILIBRIUM)
-    return out
+    inputs = as_inputs(inputs, "tip_jacobian")
+    solver = resolve_solver(solver)
+    if isinstance(inputs, Displacements):
+        # Checked here, before anything is traced: bad input is a one-line ValueError.
+        d, pre, s, iterations, *_ = displacement_arguments(
+            robot, inputs.values, friction_bound, friction_iterations, inputs.pretension, q0,
+            throw)
+        out = _displacement_jacobian(robot, d, pre, s, load, q0, iterations, solver)
+    else:
+        tensions, s, iterations, q0 = statics_arguments(robot, inputs.values, friction_bound,
+                                                        friction_iterations, q0, throw)
+        out = tip_jacobian_tensioned(robot, tensions, s, load, q0, iterations, solver)
+    return check_converged(out, out.solution, "tip_jacobian", AT_NON_EQUILIBRIUM) if throw \
+        else out
 
 
 # -- the parameter-derivative kernel of displacement control -------------------------------------
@@ -107,13 +96,13 @@ class DisplacementParameterJacobian(eqx.Module):
     """Derivatives of every disk position and of the applied tensions at displacement-controlled
     equilibria (a leading batch axis everywhere).
 
-    - `solution`: the `DisplacementSolution`s.
+    - `solution`: the `StaticsSolution`s.
     - `positions[name]` (B, N, 3, *shape) and `tensions[name]` (B, C, *shape): derivatives of
       the disk positions (m per unit) and of the base tensions (N per unit) with respect to
       `name`, a leaf of `DISPLACEMENT_LEAVES` (its own shape and unit) or "pretension" ((C,), N).
     """
 
-    solution: DisplacementSolution
+    solution: StaticsSolution
     positions: dict
     tensions: dict
 
@@ -126,9 +115,7 @@ def _displacement_derivatives(robot, displacements, pretension, s, iterations, s
     def f(z):
         leaves, pre = z
         r = eqx.tree_at(_leaves, robot, list(leaves))
-        sol = solve_statics_displacement(r, displacements, friction=s,
-                                         friction_iterations=iterations, pretension=pre,
-                                         solver=solver, throw=False)
+        sol = solve_displaced(r, displacements, pre, s, iterations, None, None, solver, False)
         return (sol.disk_positions, sol.tensions), sol
 
     names = (*DISPLACEMENT_LEAVES, "pretension")
@@ -154,7 +141,7 @@ def displacement_derivative_kernel(robot: Robot, displacements, s, pretension=No
     for the tension solve. Runs eagerly."""
     if any_tracer(robot, displacements, s, pretension, solver):
         raise ValueError("the displacement derivative kernel runs eagerly; under jit/vmap use "
-                         "jax.jacfwd(solve_statics_displacement) directly")
+                         "jax.jacfwd(solve_statics) directly")
     check_robot(robot)
     iterations = check_friction_iterations(friction_iterations)
     solver = resolve_solver(solver)

@@ -3,7 +3,7 @@ measurement frame) and, with displacement data and measured tensions, the predic
 with their exact Jacobian, from one derivative kernel per evaluation:
 
 - tension inputs: `derivative_kernel` (the tension solve's implicit derivatives);
-- displacement inputs: `displacement_derivative_kernel` (those of `solve_statics_displacement`);
+- displacement inputs: `displacement_derivative_kernel` (those of the displacement solve);
 - a tension history (`history=True`): `history_derivative_kernel` (the friction state carried
   along the rows, `solve_statics_history`).
 

@@ -182,9 +182,9 @@ def fit_parameters(
     **Arguments:**
     - `robot`: the model; its values are the starting point (positive parameters must be > 0).
     - `data`: `Measurements` (e.g. from `read_measurements`); checked against `robot`. With
-      displacements the model is `solve_statics_displacement` (tensions, if also measured, are
-      data: one row per tension, weighted by `FitOptions.tension_noise`); else the tension
-      solve, or `solve_statics_history` with `FitOptions(history=True)`.
+      displacements the model is `solve_statics` of `Displacements` (tensions, if also
+      measured, are data: one row per tension, weighted by `FitOptions.tension_noise`); else
+      the tension solve, or `solve_statics_history` with `FitOptions(history=True)`.
     - `params`: names from `FIT_PARAMETERS` (a list or "E,mu"); "registration" fits the
       transform of an unknown measurement frame (started from a Kabsch fit).
     - `options`: a `FitOptions` (default `FitOptions()`): the optimiser ("lm" or "adam") and

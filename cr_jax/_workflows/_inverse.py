@@ -29,8 +29,8 @@ import numpy as np
 
 from .._model import Robot, check_robot, friction_sign
 from .._statics import StaticsSolution, StaticsSolver, resolve_solver
-from .._validation import check_friction_iterations
-from ._derivatives import tip_jacobian
+from .._validation import check_friction_iterations, check_positive_int
+from ._displacement_jacobian import tip_jacobian
 
 
 class InverseResult(eqx.Module):
@@ -41,7 +41,8 @@ class InverseResult(eqx.Module):
     - `tip_position` (3,) m; `target_position` (3,) m; `position_error` m = |p_tip - p*|.
     - `orientation_error` rad: angle of R_tip R*ᵀ (0 without a target rotation).
     - `reached`: position_error <= tol (and orientation_error <= rotation_tol if given).
-    - `iterations`, `converged` (the last statics solve converged), `message`.
+    - `num_steps` (Levenberg-Marquardt steps), `success` (the last statics solve converged),
+      `message`.
     """
 
     tensions: np.ndarray
@@ -51,8 +52,8 @@ class InverseResult(eqx.Module):
     position_error: float
     orientation_error: float
     reached: bool
-    iterations: int
-    converged: bool
+    num_steps: int
+    success: bool
     message: str = eqx.field(static=True)
 
 
@@ -94,23 +95,46 @@ def _check_target(robot, position, rotation):
     return p, r
 
 
-def _check_options(robot, initial_tensions, max_tension, tol, rotation_tol, rotation_weight,
-                   regularization, max_iterations):
+class InverseOptions(eqx.Module):
+    """Settings of `inverse_statics`' projected Levenberg-Marquardt solve.
+
+    **Arguments:**
+    - `tol` m, `rotation_tol` rad: the target counts as reached within these (> 0).
+    - `rotation_weight` m/rad: weight of orientation errors against position errors (None:
+      the robot's length).
+    - `regularization` ρ m/N: adds ρ T to the residual (prefers low tensions; at the default a
+      10 N solution moves the optimum by ~1e-9 m); >= 0.
+    - `max_steps`: Levenberg-Marquardt steps at most (>= 1).
+    """
+
+    tol: float = 1e-4
+    rotation_tol: float = 1e-2
+    rotation_weight: float | None = None
+    regularization: float = 1e-6
+    max_steps: int = 60
+
+    def __check_init__(self):
+        for name, v in (("tol", self.tol), ("rotation_tol", self.rotation_tol)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"InverseOptions: {name} must be > 0, got {v}")
+        if not (math.isfinite(self.regularization) and self.regularization >= 0):
+            raise ValueError(f"InverseOptions: regularization must be >= 0 m/N, got "
+                             f"{self.regularization}")
+        check_positive_int("InverseOptions: max_steps", self.max_steps)
+        w = self.rotation_weight
+        if w is not None and not (math.isfinite(w) and w > 0):
+            raise ValueError(f"InverseOptions: rotation_weight must be > 0 m/rad, got {w}")
+
+
+def _check_options(robot, initial_tensions, max_tension, options: InverseOptions):
     """The checked numeric options; **returns** `(start tensions (C,) N, rotation weight m/rad)`."""
     if not (math.isfinite(max_tension) and max_tension > 0):
         raise ValueError(f"max_tension must be > 0 N, got {max_tension}")
-    for name, v in (("tol", tol), ("rotation_tol", rotation_tol)):
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be > 0, got {v}")
-    if not (math.isfinite(regularization) and regularization >= 0):
-        raise ValueError(f"regularization must be >= 0 m/N, got {regularization}")
-    if isinstance(max_iterations, bool) or int(max_iterations) < 1:
-        raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
+    if not isinstance(options, InverseOptions):
+        raise ValueError(f"options must be a cr_jax.InverseOptions, got {type(options).__name__}")
     c = robot.n_cables
     length = float(np.sum(np.asarray(robot.segment_length)))
-    w_rot = length if rotation_weight is None else float(rotation_weight)
-    if not (math.isfinite(w_rot) and w_rot > 0):
-        raise ValueError(f"rotation_weight must be > 0 m/rad, got {rotation_weight}")
+    w_rot = length if options.rotation_weight is None else float(options.rotation_weight)
     t = np.full(c, 0.5) if initial_tensions is None else np.asarray(initial_tensions, float)
     if t.shape != (c,) or not np.all(np.isfinite(t)) or np.any(t < 0):
         raise ValueError(f"initial_tensions must be {c} finite numbers >= 0 N, got {t}")
@@ -149,7 +173,7 @@ class _Point:
 
 
 def _evaluate(target: _Target, tensions: np.ndarray) -> _Point:
-    jac = tip_jacobian(target.robot, tensions, friction=target.s,
+    jac = tip_jacobian(target.robot, tensions, friction_bound=target.s,
                        friction_iterations=target.iterations, solver=target.solver, throw=False)
     sol = jac.solution
     p = np.asarray(sol.tip_position)
@@ -189,10 +213,10 @@ def _damped_step(target, point: _Point, g, free, lam: float, max_tension: float)
 _NO_DECREASE = "no further decrease (closest point found)"
 
 
-def _projected_lm(target, point: _Point, max_tension, max_iterations, reached):
+def _projected_lm(target, point: _Point, max_tension, max_steps, reached):
     """Projected Levenberg-Marquardt from `point`; **returns** `(point, iterations, message)`."""
     lam = 1e-3
-    for k in range(1, max_iterations + 1):
+    for k in range(1, max_steps + 1):
         if reached(point):
             return point, k - 1, "target reached"
         g = point.jacobian.T @ point.residual
@@ -207,7 +231,7 @@ def _projected_lm(target, point: _Point, max_tension, max_iterations, reached):
         point = trial
         if change <= 1e-15 * max(point.cost, 1e-30):
             return point, k, _NO_DECREASE
-    return point, max_iterations, "iteration limit reached"
+    return point, max_steps, "step limit reached"
 
 
 def inverse_statics(
@@ -215,30 +239,23 @@ def inverse_statics(
     target_position,
     target_rotation=None,
     *,
-    friction="loading",
+    friction_bound="loading",
     friction_iterations: int | None = None,
     solver: StaticsSolver | None = None,
     initial_tensions=None,
     max_tension: float = 20.0,
-    tol: float = 1e-4,
-    rotation_tol: float = 1e-2,
-    rotation_weight: float | None = None,
-    regularization: float = 1e-6,
-    max_iterations: int = 60,
+    options: InverseOptions | None = None,
 ) -> InverseResult:
     """Tensions (C,) N in [0, max_tension] that bring the tip to `target_position` (3,) m (base
     frame) and, if given, to `target_rotation` (3, 3).
 
     **Arguments:**
-    - `friction` (the friction bound), `friction_iterations`, `solver` (a `StaticsSolver`): the
+    - `friction_bound`, `friction_iterations`, `solver` (a `StaticsSolver`): the
       statics model and its solver settings, as in `solve_statics`.
-    - `initial_tensions` (C,): start (default 0.5 N in every cable).
-    - `tol` m, `rotation_tol` rad: the target counts as reached within these.
-    - `rotation_weight` m/rad: weight of orientation errors against position errors (default:
-      the robot length).
-    - `regularization` ρ m/N: adds ρ T to the residual (prefers low tensions; at the default a
-      10 N solution moves the optimum by ~1e-9 m).
-    - `max_iterations`: Levenberg-Marquardt iterations at most.
+    - `initial_tensions` (C,): start (default 0.5 N in every cable); `max_tension` N: the
+      upper bound of every tension (the lower is 0).
+    - `options`: the Levenberg-Marquardt settings (`InverseOptions`: tolerances, rotation
+      weight, regularization, step limit); default `InverseOptions()`.
 
     **Returns:** an `InverseResult` (`reached=False` with the remaining distance when the target
     is out of reach).
@@ -246,11 +263,12 @@ def inverse_statics(
     check_robot(robot)
     p_star, r_star = _check_target(robot, target_position, target_rotation)
     iterations = check_friction_iterations(friction_iterations)
-    t, w_rot = _check_options(robot, initial_tensions, max_tension, tol, rotation_tol,
-                              rotation_weight, regularization, max_iterations)
-    s = np.asarray(friction_sign(robot, friction), dtype=np.float64)
+    options = InverseOptions() if options is None else options
+    t, w_rot = _check_options(robot, initial_tensions, max_tension, options)
+    tol, rotation_tol = options.tol, options.rotation_tol
+    s = np.asarray(friction_sign(robot, friction_bound), dtype=np.float64)
     target = _Target(robot, s, iterations, resolve_solver(solver), p_star, r_star, w_rot,
-                     regularization)
+                     options.regularization)
 
     def reached(point):
         return point.distance <= tol and (r_star is None or point.angle <= rotation_tol)
@@ -259,7 +277,7 @@ def inverse_statics(
     if not start.ok:
         raise ValueError("inverse statics: the statics solve fails at the initial tensions "
                          f"{t.tolist()}")
-    point, k, message = _projected_lm(target, start, max_tension, max_iterations, reached)
+    point, k, message = _projected_lm(target, start, max_tension, options.max_steps, reached)
     if reached(point):
         message = "target reached"
     elif "reached" not in message:  # (the iteration limit keeps its own message)
@@ -271,5 +289,5 @@ def inverse_statics(
     return InverseResult(
         tensions=point.tensions, solution=sol, tip_position=np.asarray(sol.tip_position),
         target_position=p_star, position_error=point.distance, orientation_error=point.angle,
-        reached=reached(point), iterations=k, converged=point.ok, message=message,
+        reached=reached(point), num_steps=k, success=point.ok, message=message,
     )

@@ -65,12 +65,12 @@ class ModalResult(eqx.Module):
         return self.frequencies[np.asarray(idx, dtype=int)]
 
 
-def static_stiffness(robot: Robot, q: jax.Array, tensions: jax.Array, friction="none",
+def static_stiffness(robot: Robot, q: jax.Array, tensions: jax.Array, friction_bound="none",
                      load: ExternalLoad | None = None) -> jax.Array:
     """K = −∂Q_static/∂q (3N, 3N) at q (N, 3) for tensions (C,) N, with the friction bound
-    `friction` (as in `solve_statics`: a mode name or the factor s) held fixed; units of Q per
+    `friction_bound` (as in `solve_statics`: a mode name or the factor s) held fixed; units of Q per
     unit of each coordinate."""
-    s = friction_sign(robot, friction)
+    s = friction_sign(robot, friction_bound)
 
     def force(x):
         return static_forces(robot, x, tensions, s, None, load)[0]
@@ -89,7 +89,7 @@ def modal_analysis(
     tensions=None,
     *,
     q=None,
-    friction="none",
+    friction_bound="none",
     load: ExternalLoad | None = None,
     solver: StaticsSolver | None = None,
 ) -> ModalResult:
@@ -98,9 +98,9 @@ def modal_analysis(
     **Arguments:**
     - `tensions` (C,) N applied at the base (default zero).
     - `q`: the equilibrium (N, 3) or a `StaticsSolution`; default: `solve_statics(robot,
-      tensions, friction=friction, load=load, solver=solver)`. Any q is accepted (the
+      tensions, friction_bound=friction_bound, load=load, solver=solver)`. Any q is accepted (the
       linearisation is then about a non-equilibrium point, which the caller vouches for).
-    - `friction`: the friction bound (as in `solve_statics`: "none", "loading", "unloading" or
+    - `friction_bound`: the friction bound (as in `solve_statics`: "none", "loading", "unloading" or
       a factor s), frozen in the stiffness; default "none" — the dynamics' own equilibrium,
       since dynamic friction vanishes at rest.
     - `load`: optional `ExternalLoad`.
@@ -113,9 +113,10 @@ def modal_analysis(
         tensions = np.zeros(robot.n_cables)
     tensions = check_tensions(robot, tensions)
     if q is None:
-        q = solve_statics(robot, tensions, friction=friction, load=load, solver=solver).q
+        q = solve_statics(robot, tensions, friction_bound=friction_bound, load=load,
+                          solver=solver).q
     q = check_configuration(robot, q, "q")
-    s = friction_sign(robot, friction)
+    s = friction_sign(robot, friction_bound)
     mass, stiff = (np.asarray(a) for a in _linearise(robot, q, tensions, s, load))
     n3 = mass.shape[0]
     # Cholesky reduction: L⁻¹ K L⁻ᵀ has the same eigenvalues ω² and is symmetric when K is.

@@ -20,6 +20,7 @@ Each subcommand module has `HELP`, `configure(parser)` and `run(args) -> int`; w
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Sequence
 
 from .._config import __version__, enable_compilation_cache
@@ -44,13 +45,20 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning of the library as one line on stderr (no source line, no traceback)."""
+    print(f"cr-jax: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 1 internal error, 2 bad input,
     3 not converged)."""
     enable_compilation_cache()
     try:
         args = build_parser().parse_args(argv)
-        return int(args.run(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            return int(args.run(args))
     except (UsageError, ValueError) as err:
         return error(str(err))
     except SystemExit as stop:  # --help and --version

@@ -11,7 +11,7 @@ a step at t = 0.
 
 With `--displacements` (how far each motor pulls its cable in; the robot file's
 `tendon_stiffness` E_t A_t makes the tendons springs in series, and must be finite) the run is
-`simulate_displacement`; its JSON records the `displacements` (m) and the resulting base
+`simulate` of `Displacements`; its JSON records the `displacements` (m) and the resulting base
 `tensions` (T, C) N, `slack` and `elongation` (m) at every sample, and the tendon energy.
 
 The flags become a `ModelOptions` and an `Integrator` (`_options`), so their values are checked
@@ -31,14 +31,15 @@ import time
 import diffrax
 import numpy as np
 
+from .._batching import Batching
 from .._dynamics import (
     DEFAULT_SOLVER,
     SOLVERS,
     Integrator,
     StepDisplacement,
     simulate,
-    simulate_displacement,
 )
+from .._inputs import Displacements
 from .._model import ModelOptions, friction_aliases
 from .._plots import draw_timelapse, new_figure, save_figure, setup_axes
 from ._common import (
@@ -183,10 +184,10 @@ def _integrate(args, robot, model, integrator):
               flush=True)
     start = time.perf_counter()
     common = dict(sample_rate=args.sample_rate, initial=args.initial, model=model,
-                  integrator=integrator, progress=progress)
+                  integrator=integrator, batching=Batching(progress=progress), throw=False)
     if displaced:
-        res = simulate_displacement(robot, drive, args.duration, pretension=args.pretension,
-                                    **common)
+        res = simulate(robot, Displacements(drive, pretension=args.pretension), args.duration,
+                       **common)
         inputs = {"displacements": d, "pretension": args.pretension or 0.0,
                   "tensions": res.applied_tensions, "slack": np.asarray(res.slack).tolist(),
                   "elongation": res.elongation}

@@ -24,7 +24,8 @@ import numpy as np
 
 from .._io import UNITS, solution_record
 from .._plots import save_figure, shape_figure
-from .._statics import StaticsSolution, StaticsSolver, solve_statics, solve_statics_displacement
+from .._inputs import Displacements
+from .._statics import StaticsSolution, StaticsSolver, solve_statics
 from ._common import (
     PLOT_SUFFIXES,
     add_friction_iterations_argument,
@@ -102,12 +103,12 @@ def _print_summary(info, robot, sol, record, tensions, friction_text, plot) -> N
     print(f"tensions: {', '.join(f'{t:g}' for t in tensions)} N; friction: {friction_text}")
     print(f"tip position: x = {tip[0]:.3f} mm, y = {tip[1]:.3f} mm, z = {tip[2]:.3f} mm "
           "(base frame: z0 along the robot, gravity along -x0)")
-    verdict = "yes" if record["converged"] else f"NO ({record['message']})"
+    verdict = "yes" if record["success"] else f"NO ({record['message']})"
     res = record["residual"]
     res_text = "nan" if res is None else f"{res:.3e}"
     reached = record["load_fraction"]
     stopped = "" if reached == 1 else f"; reached {reached:.4g} of the applied load"
-    print(f"converged: {verdict}; {record['iterations']} solver steps, residual {res_text} N m"
+    print(f"converged: {verdict}; {record['num_steps']} solver steps, residual {res_text} N m"
           f"{stopped}")
     if plot is not None:
         print(f"plot: {plot}")
@@ -124,14 +125,15 @@ def _displacement_solve(args, robot, friction, k, options):
     check_pretension(args.pretension)
     d = np.asarray(args.displacements, dtype=float) * DISPLACEMENT_UNITS[args.units]
     solver = StaticsSolver(**options)
-    sol = solve_statics_displacement(robot, d, friction=friction, friction_iterations=k,
-                                     pretension=args.pretension, solver=solver, throw=False)
+    sol = solve_statics(robot, Displacements(d, pretension=args.pretension),
+                        friction_bound=friction, friction_iterations=k, solver=solver,
+                        throw=False)
     tensions = np.asarray(sol.tensions)
     extra = {"displacements": d, "pretension": args.pretension or 0.0, "tensions": tensions,
              "slack": np.asarray(sol.slack).tolist(), "elongation": sol.elongation,
              "gap": sol.gap, "units": {**UNITS, "displacements": "m", "pretension": "N",
                                        "elongation": "m", "gap": "m (spare unstretched length)"}}
-    return sol.statics, tensions, extra
+    return sol, tensions, extra
 
 
 def run(args) -> int:
@@ -148,8 +150,8 @@ def run(args) -> int:
 
     if args.displacements is None:
         tensions = parse_tensions(robot, args.tensions)
-        sol = solve_statics(robot, tensions, friction=friction, friction_iterations=k,
-                            throw=False, **options)
+        sol = solve_statics(robot, tensions, friction_bound=friction, friction_iterations=k,
+                            solver=StaticsSolver(**options), throw=False)
         extra = {"tensions": tensions}
     else:
         sol, tensions, extra = _displacement_solve(args, robot, friction, k, options)
@@ -169,5 +171,5 @@ def run(args) -> int:
             print(f"displacements: {', '.join(f'{d:g}' for d in args.displacements)} "
                   f"{args.units}; slack cables: {', '.join(map(str, slack)) or 'none'}")
         _print_summary(info, robot, sol, record, tensions, friction_text, plot)
-    return exit_code(None if record["converged"]
+    return exit_code(None if record["success"]
                      else f"statics did not converge: {record['message']}")

@@ -15,7 +15,7 @@ increases (--to > --from), unloading when it decreases; an explicit bound agains
 (loading on a decreasing sweep, unloading on an increasing one) is computed as asked, with a
 one-line warning. With
 `--dynamics DURATION` the sweep is dynamic: for each tension a step from the zero-tension
-equilibrium, simulated for DURATION s (all profiles in one batched `simulate_batch`); the CSV
+equilibrium, simulated for DURATION s (all profiles in one batched `simulate`); the CSV
 then has one row per profile (tensions, final tip position, peak tip displacement, steps,
 status). Rows that did not converge (or integrations that failed) give exit code 3. With
 `--displacement` the swept input is the cable's base displacement and the tensions are solved
@@ -29,8 +29,10 @@ import math
 
 import numpy as np
 
-from .._dynamics import DEFAULT_CHUNK, simulate_batch
+from .._batching import Batching
+from .._dynamics import DEFAULT_CHUNK, Integrator, simulate
 from .._io import write_dynamics_csv, write_sweep_csv
+from .._model import ModelOptions
 from .._plots import dynamics_sweep_figure, save_figure, sweep_figure
 from .._workflows import continuation, cycle_path, loop_area, tension_path, tip_bend_angles
 from ._common import (
@@ -185,7 +187,7 @@ def run(args) -> int:
     else:
         path = tension_path(robot, args.cable, args.start, args.stop, args.steps, base)
         friction = args.friction
-    result = continuation(robot, path, friction=friction, friction_iterations=k)
+    result = continuation(robot, path, friction_bound=friction, friction_iterations=k)
     comment = (f"cr-jax sweep: robot {info['source']}, cable {args.cable} from {args.start:g} "
                f"to {args.stop:g} N in {args.steps} steps, friction {args.friction}"
                + ("" if k is None else f" ({k} fixed-point iterations)") + f"; {FRAME}")
@@ -199,17 +201,17 @@ def run(args) -> int:
         print_json(summary)
     else:
         _print_static(args, robot, info, result, summary, out, plot)
-    failed = int((~np.asarray(result.converged)).sum())
+    failed = int((~np.asarray(result.success)).sum())
     return exit_code(f"{failed} of {len(result)} equilibria did not converge (rows with "
-                     "converged=false)" if failed else None)
+                     "success=false)" if failed else None)
 
 
 def _static_summary(args, info, k, result, out, plot) -> dict:
-    conv = np.asarray(result.converged)
+    conv = np.asarray(result.success)
     summary = {
         "command": "sweep", "robot": info, "cable": args.cable, "from": args.start,
         "to": args.stop, "steps": args.steps, "friction": args.friction,
-        "friction_iterations": k, "equilibria": len(result), "converged": int(conv.sum()),
+        "friction_iterations": k, "equilibria": len(result), "success": int(conv.sum()),
         "max_residual": float(np.max(np.asarray(result.residual))),
         "out": str(out), "plot": None if plot is None else str(plot),
     }
@@ -226,7 +228,7 @@ def _print_static(args, robot, info, result, summary, out, plot) -> None:
     tip = np.asarray(result.tip_position)
     print(f"robot: {info['source']} ({robot.n_disks} disks, {robot.n_cables} cables)")
     print(f"swept cable {args.cable} from {args.start:g} to {args.stop:g} N, friction "
-          f"{args.friction}: {len(result)} equilibria, {summary['converged']} converged")
+          f"{args.friction}: {len(result)} equilibria, {summary['success']} converged")
     print(f"last tip position: x = {1e3 * tip[-1, 0]:.3f} mm, y = {1e3 * tip[-1, 1]:.3f} "
           f"mm, z = {1e3 * tip[-1, 2]:.3f} mm")
     if args.friction == "cycle":
@@ -261,9 +263,10 @@ def _run_dynamic(args, robot, info, base, k, out, plot) -> int:
     duration = args.dynamics
     friction = "sat" if args.friction == "loading" else "none"
     path = tension_path(robot, args.cable, args.start, args.stop, args.steps, base)
-    result = simulate_batch(robot, path, duration, sample_rate=args.sample_rate,
-                            friction=friction, damping=not args.no_damping,
-                            friction_iterations=k, rtol=args.rtol, chunk_size=chunk)
+    model = ModelOptions(friction=friction, damping=not args.no_damping, friction_iterations=k)
+    result = simulate(robot, path, duration, sample_rate=args.sample_rate, model=model,
+                      integrator=Integrator(rtol=args.rtol), batching=Batching(chunk_size=chunk),
+                      throw=False)
     comment = (f"cr-jax sweep --dynamics {duration:g}: robot {info['source']}, steps of cable "
                f"{args.cable} from {args.start:g} to {args.stop:g} N in {args.steps} profiles, "
                f"each from the zero-tension equilibrium for {duration:g} s; friction "

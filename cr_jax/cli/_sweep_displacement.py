@@ -8,7 +8,7 @@ displacement (position-controlled motors), the tensions solved for.
 The conventions of the tension sweep (`_sweep.py`), in displacements: --from/--to and
 --displacements (the other cables, held) in --units, the friction bound of the sweep's
 direction by default (pulling in is loading). Each equilibrium is solved independently from
-the straight robot (`sweep_statics_displacement`). The CSV has the columns of the tension
+the straight robot (`sweep_statics` of `Displacements`). The CSV has the columns of the tension
 sweep with `D{j}_<units>` before the tensions `T{j}_N` (solved for) and `slack{j}` after
 them, so it is still a measurement file. Exit code 3 when some equilibria did not converge.
 """
@@ -19,7 +19,8 @@ import numpy as np
 
 from .._io import write_sweep_csv
 from .._plots import save_figure, sweep_figure
-from .._workflows import sweep_statics_displacement
+from .._inputs import Displacements
+from .._workflows import sweep_statics
 from ._common import exit_code, print_json, write_or_fail
 from ._statics import DISPLACEMENT_UNITS, check_pretension
 
@@ -53,9 +54,9 @@ def displacement_path(args, robot) -> np.ndarray:
 
 def run_displacement(args, robot, info, k, out, plot) -> int:
     """`cr-jax sweep --displacement`: the CSV, the plot and the summary of the sweep."""
-    result = sweep_statics_displacement(robot, displacement_path(args, robot),
-                                        friction=args.friction, friction_iterations=k,
-                                        pretension=args.pretension)
+    inputs = Displacements(displacement_path(args, robot), pretension=args.pretension)
+    result = sweep_statics(robot, inputs, friction_bound=args.friction, friction_iterations=k,
+                           throw=False)
     units = args.units
     comment = (f"cr-jax sweep --displacement: robot {info['source']}, cable {args.cable} "
                f"displaced from {args.start:g} to {args.stop:g} {units} in {args.steps} steps, "
@@ -69,14 +70,14 @@ def run_displacement(args, robot, info, k, out, plot) -> int:
         figure = sweep_figure(result, args.cable, title=f"cable {args.cable} displaced, "
                                                         f"friction {args.friction}")
         write_or_fail("--plot", plot, lambda: save_figure(figure, plot))
-    conv = np.asarray(result.converged)
+    conv = np.asarray(result.success)
     slack = np.asarray(result.slack)
     if args.json:
         print_json({
             "command": "sweep", "mode": "displacement", "robot": info, "cable": args.cable,
             "from": args.start, "to": args.stop, "units": units, "steps": args.steps,
             "pretension_N": args.pretension or 0.0, "friction": args.friction,
-            "friction_iterations": k, "equilibria": len(result), "converged": int(conv.sum()),
+            "friction_iterations": k, "equilibria": len(result), "success": int(conv.sum()),
             "max_residual": float(np.max(np.asarray(result.residual))),
             "max_tension_N": float(np.max(np.asarray(result.tensions))),
             "slack_rows": slack.sum(axis=0).tolist(), "out": str(out),
@@ -94,4 +95,4 @@ def run_displacement(args, robot, info, k, out, plot) -> int:
         print(f"csv: {out}" + ("" if plot is None else f"; plot: {plot}"))
     failed = int((~conv).sum())
     return exit_code(f"{failed} of {len(result)} equilibria did not converge (rows with "
-                     "converged=false)" if failed else None)
+                     "success=false)" if failed else None)
