@@ -31,7 +31,7 @@ def loop():
     tensions = np.zeros((PULL.size, 3))
     tensions[:, 0] = PULL
     sol = cr_jax.solve_statics_history(robot, tensions, initial_friction="none")
-    assert sol.all_converged
+    assert sol.all_success
     noisy = np.asarray(sol.disk_positions) + NOISE * np.random.default_rng(1).standard_normal(
         np.shape(sol.disk_positions))
     return robot, tensions, sol, noisy

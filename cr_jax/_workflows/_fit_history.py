@@ -45,7 +45,7 @@ def _positions_and_derivatives(robot: Robot, tensions, initial_friction, names: 
     def positions(values):
         r = eqx.tree_at(lambda x: [getattr(x, n) for n in names], robot, list(values))
         out = solve_statics_history(r, tensions, initial_friction=initial_friction)
-        return out.disk_positions, (out.disk_positions, out.converged)
+        return out.disk_positions, (out.disk_positions, out.success)
 
     values = [getattr(robot, n) for n in names]
     if not names:
