@@ -1,7 +1,7 @@
-"""Sweeps and `simulate_batch` split their batch across all local devices (`jax.sharding`, a
+"""Sweeps and batched `simulate` split their batch across all local devices (`jax.sharding`, a
 1-D mesh over the batch axis). Tested on CPU with two forced host devices, in a subprocess (the
 device count is fixed when jax starts): the sharded sweep must equal one `vmap` on one device,
-the sharded `simulate_batch` the single runs, and batched factorizations running on both
+the sharded batch of `simulate` the single runs, and batched factorizations running on both
 devices at once must finish (they did not with LAPACK's batched kernels)."""
 
 from __future__ import annotations
@@ -67,11 +67,15 @@ SCRIPT = textwrap.dedent("""
     mesh = jax.sharding.Mesh(np.array(jax.devices()), ("b",))
     rng = np.random.default_rng(1)
     paper = cr.paper_robot()  # 24 x 24 matrices: the hang needs kernels of some size
+    # The quasi-Newton solve alone (its LU inverse is one of the kernels; the continuation
+    # fallback would only add compile time).
+    quasi_newton = cr.StaticsSolver(continuation=False)
     qs, ts = rng.normal(size=(256, 8, 3)), rng.uniform(0.0, 5.0, (256, 3))
     def loop(q, t):
         acc = jax.vmap(lambda q, v, t: cr.model.accelerations(paper, q, v, t))
         v = jax.lax.fori_loop(0, 300, lambda i, v: v + 1e-6 * acc(q, v, t), q)
-        sol = jax.vmap(lambda t: cr.solve_statics(paper, t, throw=False))(t)
+        sol = jax.vmap(lambda t: cr.solve_statics(paper, t, solver=quasi_newton,
+                                                  throw=False))(t)
         return v, sol.q
     in_specs = (P("b"), P("b"))
     sharded = jax.jit(jax.shard_map(loop, mesh=mesh, in_specs=in_specs, out_specs=P("b"),

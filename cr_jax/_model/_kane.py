@@ -125,8 +125,8 @@ def spd_solve(a: jax.Array, b: jax.Array) -> jax.Array:
 def _spd_solve_jvp(primals, tangents):
     # dx = a⁻¹ (db − da x) reuses the factorization of the primal a. JAX's own rule
     # differentiates the factorization, and under `jacfwd` (the implicit solvers' Jacobians)
-    # that becomes a batch of triangular solves which is ~1000x slower on CPU than one solve
-    # with many right-hand sides.
+    # that becomes a batch of triangular solves, far slower on CPU than one solve with many
+    # right-hand sides.
     a, b = primals
     da, db = tangents
     factor = cholesky_upper(a)

@@ -8,9 +8,9 @@ at once (batch chunks in flight on one CPU, or one per device of a sharded batch
 pool thread while waiting for the other, and on a 2-core machine the process stops for good
 (jaxlib 0.10: `lapack_dgetrf_ffi`, `dpotrf`, `lapack_dtrsm_ffi` in `BlockingCounter::Wait`).
 So the batched rules here are a `lax.map` of the unbatched call: the same arithmetic for every
-member as for a single one (a batch equals its members bit for bit), and about the cost of
-the batched kernels for these small matrices (24 x 24 for the paper robot: 3-5 µs per member
-for the Cholesky and 8-11 µs for the LU at B = 32-256, against 3.5-4.4 and 5.3-9 µs batched).
+member as for a single one (a batch equals its members bit for bit), at about the cost of the
+batched kernels for these small matrices (24 x 24 for the paper robot; measured by
+`scripts/bench_xla_flags.py`, docs/guide/performance.md).
 Many right-hand sides for one matrix (`jacfwd` through a solve) stay one multi-column solve.
 
 The factorizations are constants of any derivative (factor a `stop_gradient`ed matrix, or

@@ -1,7 +1,7 @@
 """Tiny 3-vector and 3x3 algebra as broadcast-multiply-and-sum on the trailing axes.
 
 XLA:CPU calls a separate, unfused library kernel for every `dot` of 3x3 matrices; a
-multiply-and-reduce instead fuses with its neighbours (2x faster statics residual), and unlike
+multiply-and-reduce instead fuses with its neighbours (a faster statics residual), and unlike
 writing every component out by hand it keeps the graph small, so compile time stays low.
 Shapes: vectors (..., 3), matrices (..., 3, 3).
 """
