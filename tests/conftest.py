@@ -4,9 +4,8 @@
 - `tests/` is put on sys.path so test modules can `import helpers`.
 - The CLI's persistent XLA compilation cache is switched on for the whole session (the CLI tests
   would switch it on anyway, midway): a first run on a machine compiles everything, and the two
-  workers share what either compiled (a fresh clone's `.ci/run` with an empty cache folder: 694
-  passed in 679 s and 686 s, 2026-12-17 06:00–07:00, still over the project's 10-minute aim;
-  compilation is ~85 % of it, mostly of the dynamics programs); later runs reuse it.
+  workers share what either compiled; later runs reuse it (the cold time is in
+  docs/guide/development.md).
   `CR_JAX_CACHE_DIR=""` disables it.
 - A few cheap robot fixtures. Expensive, compiled objects live in `helpers.py` at module level so
   that every test module shares one compiled version.
@@ -37,27 +36,27 @@ import cr_jax  # noqa: E402
 cr_jax.enable_compilation_cache()
 
 #: Test modules by their cost in a cold run, heaviest first (seconds summed over the module's
-#: tests, `--durations=0`, 2026-12-16, machine shared: relative costs only); the rest follow in
-#: collection order.
+#: tests, `--durations=0`, 2026-12-25, nothing else running: relative costs only); the rest follow
+#: in collection order.
 HEAVY_MODULES = (
-    "test_dynamics_batch.py",  # 223 s: reverse and forward mode through diffrax
-    "test_identify_history.py",  # 197
-    "test_statics.py",  # 196
-    "test_compiled_statics.py",  # 143
-    "test_kane.py",  # 141
-    "test_displacement_statics.py",  # 140
-    "test_sharding.py",  # 131: one subprocess that compiles its programs anew
-    "test_stiction.py",  # 123
-    "test_cli_workflows.py",  # 123
-    "test_derivatives.py",  # 109
-    "test_dynamics.py",  # 101
-    "test_rosenbrock.py",  # 101
-    "test_displacement_dynamics.py",  # 89
-    "test_notebooks.py",  # 81
-    "test_displacement_sweep.py",  # 65
-    "test_paper_dynamics.py",  # 61
-    "test_identify.py",  # 57
-    "test_statics_convergence.py",  # 51
+    "test_statics.py",  # 164 s
+    "test_displacement_statics.py",  # 119
+    "test_dynamics_batch.py",  # 118: reverse and forward mode through diffrax
+    "test_displacement_dynamics.py",  # 100
+    "test_identify_history.py",  # 99
+    "test_kane.py",  # 93
+    "test_compiled_statics.py",  # 89
+    "test_sharding.py",  # 82: one subprocess that compiles its programs anew
+    "test_stiction.py",  # 64
+    "test_dynamics.py",  # 60
+    "test_cli_workflows.py",  # 59
+    "test_notebooks.py",  # 56
+    "test_displacement_sweep.py",  # 47
+    "test_rosenbrock.py",  # 43
+    "test_paper_dynamics.py",  # 39
+    "test_derivatives.py",  # 26
+    "test_cli.py",  # 24
+    "test_linalg.py",  # 22
 )
 
 
