@@ -24,8 +24,9 @@ It was saved a fifth time on 2026-12-25, before the API was unified (issue 26), 
 commit before that work (8852467) on that day's machine: there the reference of 12-17 no longer
 matched in the dynamics alone (Tsit5 869 adaptive steps where the reference has 926, Kvaerno5
 225 for 226, the batch 243/409/420 for 262/426/443, trajectories within ~1e-5; statics,
-workflows, Kane's terms and derivatives bit for bit), the same for that commit as for the unified API: a different machine
-rounds the friction runs differently. The unified API then reproduced all 98 arrays bit for bit.
+workflows, Kane's terms and derivatives bit for bit), the same for that commit as for the
+unified API: a different machine rounds the friction runs differently. The unified API then
+reproduced all 98 arrays bit for bit.
 It covers statics (three friction modes, iterated friction, an external load,
 a two-segment robot), sweeps, continuation, the tip and parameter Jacobians, inverse statics,
 identification, modal analysis, Kane's terms, the dynamics (explicit and implicit solvers,
