@@ -93,7 +93,15 @@ from ._io import (
     check_measurements as check_measurements,
     dynamics_columns as dynamics_columns,
     load_robot as load_robot,
+    OpenCRRecording as OpenCRRecording,
+    OpenCRRobot as OpenCRRobot,
+    OpenCRSession as OpenCRSession,
+    opencr_example_dir as opencr_example_dir,
     read_measurements as read_measurements,
+    read_opencr_config as read_opencr_config,
+    read_opencr_marker as read_opencr_marker,
+    read_opencr_recording as read_opencr_recording,
+    read_opencr_session as read_opencr_session,
     save_robot as save_robot,
     sweep_columns as sweep_columns,
     to_mjcf as to_mjcf,
@@ -135,6 +143,16 @@ from ._workflows import (
     tip_bend_angles as tip_bend_angles,
     tip_jacobian as tip_jacobian,
     tip_jacobians as tip_jacobians,
+)
+
+# -- identification from recordings --------------------------------------------------------------
+from ._sysid import (
+    DEFAULT_RECORDING_PARAMETERS as DEFAULT_RECORDING_PARAMETERS,
+    RECORDING_PARAMETERS as RECORDING_PARAMETERS,
+    RecordingFit as RecordingFit,
+    RecordingModel as RecordingModel,
+    fit_recording as fit_recording,
+    prediction_summary as prediction_summary,
 )
 
 # -- figures and the paper's reproduction ---------------------------------------------------------

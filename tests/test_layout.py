@@ -30,6 +30,7 @@ LAYERS = (
     "_dynamics",
     "_io",
     "_workflows",
+    "_sysid",
     "_plots",
     "_paper",
     "cli",

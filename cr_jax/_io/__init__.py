@@ -11,6 +11,15 @@ from ._measurements import measurement_columns as measurement_columns
 from ._measurements import read_measurements as read_measurements
 from ._measurements import write_measurements as write_measurements
 from ._mjcf import to_mjcf as to_mjcf
+from ._opencr_config import OpenCRRobot as OpenCRRobot
+from ._opencr_config import opencr_example_dir as opencr_example_dir
+from ._opencr_config import read_opencr_config as read_opencr_config
+from ._opencr_config import read_opencr_marker as read_opencr_marker
+from ._opencr_recording import OpenCRRecording as OpenCRRecording
+from ._opencr_recording import OpenCRSession as OpenCRSession
+from ._opencr_recording import read_opencr_recording as read_opencr_recording
+from ._opencr_recording import read_opencr_session as read_opencr_session
+from ._opencr_recording import servo_map as servo_map
 from ._robot_files import load_robot as load_robot
 from ._robot_files import save_robot as save_robot
 from ._tables import dynamics_columns as dynamics_columns

@@ -14,11 +14,12 @@ carried along).
 
 from ._compiled import CompiledStatics as CompiledStatics
 from ._compiled import compile_statics as compile_statics
+from ._displacement import OverconstrainedWarning as OverconstrainedWarning
 from ._displacement import displacement_arguments as displacement_arguments
 from ._displacement import pretension_argument as pretension_argument
-from ._displacement import OverconstrainedWarning as OverconstrainedWarning
 from ._displacement import solve_displaced as solve_displaced
 from ._displacement import warn_if_overconstrained as warn_if_overconstrained
+from ._entry import solve_statics as solve_statics
 from ._history import HistorySolution as HistorySolution
 from ._history import solve_statics_history as solve_statics_history
 from ._options import StaticsSolver as StaticsSolver
@@ -33,10 +34,10 @@ from ._solution import STEP_LIMIT as STEP_LIMIT
 from ._solution import NonConvergenceError as NonConvergenceError
 from ._solution import StaticsSolution as StaticsSolution
 from ._solution import check_converged as check_converged
-from ._entry import solve_statics as solve_statics
 from ._solve import solve_tensioned as solve_tensioned
 from ._solve import statics_arguments as statics_arguments
 from ._stretch import GAP_STIFFNESS as GAP_STIFFNESS
 from ._stretch import SLACK_SMOOTHING as SLACK_SMOOTHING
+from ._stretch import joint_residual as joint_residual
 from ._stretch import rest_lengths as rest_lengths
 from ._stretch import stretch as stretch

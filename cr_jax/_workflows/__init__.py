@@ -13,11 +13,14 @@ from ._derivatives import parameter_jacobian as parameter_jacobian
 from ._derivatives import parameter_jacobians as parameter_jacobians
 from ._derivatives import tip_jacobians as tip_jacobians
 from ._displacement_jacobian import tip_jacobian as tip_jacobian
+from ._fit_optimisers import levenberg_marquardt as levenberg_marquardt
 from ._fit_options import FitOptions as FitOptions
 from ._fit_result import FIT_FLAG_MULTIPLE as FIT_FLAG_MULTIPLE
 from ._fit_result import FitResult as FitResult
+from ._fit_result import covariance as covariance
 from ._fit_robust import FIT_LOSSES as FIT_LOSSES
 from ._fit_specs import FIT_PARAMETERS as FIT_PARAMETERS
+from ._fit_specs import ParameterSpec as ParameterSpec
 from ._identify import IMPLAUSIBLE_RMS as IMPLAUSIBLE_RMS
 from ._identify import fit_parameters as fit_parameters
 from ._inverse import InverseOptions as InverseOptions

@@ -15,7 +15,9 @@ from ._fit_specs import bounded_step
 def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
     """Levenberg-Marquardt (Marquardt's diagonal scaling, gain-ratio damping update) from u0.
     A step is cut where it would take a log-factor past its bound (`bounded_step`); a trial
-    whose statics solve fails counts as a rejected step.
+    whose statics solve fails counts as a rejected step. `model(u)` returns `(residuals,
+    jacobian, ok, ...)`; the Jacobian may be a callable that computes it, called only for an
+    accepted step (where it costs more than the residuals).
 
     **Returns:** `(u, cost history (½|r|² m² per accepted step), steps, success, message)`.
     """
@@ -24,7 +26,7 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
     if not ok.all():
         raise ValueError(f"fit: the statics solve fails at the starting parameters for samples "
                          f"{np.flatnonzero(~ok).tolist()}")
-    r, j = res.reshape(-1), jac.reshape(-1, u.size)
+    r, j = res.reshape(-1), _evaluated(jac).reshape(-1, u.size)
     cost = 0.5 * float(r @ r)
     history = [cost]
     lam, nu = 1e-3, 2.0
@@ -65,7 +67,7 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
             message, success = "no further decrease of the cost (at a minimum)", True
             break
         decrease = cost - cost_t
-        u, r, j, cost = u + step, r_t, jac_t.reshape(-1, u.size), cost_t
+        u, r, j, cost = u + step, r_t, _evaluated(jac_t).reshape(-1, u.size), cost_t
         history.append(cost)
         if verbose:
             print(f"  LM step {steps}: cost {cost:.6e} m^2, max |du| {np.max(np.abs(step)):.2e}")
@@ -73,6 +75,10 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
             message, success = "converged (step below tolerance)", True
             break
     return u, history, steps, success, message
+
+
+def _evaluated(jac) -> np.ndarray:
+    return np.asarray(jac() if callable(jac) else jac)
 
 
 def adam(model: FitModel, u0, max_steps, tol, verbose, learning_rate):

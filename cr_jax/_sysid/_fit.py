@@ -1,0 +1,111 @@
+"""`fit_recording`: identify a motor-driven robot from a mocap recording of its tip (one
+quasi-static sequence), by Levenberg-Marquardt on the exact Jacobian of the marker positions
+(implicit derivatives of every row's equilibrium, `_predict.py`)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._io import OpenCRRecording
+from .._workflows import FitOptions, ParameterSpec, covariance, levenberg_marquardt
+from ._parameters import (
+    DEFAULT_RECORDING_PARAMETERS,
+    RecordingModel,
+    blocks,
+    quantities,
+)
+from ._predict import jacobian_all, solve_all
+from ._result import RecordingFit, estimates
+
+Z95 = 1.959963984540054
+
+
+class _Objective:
+    """Residuals (R, 3) m, Jacobian (R, 3, P) and convergence (R,) of the fit rows for unknowns
+    u (what `levenberg_marquardt` calls)."""
+
+    def __init__(self, model, chosen, history, measured, rows, translation0):
+        self.model, self.chosen, self.history = model, tuple(chosen), jnp.asarray(history)
+        self.measured, self.rows = np.asarray(measured), np.asarray(rows)
+        self.translation0 = jnp.asarray(translation0)
+        self.specs = [(f"{b.name}.{label}", ParameterSpec(None, unit, "scale" if b.log
+                                                          else "offset"))
+                      for b in chosen for label, unit in zip(b.labels, b.units)]
+        self.evaluations = 0
+
+    def markers(self, u):
+        return solve_all(self.model, self.chosen, u, self.translation0, self.history,
+                         self.rows)
+
+    def __call__(self, u):
+        markers, x, ok = self.markers(u)
+        self.evaluations += 1
+
+        def jacobian():
+            return jacobian_all(self.model, self.chosen, u, self.translation0, self.history,
+                                self.rows, x)
+
+        return markers - self.measured[self.rows], jacobian, ok
+
+
+def fit_recording(
+    model: RecordingModel,
+    recording: OpenCRRecording,
+    train,
+    params=DEFAULT_RECORDING_PARAMETERS,
+    *,
+    stride: int = 1,
+    options: FitOptions | None = None,
+) -> RecordingFit:
+    """Identify `model`'s parameters from the rows `train` of a recording.
+
+    **Arguments:**
+    - `model`: a `RecordingModel` (robot, segments, starting values, friction model).
+    - `recording`: the whole history in time order (an `OpenCRRecording`: displacements (K, C)
+      m, marker positions (K, 3) m); the friction states run over all of it.
+    - `train`: the rows fitted (bool (K,) or indices); `stride`: fit every `stride`-th of them.
+    - `params`: names of `RECORDING_PARAMETERS`.
+    - `options`: `FitOptions` (its `max_steps`, `tol` and `verbose`; method "lm").
+
+    **Returns:** a `RecordingFit` (values with 95 % intervals, correlations, train RMSE).
+    """
+    options = options or FitOptions()
+    if options.method != "lm" or options.loss != "l2":
+        raise ValueError("fit_recording: only FitOptions(method='lm', loss='l2') is supported")
+    if not (isinstance(stride, int) and stride >= 1):
+        raise ValueError(f"fit_recording: stride must be an integer >= 1, got {stride!r}")
+    chosen = blocks(model, list(params))
+    train = np.arange(len(recording.time))[train]
+    fit_rows = train[::stride]
+    history, measured = recording.displacements, recording.tip
+    start = time.perf_counter()
+    objective = _Objective(model, chosen, history, measured, fit_rows, np.zeros(3))
+    p = len(objective.specs)
+    first, _, ok = objective.markers(np.zeros(p))
+    if not ok.all():
+        raise ValueError(f"fit_recording: the statics fail at the start for rows "
+                         f"{fit_rows[~ok].tolist()[:10]}")
+    translation0 = np.mean(measured[fit_rows] - np.asarray(first), axis=0)
+    objective = _Objective(model, chosen, history, measured, fit_rows, translation0)
+    u, cost, steps, success, message = levenberg_marquardt(objective, np.zeros(p),
+                                                           options.steps, options.tol,
+                                                           options.verbose)
+    res, jac, ok = objective(u)
+    seconds = time.perf_counter() - start
+    r, j = res.reshape(-1), jac().reshape(-1, p)
+    sigma2 = float(r @ r) / max(r.size - p, 1)
+    cov_u, poorly = covariance(j, sigma2)
+    values = estimates(model, chosen, u, translation0, cov_u)
+    if not ok.all():
+        success, message = False, f"{int((~ok).sum())} train rows did not converge at the fit"
+    return RecordingFit(
+        model=model, params=tuple(params), unknowns=u, translation0=translation0,
+        labels=tuple(n for n, _ in objective.specs), **values, poorly_determined=poorly,
+        sigma=math.sqrt(sigma2), cost_history=np.asarray(cost), num_steps=int(steps),
+        evaluations=objective.evaluations, success=bool(success),
+        message=message, seconds=seconds, fit_rows=fit_rows,
+        quantities=quantities(model, chosen, jnp.asarray(u), jnp.asarray(translation0)))

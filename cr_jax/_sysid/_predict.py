@@ -1,0 +1,153 @@
+"""The model of a recording as two compiled programs: the marker positions of chosen rows (a
+batch of displacement statics), and
+their exact Jacobian with respect to the unknowns (the implicit function theorem on the joint
+residual at the solutions, with no solve inside).
+
+Rows are independent equilibria given their friction states, and the friction states are a
+function of the displacement history alone (`friction_states`), so a history is a batch: no
+row waits for the one before it.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._inputs import Displacements
+from .._model import forward_kinematics
+from .._statics import StaticsSolver, joint_residual, solve_statics
+from ._parameters import RecordingModel, quantities
+
+#: The statics settings of every row (the defaults).
+ROW_SOLVER = StaticsSolver()
+#: Rows per compiled call: every call has this shape (the last chunk padded), so each program
+#: compiles once whatever the number of rows.
+CHUNK = 128
+
+
+def friction_states(friction: str, displacements, presliding) -> jax.Array:
+    """The friction factor s (K, C) of every row (−1 loading, +1 unloading) from the
+    displacement history (K, C) m (`RecordingModel.friction`); the first row starts at s = 0."""
+    steps = jnp.diff(displacements, axis=0, prepend=displacements[:1])
+    if friction == "none":
+        return jnp.zeros_like(displacements)
+    if friction == "memoryless":
+        return -jnp.tanh(steps / presliding)
+
+    def play(z, step):
+        z = jnp.clip(z - step / presliding, -1.0, 1.0)
+        return z, z
+
+    return jax.lax.scan(play, jnp.zeros(displacements.shape[1]), steps)[1]
+
+
+def _marker(q_flat, robot, rotation, translation, offset) -> jax.Array:
+    q = q_flat[:robot.n_coordinates].reshape(robot.n_disks, 3)
+    kin = forward_kinematics(q, robot.segment_length)
+    tip = kin.positions[-1] + kin.rotations[-1][:, 2] * offset
+    return rotation @ tip + translation
+
+
+def _row_inputs(model, chosen, u, translation0, history, rows):
+    qs = quantities(model, chosen, u, translation0)
+    s = friction_states(model.friction, history, qs.presliding)[rows]
+    return qs, history[rows] + qs.servo_zero, s
+
+
+def _row_params(qs, dk, sk):
+    shape = (qs.robot.n_disks - 1, qs.robot.n_cables)
+    return (qs.robot, dk, qs.pretension, jnp.broadcast_to(sk, shape), None)
+
+
+@partial(jax.jit, static_argnums=(1,))
+def solve_rows(model: RecordingModel, chosen, u, translation0, history, rows):
+    """Markers (R, 3) m in the camera frame, the joint unknowns (q, tensions) (R, 3N + C) and
+    whether each row converged (R,), for unknowns u at the rows `rows` (R,) of the
+    displacement history (K, C) m. Every row starts straight with the pre-tension: there the
+    quasi-Newton model of the solve is the same for every row, so the batch builds it once
+    (a warm start would build one per row)."""
+    qs, d, s = _row_inputs(model, chosen, u, translation0, history, rows)
+
+    def one(dk, sk):
+        sol = solve_statics(qs.robot, Displacements(dk, pretension=qs.pretension),
+                            friction_bound=sk, solver=ROW_SOLVER, throw=False)
+        x = jnp.concatenate([sol.q.reshape(-1), sol.tensions])
+        return (_marker(x, qs.robot, qs.rotation, qs.translation, qs.marker_offset), x,
+                sol.status == 0)
+
+    return jax.vmap(one)(d, s)
+
+
+@partial(jax.jit, static_argnums=(1,))
+def row_jacobians(model: RecordingModel, chosen, u, translation0, history, rows, x):
+    """d marker / d u (R, 3, P) at the joint solutions x (R, 3N + C) (q, tensions) of the rows:
+    ∂m/∂u − ∂m/∂x (∂F/∂x)⁻¹ ∂F/∂u, with F the joint residual of displacement statics."""
+    def residuals(u_):
+        qs, d, s = _row_inputs(model, chosen, u_, translation0, history, rows)
+
+        def one(xk, dk, sk):
+            params = _row_params(qs, dk, sk)
+            return (joint_residual(xk, params, None),
+                    _marker(xk, qs.robot, qs.rotation, qs.translation, qs.marker_offset))
+
+        return jax.vmap(one)(x, d, s)
+
+    f_u, m_u = jax.jacfwd(residuals)(u)
+    qs, d, s = _row_inputs(model, chosen, u, translation0, history, rows)
+
+    def solve_adjoint(xk, dk, sk, fu, mu):
+        params = _row_params(qs, dk, sk)
+        f_x = jax.jacfwd(lambda y: joint_residual(y, params, None))(xk)
+        m_x = jax.jacfwd(lambda y: _marker(y, qs.robot, qs.rotation, qs.translation,
+                                           qs.marker_offset))(xk)
+        lam = jnp.linalg.solve(f_x.T, m_x.T)
+        return mu - lam.T @ fu
+
+    return jax.vmap(solve_adjoint)(x, d, s, f_u, m_u)
+
+
+def chunks(rows: np.ndarray):
+    """(indices (CHUNK,) padded with the last row, how many are real) per chunk of `rows`."""
+    rows = np.asarray(rows)
+    for k in range(0, len(rows), CHUNK):
+        part = rows[k:k + CHUNK]
+        yield np.concatenate([part, np.full(CHUNK - len(part), part[-1])]), len(part)
+
+
+def _padded(a: np.ndarray, k: int, real: int) -> np.ndarray:
+    part = a[k * CHUNK:k * CHUNK + real]
+    return np.concatenate([part, np.repeat(part[-1:], CHUNK - real, axis=0)])
+
+
+def solve_all(model, chosen, u, translation0, history, rows):
+    """`solve_rows` over any number of rows, chunk by chunk: markers (R, 3), the joint unknowns
+    (R, 3N + C) and whether each converged (R,)."""
+    u, t0, hist = jnp.asarray(u), jnp.asarray(translation0), jnp.asarray(history)
+    out = []
+    for idx, real in chunks(rows):
+        m, x, ok = solve_rows(model, chosen, u, t0, hist, jnp.asarray(idx))
+        out.append((m[:real], x[:real], ok[:real]))
+    return tuple(np.concatenate([np.asarray(o[i]) for o in out]) for i in range(3))
+
+
+def jacobian_all(model, chosen, u, translation0, history, rows, x):
+    """`row_jacobians` over any number of rows at their joint unknowns x (R, 3N + C):
+    (R, 3, P)."""
+    u, t0, hist = jnp.asarray(u), jnp.asarray(translation0), jnp.asarray(history)
+    out = []
+    for k, (idx, real) in enumerate(chunks(rows)):
+        out.append(np.asarray(row_jacobians(model, chosen, u, t0, hist, jnp.asarray(idx),
+                                            jnp.asarray(_padded(np.asarray(x), k, real))))[:real])
+    return np.concatenate(out)
+
+
+def rmse_mm(markers, measured, *, mean_offset: bool) -> float:
+    """Tip RMSE (mm) over rows: Euclidean error; `mean_offset`: after subtracting the mean
+    offset between model and data (OpenCR-MuJoCo's convention)."""
+    e = np.asarray(markers) - np.asarray(measured)
+    if mean_offset:
+        e = e - e.mean(axis=0)
+    return float(1e3 * np.sqrt(np.mean(np.sum(e**2, axis=1))))
