@@ -40,6 +40,7 @@ cr_jax.enable_compilation_cache()
 #: in collection order.
 HEAVY_MODULES = (
     "test_statics.py",  # 164 s
+    "test_sysid.py",  # ~90 s (new; not in the 2026-12-25 durations)
     "test_displacement_statics.py",  # 119
     "test_dynamics_batch.py",  # 118: reverse and forward mode through diffrax
     "test_displacement_dynamics.py",  # 100
