@@ -22,6 +22,7 @@ nav:
       - Sweeps: guide/sweeps.md
       - Derivatives and inverse statics: guide/derivatives.md
       - Identification: guide/identification.md
+      - A real robot (OpenCR FTDCR v4): guide/real_robot.md
       - MuJoCo export: guide/mujoco.md
       - Command line: guide/cli.md
       - The paper's results: guide/paper.md

@@ -1,7 +1,7 @@
 """Identify a robot from an OpenCR recording and predict its held-out rows.
 
     python scripts/opencr_fit.py --config GEN.json --data DIR --out OUT [--friction history]
-        [--stride 8] [--ablations]
+        [--stride 8] [--ablations]  (default friction: none, the best measured)
 
 `GEN.json`: an OpenCR-MuJoCo generation config (the start of the fit); `DIR`: an OpenCR session
 directory (`*_tendon_pull.csv`, `*_train.csv`, `*_val.csv`, `*_keypoints.csv`, optionally the
@@ -122,7 +122,7 @@ def main(argv=None) -> int:
     ap.add_argument("--config", required=True)
     ap.add_argument("--data", required=True)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--friction", default="history", choices=("history", "memoryless", "none"))
+    ap.add_argument("--friction", default="none", choices=("history", "memoryless", "none"))
     ap.add_argument("--stride", type=int, default=8)
     ap.add_argument("--ablations", action="store_true")
     ap.add_argument("--verbose", action="store_true")
