@@ -7,7 +7,11 @@ from ._fit import fit_recording as fit_recording
 from ._parameters import DEFAULT_RECORDING_PARAMETERS as DEFAULT_RECORDING_PARAMETERS
 from ._parameters import RECORDING_PARAMETERS as RECORDING_PARAMETERS
 from ._parameters import RecordingModel as RecordingModel
+from ._parameters import recording_blocks as recording_blocks
+from ._parameters import recording_values as recording_values
 from ._predict import friction_states as friction_states
+from ._predict import recording_jacobian as recording_jacobian
+from ._predict import recording_markers as recording_markers
 from ._predict import rmse_mm as rmse_mm
 from ._result import RecordingFit as RecordingFit
 from ._result import pattern_errors as pattern_errors

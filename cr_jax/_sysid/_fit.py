@@ -11,17 +11,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._io import OpenCRRecording
-from .._workflows import FitOptions, ParameterSpec, covariance, levenberg_marquardt
+from .._workflows import (
+    MAX_LOG_FACTOR,
+    FitOptions,
+    ParameterSpec,
+    at_bound,
+    covariance,
+    levenberg_marquardt,
+)
 from ._parameters import (
     DEFAULT_RECORDING_PARAMETERS,
     RecordingModel,
-    blocks,
     quantities,
+    recording_blocks,
 )
-from ._predict import jacobian_all, solve_all
+from ._predict import recording_jacobian, recording_markers
 from ._result import RecordingFit, estimates
-
-Z95 = 1.959963984540054
 
 
 class _Objective:
@@ -38,7 +43,7 @@ class _Objective:
         self.evaluations = 0
 
     def markers(self, u):
-        return solve_all(self.model, self.chosen, u, self.translation0, self.history,
+        return recording_markers(self.model, self.chosen, u, self.translation0, self.history,
                          self.rows)
 
     def __call__(self, u):
@@ -46,10 +51,21 @@ class _Objective:
         self.evaluations += 1
 
         def jacobian():
-            return jacobian_all(self.model, self.chosen, u, self.translation0, self.history,
+            return recording_jacobian(self.model, self.chosen, u, self.translation0, self.history,
                                 self.rows, x)
 
         return markers - self.measured[self.rows], jacobian, ok
+
+
+def _start(objective: _Objective, start):
+    """The unknowns u0 (P,) and camera translation (3,) m (None: to be found) to start from."""
+    u0 = np.zeros(len(objective.specs))
+    if start is None:
+        return u0, None
+    previous = dict(zip(start.labels, start.unknowns))
+    for k, (label, _) in enumerate(objective.specs):
+        u0[k] = previous.get(label, 0.0)
+    return u0, np.asarray(start.translation0)
 
 
 def fit_recording(
@@ -59,6 +75,7 @@ def fit_recording(
     params=DEFAULT_RECORDING_PARAMETERS,
     *,
     stride: int = 1,
+    start: RecordingFit | None = None,
     options: FitOptions | None = None,
 ) -> RecordingFit:
     """Identify `model`'s parameters from the rows `train` of a recording.
@@ -69,6 +86,8 @@ def fit_recording(
       m, marker positions (K, 3) m); the friction states run over all of it.
     - `train`: the rows fitted (bool (K,) or indices); `stride`: fit every `stride`-th of them.
     - `params`: names of `RECORDING_PARAMETERS`.
+    - `start`: a previous fit to start from (its unknowns where the labels agree, and its
+      camera translation; e.g. a friction-free fit before adding friction).
     - `options`: `FitOptions` (its `max_steps`, `tol` and `verbose`; method "lm").
 
     **Returns:** a `RecordingFit` (values with 95 % intervals, correlations, train RMSE).
@@ -78,30 +97,35 @@ def fit_recording(
         raise ValueError("fit_recording: only FitOptions(method='lm', loss='l2') is supported")
     if not (isinstance(stride, int) and stride >= 1):
         raise ValueError(f"fit_recording: stride must be an integer >= 1, got {stride!r}")
-    chosen = blocks(model, list(params))
+    chosen = recording_blocks(model, list(params))
     train = np.arange(len(recording.time))[train]
     fit_rows = train[::stride]
     history, measured = recording.displacements, recording.tip
-    start = time.perf_counter()
+    clock = time.perf_counter()
     objective = _Objective(model, chosen, history, measured, fit_rows, np.zeros(3))
-    p = len(objective.specs)
-    first, _, ok = objective.markers(np.zeros(p))
-    if not ok.all():
-        raise ValueError(f"fit_recording: the statics fail at the start for rows "
-                         f"{fit_rows[~ok].tolist()[:10]}")
-    translation0 = np.mean(measured[fit_rows] - np.asarray(first), axis=0)
+    u0, translation0 = _start(objective, start)
+    if translation0 is None:
+        first, _, ok = objective.markers(u0)
+        if not ok.all():
+            raise ValueError(f"fit_recording: the statics fail at the start for rows "
+                             f"{fit_rows[~ok].tolist()[:10]}")
+        translation0 = np.mean(measured[fit_rows] - np.asarray(first), axis=0)
     objective = _Objective(model, chosen, history, measured, fit_rows, translation0)
-    u, cost, steps, success, message = levenberg_marquardt(objective, np.zeros(p),
-                                                           options.steps, options.tol,
-                                                           options.verbose)
+    p = len(objective.specs)
+    u, cost, steps, success, message = levenberg_marquardt(objective, u0, options.steps,
+                                                           options.tol, options.verbose)
     res, jac, ok = objective(u)
-    seconds = time.perf_counter() - start
+    seconds = time.perf_counter() - clock
     r, j = res.reshape(-1), jac().reshape(-1, p)
     sigma2 = float(r @ r) / max(r.size - p, 1)
     cov_u, poorly = covariance(j, sigma2)
     values = estimates(model, chosen, u, translation0, cov_u)
     if not ok.all():
         success, message = False, f"{int((~ok).sum())} train rows did not converge at the fit"
+    elif bound := at_bound(objective.specs, u):
+        success, message = False, (f"{bound} stopped at the bound of the fit (a factor "
+                                   f"e^±{MAX_LOG_FACTOR:g} from the start): the data do not "
+                                   "bound them")
     return RecordingFit(
         model=model, params=tuple(params), unknowns=u, translation0=translation0,
         labels=tuple(n for n, _ in objective.specs), **values, poorly_determined=poorly,

@@ -34,10 +34,10 @@ RECORDING_PARAMETERS = {
     "marker": "the marker's distance beyond the tip disk along the tip axis (m)",
     "gravity": "gravity in the base frame (m/s^2; with the disks' mass from the config)",
 }
-#: The default choice: everything but the friction state's length.
-DEFAULT_RECORDING_PARAMETERS = ("bending_stiffness", "tendon_stiffness", "pretension",
-                                "servo_zero", "tendon_angles", "registration", "marker",
-                                "gravity")
+#: The default choice. Not the pre-tension: on the FTDCR v4 it trades with the motor zeros
+#: (correlation -0.85) and runs to its bound (~0 N); it holds the config's value.
+DEFAULT_RECORDING_PARAMETERS = ("bending_stiffness", "tendon_stiffness", "servo_zero",
+                                "tendon_angles", "registration", "marker", "gravity")
 #: Starting values of the quantities a config does not give: μ, the presliding displacement (m)
 #: and the smallest starting pre-tension (N) (a log-factor cannot leave 0).
 START_FRICTION, START_PRESLIDING, MIN_START_PRETENSION = 0.05, 5e-4, 0.5
@@ -95,7 +95,7 @@ class RecordingModel(eqx.Module):
         return np.searchsorted(ends, np.arange(1, self.robot.n_disks + 1))
 
 
-def blocks(model: RecordingModel, params) -> list[Block]:
+def recording_blocks(model: RecordingModel, params) -> list[Block]:
     """The unknowns of the chosen `params`, in order."""
     s = model.n_segments
     per_seg = tuple(f"{k + 1}" for k in range(s))
@@ -178,8 +178,9 @@ def quantities(model: RecordingModel, chosen: list[Block], u, translation0) -> Q
     seg, disk_seg = np.asarray(model.cable_segment), model.disk_segment
     bend = jnp.exp(jnp.concatenate([jnp.zeros(1), part("bending_stiffness", s - 1)]))[disk_seg]
     compliance = r.tendon_compliance * jnp.exp(-part("tendon_stiffness", s))[seg]
-    start_pre = jnp.maximum(model.pretension, MIN_START_PRETENSION)
-    pre = start_pre * jnp.exp(part("pretension", s))[seg]
+    pre = model.pretension
+    if "pretension" in where:
+        pre = jnp.maximum(pre, MIN_START_PRETENSION) * jnp.exp(part("pretension", s))[seg]
     mu = r.friction_coefficient
     if "friction" in where:
         mu = jnp.maximum(mu, START_FRICTION) * jnp.exp(part("friction", 1)[0])
@@ -198,7 +199,7 @@ def quantities(model: RecordingModel, chosen: list[Block], u, translation0) -> Q
                       translation0 + MM * reg[2:], model.marker_offset + MM * part("marker", 1)[0])
 
 
-def reported(model: RecordingModel, chosen: list[Block], u, translation0) -> np.ndarray:
+def recording_values(model: RecordingModel, chosen: list[Block], u, translation0) -> np.ndarray:
     """The reported value (P,) of each unknown, in the block's unit (per segment: the first
     disk's E J, the first cable's E_t A_t and pre-tension of the segment)."""
     q = quantities(model, chosen, jnp.asarray(u), translation0)

@@ -122,7 +122,7 @@ def _padded(a: np.ndarray, k: int, real: int) -> np.ndarray:
     return np.concatenate([part, np.repeat(part[-1:], CHUNK - real, axis=0)])
 
 
-def solve_all(model, chosen, u, translation0, history, rows):
+def recording_markers(model, chosen, u, translation0, history, rows):
     """`solve_rows` over any number of rows, chunk by chunk: markers (R, 3), the joint unknowns
     (R, 3N + C) and whether each converged (R,)."""
     u, t0, hist = jnp.asarray(u), jnp.asarray(translation0), jnp.asarray(history)
@@ -133,7 +133,7 @@ def solve_all(model, chosen, u, translation0, history, rows):
     return tuple(np.concatenate([np.asarray(o[i]) for o in out]) for i in range(3))
 
 
-def jacobian_all(model, chosen, u, translation0, history, rows, x):
+def recording_jacobian(model, chosen, u, translation0, history, rows, x):
     """`row_jacobians` over any number of rows at their joint unknowns x (R, 3N + C):
     (R, 3, P)."""
     u, t0, hist = jnp.asarray(u), jnp.asarray(translation0), jnp.asarray(history)

@@ -8,8 +8,8 @@ import re
 import numpy as np
 
 from .._io import OpenCRRecording
-from ._parameters import RecordingModel, blocks, reported
-from ._predict import rmse_mm, solve_all
+from ._parameters import RecordingModel, recording_blocks, recording_values
+from ._predict import recording_markers, rmse_mm
 
 Z95 = 1.959963984540054
 
@@ -17,7 +17,7 @@ Z95 = 1.959963984540054
 def estimates(model: RecordingModel, chosen, u, translation0, cov_u) -> dict:
     """Reported values (P,), standard errors, 95 % intervals (log scale for positive
     quantities), covariance and correlation of the unknowns u with covariance `cov_u`."""
-    values = reported(model, chosen, u, translation0)
+    values = recording_values(model, chosen, u, translation0)
     slope = np.concatenate([np.asarray(b.steps) * (1.0 if not b.log else 0.0)
                             for b in chosen])
     log = np.concatenate([[b.log] * len(b.labels) for b in chosen])
@@ -61,9 +61,9 @@ class RecordingFit:
         """Markers (R, 3) m in the camera frame at `rows` of `recording` (the friction states
         run over the whole recording), and whether each row's statics converged (R,)."""
         rows = np.arange(len(recording.time))[rows]
-        chosen = tuple(blocks(self.model, list(self.params)))
-        markers, _, ok = solve_all(self.model, chosen, self.unknowns, self.translation0,
-                                   recording.displacements, rows)
+        chosen = tuple(recording_blocks(self.model, list(self.params)))
+        markers, _, ok = recording_markers(self.model, chosen, self.unknowns,
+                                           self.translation0, recording.displacements, rows)
         return markers, ok
 
     def parameters(self) -> dict:

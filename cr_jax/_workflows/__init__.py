@@ -20,7 +20,9 @@ from ._fit_result import FitResult as FitResult
 from ._fit_result import covariance as covariance
 from ._fit_robust import FIT_LOSSES as FIT_LOSSES
 from ._fit_specs import FIT_PARAMETERS as FIT_PARAMETERS
+from ._fit_specs import MAX_LOG_FACTOR as MAX_LOG_FACTOR
 from ._fit_specs import ParameterSpec as ParameterSpec
+from ._fit_specs import at_bound as at_bound
 from ._identify import IMPLAUSIBLE_RMS as IMPLAUSIBLE_RMS
 from ._identify import fit_parameters as fit_parameters
 from ._inverse import InverseOptions as InverseOptions
