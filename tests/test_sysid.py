@@ -56,6 +56,7 @@ def test_synthetic_recording_is_fitted_back_inside_its_intervals(setup):
         [
             [0.3, -0.2],
             [0.2, -0.1, 0.3],
+            [0.4, 0.3, -0.5],
             rng.normal(0, 0.3, 6),
             rng.normal(0, 0.03, 9),
             [0.02, -0.03, 1.5, -2.0, 0.7],
@@ -110,7 +111,7 @@ def test_marker_jacobian_matches_central_differences(setup):
     _, x, ok = recording_markers(*args, u, np.zeros(3), hist, rows)
     assert ok.all()
     jac = recording_jacobian(*args, u, np.zeros(3), hist, rows, x)
-    h = 1e-6
+    h = 1e-5  # the solves resolve tensions to ~1e-8 relative: a smaller step sees that noise
     for k in (0, 3, 7, p - 3, p - 1):
         e = np.zeros(p)
         e[k] = h

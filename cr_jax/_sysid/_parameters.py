@@ -22,7 +22,7 @@ RECORDING_PARAMETERS = {
                          "1 holds its config value: shapes under motor inputs do not change "
                          "when every force scales together, so one force sets the scale)",
     "tendon_stiffness": "tendon axial stiffness E_t A_t per segment (N)",
-    "pretension": "pre-tension per segment (N)",
+    "pretension": "pre-tension per segment (N; >= 0, free to reach 0)",
     "servo_zero": "each motor's zero offset (m; added to the recorded displacement), but for "
                   "the first cable of each segment (a common offset of a segment's motors is "
                   "its pre-tension)",
@@ -34,13 +34,16 @@ RECORDING_PARAMETERS = {
     "marker": "the marker's distance beyond the tip disk along the tip axis (m)",
     "gravity": "gravity in the base frame (m/s^2; with the disks' mass from the config)",
 }
-#: The default choice. Not the pre-tension: on the FTDCR v4 it trades with the motor zeros
-#: (correlation -0.85) and runs to its bound (~0 N); it holds the config's value.
-DEFAULT_RECORDING_PARAMETERS = ("bending_stiffness", "tendon_stiffness", "servo_zero",
-                                "tendon_angles", "registration", "marker", "gravity")
-#: Starting values of the quantities a config does not give: μ, the presliding displacement (m)
-#: and the smallest starting pre-tension (N) (a log-factor cannot leave 0).
-START_FRICTION, START_PRESLIDING, MIN_START_PRETENSION = 0.05, 5e-4, 0.5
+#: The default choice: everything but friction.
+DEFAULT_RECORDING_PARAMETERS = ("bending_stiffness", "tendon_stiffness", "pretension",
+                                "servo_zero", "tendon_angles", "registration", "marker",
+                                "gravity")
+#: Starting values of the quantities a config does not give: μ and the presliding displacement
+#: (m).
+START_FRICTION, START_PRESLIDING = 0.05, 5e-4
+#: The pre-tension is fitted as T = ½ (x + sqrt(x² + ε²)), x = start + u N: smooth, >= 0, and
+#: free to reach 0 (a log-factor cannot), with ε (N) this.
+PRETENSION_SMOOTHING = 0.01
 MM = 1e-3
 
 
@@ -104,7 +107,7 @@ def recording_blocks(model: RecordingModel, params) -> list[Block]:
     table = {
         "bending_stiffness": _block("bending_stiffness", per_seg[1:], "N m^2", True),
         "tendon_stiffness": _block("tendon_stiffness", per_seg, "N", True),
-        "pretension": _block("pretension", per_seg, "N", True),
+        "pretension": _block("pretension", per_seg, "N", False),
         "servo_zero": _block("servo_zero", zeroed, "m", False, MM),
         "tendon_angles": _block("tendon_angles", per_cable, "rad", False),
         "friction": _block("friction", ("mu",), "1", True),
@@ -180,7 +183,8 @@ def quantities(model: RecordingModel, chosen: list[Block], u, translation0) -> Q
     compliance = r.tendon_compliance * jnp.exp(-part("tendon_stiffness", s))[seg]
     pre = model.pretension
     if "pretension" in where:
-        pre = jnp.maximum(pre, MIN_START_PRETENSION) * jnp.exp(part("pretension", s))[seg]
+        x = pre + part("pretension", s)[seg]
+        pre = 0.5 * (x + jnp.sqrt(x * x + PRETENSION_SMOOTHING**2))
     mu = r.friction_coefficient
     if "friction" in where:
         mu = jnp.maximum(mu, START_FRICTION) * jnp.exp(part("friction", 1)[0])
