@@ -37,7 +37,7 @@ import numpy as np
 import cr_jax as cr
 
 
-def _model(imported, marker, friction, rigid=False):
+def _model(imported, marker, friction, rigid=False, pretension=None):
     robot = imported.robot
     if rigid:
         import equinox as eqx
@@ -45,7 +45,8 @@ def _model(imported, marker, friction, rigid=False):
         robot = eqx.tree_at(lambda r: r.tendon_compliance, robot,
                             jnp.zeros_like(robot.tendon_compliance))
     return cr.RecordingModel(robot, imported.cable_segment, imported.segment_disks,
-                             imported.pretension, marker, friction)
+                             imported.pretension if pretension is None else pretension, marker,
+                             friction)
 
 
 def _params(friction, rigid=False):
@@ -57,13 +58,36 @@ def _params(friction, rigid=False):
     return params
 
 
-def _case(imported, marker, session, friction, stride, rigid=False, verbose=False):
-    model = _model(imported, marker, friction, rigid)
+#: The pre-tension starts of the friction-free fit (N): the config's, and zero. The fit has
+#: local minima; on the FTDCR v4 the zero start ends lower (measured 2026-12-25).
+PRETENSION_STARTS = ("config", 0.0)
+
+
+def _fit(model, session, params, stride, verbose, start=None):
     options = cr.FitOptions(tol=1e-4, max_steps=40, verbose=verbose)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        fit = cr.fit_recording(model, session.keypoints, session.train,
-                               _params(friction, rigid), stride=stride, options=options)
+        return cr.fit_recording(model, session.keypoints, session.train, params,
+                                stride=stride, start=start, options=options)
+
+
+def _case(imported, marker, session, friction, stride, rigid=False, verbose=False,
+          start=None):
+    """Fit and predict one model. Without `start`, the friction-free model is fitted from each
+    of `PRETENSION_STARTS` and the lowest cost kept; a friction model then starts from it
+    (from the config's start the friction fit falls into a worse minimum: mu -> 0 at a higher
+    cost, measured 2026-12-25)."""
+    if start is None:
+        fits = [_fit(_model(imported, marker, "none", rigid,
+                            None if p == "config" else p), session,
+                     _params("none", rigid), stride, verbose) for p in PRETENSION_STARTS]
+        start = min(fits, key=lambda f: f.cost_history[-1])
+        if friction == "none":
+            fit = start
+            return fit, *(cr.prediction_summary(fit, session.keypoints, rows)
+                          for rows in (session.train, session.val))
+    fit = _fit(_model(imported, marker, friction, rigid, start.model.pretension), session,
+               _params(friction, rigid), stride, verbose, start)
     train = cr.prediction_summary(fit, session.keypoints, session.train)
     val = cr.prediction_summary(fit, session.keypoints, session.val)
     return fit, train, val
@@ -139,14 +163,17 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cr.enable_compilation_cache()
     start = time.perf_counter()
-    fit, train, val = _case(imported, marker, session, args.friction, args.stride,
-                            verbose=args.verbose)
+    free = _case(imported, marker, session, "none", args.stride, verbose=args.verbose)
+    fit, train, val = free if args.friction == "none" else _case(
+        imported, marker, session, args.friction, args.stride, verbose=args.verbose,
+        start=free[0])
     summary = dict(config=str(args.config), data=str(args.data), friction=args.friction,
                    stride=args.stride, **_numbers(fit, train, val),
                    parameters=fit.parameters(), correlations=fit.strongest_correlations(8),
                    sigma_mm=1e3 * fit.sigma, success=fit.success, message=fit.message,
                    num_steps=fit.num_steps, val_patterns=val["patterns"],
-                   train_patterns=train["patterns"], dropped=list(imported.dropped))
+                   train_patterns=train["patterns"], dropped=list(imported.dropped),
+                   friction_free=_numbers(*free))
     print(f"fit {fit.seconds:.1f} s ({fit.num_steps} LM steps, {fit.message}): train "
           f"{train['rmse_mm']:.2f} mm, val {val['rmse_mm']:.2f} mm (registered "
           f"{val['registered_rmse_mm']:.2f} mm)")
@@ -158,6 +185,9 @@ def main(argv=None) -> int:
                                       ("rigid tendons", args.friction, True)):
             if friction == args.friction and not rigid:
                 ablations[name] = _numbers(fit, train, val)
+                continue
+            if friction == "none" and not rigid:
+                ablations[name] = _numbers(*free)
                 continue
             f, t, v = _case(imported, marker, session, friction, args.stride, rigid)
             ablations[name] = _numbers(f, t, v)
