@@ -22,7 +22,8 @@ def estimates(model: RecordingModel, chosen, u, translation0, cov_u) -> dict:
                             for b in chosen])
     log = np.concatenate([[b.log] * len(b.labels) for b in chosen])
     std_u = np.sqrt(np.diag(cov_u))
-    std = np.where(log, np.abs(values) * std_u, slope * std_u)
+    with np.errstate(invalid="ignore"):  # inf x 0 in the branch np.where does not pick
+        std = np.where(log, np.abs(values) * std_u, slope * std_u)
     spread = np.minimum(Z95 * std_u, 700.0)
     with np.errstate(over="ignore", invalid="ignore"):
         low = np.where(log, values * np.exp(-spread), values - Z95 * std)
