@@ -248,7 +248,6 @@ def statics_tip(robot, tensions, s):
 
 # One forward-mode program gives the derivatives w.r.t. every Robot leaf and the tensions.
 statics_tip_jacfwd = jax.jit(jax.jacfwd(statics_tip, argnums=(0, 1)))
-statics_tip_jacrev = jax.jit(jax.jacrev(statics_tip, argnums=1))
 
 
 def angle_scale(robot) -> np.ndarray:

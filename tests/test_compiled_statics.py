@@ -26,15 +26,19 @@ def test_same_equilibria_as_solve_statics():
         ref = cr_jax.solve_statics(ROBOT, tensions)
         close(sol, ref)
         assert int(sol.num_steps) == int(ref.num_steps) and int(sol.status) == 0
-    # A warm start from the previous solution: at most one (tiny) step, the same point.
-    again = SOLVE((3.0, 7.0, 10.0), q0=sol)
-    assert int(again.num_steps) <= 1
-    close(again, sol, atol=1e-9)
-    # Friction bound and load are fixed at compile time, as solve_statics takes them.
+    # Friction bound and load are fixed at compile time, as solve_statics takes them: from the
+    # equilibrium of another bound and no load, a warm start finds the unloading equilibrium
+    # under the load.
     load = cr_jax.ExternalLoad.tip(ROBOT, force=(0.0, 0.05, 0.0))
     unloading = cr_jax.compile_statics(ROBOT, friction_bound="unloading", load=load)
-    close(unloading((4.0, 0.0, 1.0)),
-          cr_jax.solve_statics(ROBOT, (4.0, 0.0, 1.0), friction_bound="unloading", load=load))
+    ref = cr_jax.solve_statics(ROBOT, (4.0, 0.0, 1.0), friction_bound="unloading", load=load)
+    sol = unloading((4.0, 0.0, 1.0), q0=SOLVE((4.0, 0.0, 1.0)))
+    assert int(sol.num_steps) > 1
+    close(sol, ref, atol=1e-9)
+    # A warm start from its own solution: at most one (tiny) step, the same point.
+    again = unloading((4.0, 0.0, 1.0), q0=sol)
+    assert int(again.num_steps) <= 1
+    close(again, sol, atol=1e-9)
 
 
 def test_falls_back_and_reports_like_solve_statics():

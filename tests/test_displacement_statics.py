@@ -3,7 +3,8 @@ tendons, slack cables, implicit derivatives, robot files and the command line.
 
 Every solve here is eager with robots of the paper's shape, so they share one compiled damped
 Newton program (the robot is an argument of it, not a constant); the Jacobians share one
-compiled derivative program (no continuation fallback: `QUASI_NEWTON_ONLY`).
+compiled derivative program and the reverse-mode check (on two disks) compiles one gradient
+(no continuation fallback: `QUASI_NEWTON_ONLY`).
 """
 
 from __future__ import annotations
@@ -241,16 +242,22 @@ def test_cli_bad_displacements_exit_2(capsys, argv, match):
     assert __import__("re").search(match, err), err
 
 
-def test_reverse_mode_through_an_inextensible_robot_is_finite():
-    # The compliance leaf is 0 for an inextensible cable (no inf in the pytree), so jax.grad
-    # with respect to the whole robot stays finite.
+@jax.jit
+def tip_x_gradients(robot, d):
+    """∂ tip x / ∂(robot, displacements) by reverse mode, one compiled program."""
     def tip_x(robot, d):
         return cr.solve_statics(
             robot, cr.Displacements(d), solver=QUASI_NEWTON_ONLY, throw=False
         ).tip_position[0]
 
-    robot_bar, d_bar = jax.grad(tip_x, argnums=(0, 1))(cr.paper_robot(),
-                                                       jnp.array([1e-3, -1e-3, -1e-3]))
+    return jax.grad(tip_x, argnums=(0, 1))(robot, d)
+
+
+def test_reverse_mode_through_an_inextensible_robot_is_finite():
+    # The compliance leaf is 0 for an inextensible cable (no inf in the pytree), so jax.grad
+    # with respect to the whole robot stays finite (two disks: the claim is not about size).
+    robot_bar, d_bar = tip_x_gradients(cr.paper_robot(n_disks=2),
+                                       jnp.array([1e-3, -1e-3, -1e-3]))
     for leaf in jax.tree_util.tree_leaves(robot_bar):
         assert np.all(np.isfinite(np.asarray(leaf)))
     assert float(d_bar[0]) > 0  # pulling the taut cable 1 in moves the tip toward +x

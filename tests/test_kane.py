@@ -231,19 +231,20 @@ def test_friction_damping_matrix_is_exact_rate_jacobian(two_segment_robot):
 
 
 @eqx.filter_jit
-def _acc_and_jacobians(robot, q, qd, tensions):
-    """q̈, its exact Jacobians (forward mode) and the approximate Newton blocks, one compile."""
+def _acc_and_jacobians(robot, q, qd, tensions, friction="sat"):
+    """q̈, its exact Jacobians (forward mode), the approximate Newton blocks and Kane's terms
+    (`kane_state`) of one friction law, one compile."""
+    options = cr_jax.ModelOptions(friction=friction)
 
     def acc(x, xd):
-        return cr_jax.model.accelerations(
-            robot, x, xd, tensions, cr_jax.ModelOptions(friction="sat")
-        )
+        return cr_jax.model.accelerations(robot, x, xd, tensions, options)
 
     return (
         acc(q, qd),
         jax.jacfwd(acc, 0)(q, qd),
         jax.jacfwd(acc, 1)(q, qd),
-        *cr_jax.model.jacobian_blocks(robot, q, qd, tensions, cr_jax.ModelOptions(friction="sat")),
+        *cr_jax.model.jacobian_blocks(robot, q, qd, tensions, options),
+        cr_jax.model.kane_state(robot, q, qd, tensions, options),
     )
 
 
@@ -253,8 +254,8 @@ def test_jacobian_blocks_exact_at_rest(tiny_robot):
     robot = tiny_robot
     q, _ = _random_state(robot, 11)
     n3 = q.size
-    _, exact_q, exact_qd, a_q, a_qd = _acc_and_jacobians(robot, q, jnp.zeros_like(q),
-                                                         jnp.array([3.0, 1.0, 0.0]))
+    _, exact_q, exact_qd, a_q, a_qd, _ = _acc_and_jacobians(robot, q, jnp.zeros_like(q),
+                                                            jnp.array([3.0, 1.0, 0.0]))
     for exact, approx in ((exact_q, a_q), (exact_qd, a_qd)):
         exact = exact.reshape(n3, n3)
         np.testing.assert_allclose(approx, exact, rtol=0,
@@ -267,7 +268,7 @@ def test_finite_and_smooth_at_straight_robot(tiny_robot):
     z = jnp.zeros((robot.n_disks, 3))
     t0 = jnp.zeros(robot.n_cables)
     out = _acc_and_jacobians(robot, z, z, t0)
-    assert all(bool(jnp.all(jnp.isfinite(a))) for a in out)
+    assert all(bool(jnp.all(jnp.isfinite(a))) for a in jax.tree_util.tree_leaves(out))
     for law in ("smooth", "none"):
         assert bool(jnp.all(jnp.isfinite(_forcing(robot, z, z, t0, friction=law))))
     # Straight and unloaded but for gravity (along −x0): the motion starts in the x0-z0 plane,
@@ -323,10 +324,12 @@ def test_local_rates_match_forward_mode():
                                    atol=1e-12 * float(jnp.max(jnp.abs(want))))
 
 
-def test_chain_motion_matches_nested_forward_mode(robot):
+def test_chain_motion_matches_nested_forward_mode(two_segment_robot):
     """Velocities and q̈ = 0 accelerations of the recursion equal the first and second
     directional derivatives of `forward_kinematics` along q̇; the composite-inertia mass
-    matrix equals the one from the partial velocities."""
+    matrix equals the one from the partial velocities. On the two-segment robot (non-uniform
+    disks and subsegments: the general case of the recursion; one compile)."""
+    robot = two_segment_robot
     q, qd = _random_state(robot, 7)
     length = robot.segment_length
 
@@ -374,16 +377,17 @@ class _ClipLaw(cr_jax.AbstractRateLaw):
 
 
 def test_a_friction_law_is_one_class(tiny_robot):
-    """A user's `AbstractRateLaw` with the paper's clip is a complete law: Kane's terms and the
-    Newton blocks equal those of `SaturatedFriction` to the bit; laws compare by type."""
+    """A user's `AbstractRateLaw` with the paper's clip is a complete law: Kane's terms, q̈ and
+    its Jacobians and the Newton blocks equal those of `SaturatedFriction` to the bit; laws
+    compare by type."""
     robot = tiny_robot
     q, qd = _random_state(robot, 11)
     tensions = jnp.array([4.0, 1.0, 2.0])
     assert cr_jax.ModelOptions(friction=_ClipLaw()) == cr_jax.ModelOptions(friction=_ClipLaw())
     assert cr_jax.ModelOptions(friction=_ClipLaw()) != cr_jax.ModelOptions(friction="sat")
-    both = (eqx.filter_jit(cr_jax.model.kane_state), eqx.filter_jit(cr_jax.model.jacobian_blocks))
-    for terms in both:
-        ours = terms(robot, q, qd, tensions, cr_jax.ModelOptions(friction=_ClipLaw()))
-        paper = terms(robot, q, qd, tensions, cr_jax.ModelOptions(friction="sat"))
-        for a, b in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(paper)):
-            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    ours = _acc_and_jacobians(robot, q, qd, tensions, _ClipLaw())
+    paper = _acc_and_jacobians(robot, q, qd, tensions, "sat")
+    ours, paper = jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(paper)
+    assert len(ours) == len(paper)
+    for a, b in zip(ours, paper):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

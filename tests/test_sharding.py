@@ -26,12 +26,17 @@ SCRIPT = textwrap.dedent("""
     jax.device_put = spy
     robot = cr.paper_robot(n_disks=2)
     tensions = np.random.default_rng(0).uniform(0.0, 5.0, (7, 3))
+    # The quasi-Newton solve alone (these loads converge without the continuation fallback,
+    # which would only add compile time).
+    quasi_newton = cr.StaticsSolver(continuation=False)
     # chunk_size 3 is rounded up to 4, a multiple of the 2 devices; 7 rows make 2 chunks.
-    sweep = cr.sweep_statics(robot, tensions, batching=cr.Batching(chunk_size=3))
+    sweep = cr.sweep_statics(robot, tensions, batching=cr.Batching(chunk_size=3),
+                             solver=quasi_newton)
     jax.device_put = device_put
     shardings = [p for p in placed if isinstance(p, jax.sharding.NamedSharding)]
     assert len(shardings) == 2 and all(p.mesh.size == 2 for p in shardings), placed
-    one_device = jax.jit(jax.vmap(lambda t: cr.solve_statics(robot, t, throw=False)))
+    one_device = jax.jit(jax.vmap(lambda t: cr.solve_statics(robot, t, solver=quasi_newton,
+                                                             throw=False)))
     ref = one_device(jax.device_put(tensions, jax.devices()[0]))
     assert np.all(sweep.status == 0), sweep.status
     np.testing.assert_allclose(sweep.q, np.asarray(ref.q), rtol=0, atol=1e-12)
@@ -67,23 +72,24 @@ SCRIPT = textwrap.dedent("""
     mesh = jax.sharding.Mesh(np.array(jax.devices()), ("b",))
     rng = np.random.default_rng(1)
     paper = cr.paper_robot()  # 24 x 24 matrices: the hang needs kernels of some size
-    # The quasi-Newton solve alone (its LU inverse is one of the kernels; the continuation
-    # fallback would only add compile time).
-    quasi_newton = cr.StaticsSolver(continuation=False)
     qs, ts = rng.normal(size=(256, 8, 3)), rng.uniform(0.0, 5.0, (256, 3))
     def loop(q, t):
         acc = jax.vmap(lambda q, v, t: cr.model.accelerations(paper, q, v, t))
         v = jax.lax.fori_loop(0, 300, lambda i, v: v + 1e-6 * acc(q, v, t), q)
         sol = jax.vmap(lambda t: cr.solve_statics(paper, t, solver=quasi_newton,
                                                   throw=False))(t)
-        return v, sol.q
+        return v, sol.q, sol.status
     in_specs = (P("b"), P("b"))
     sharded = jax.jit(jax.shard_map(loop, mesh=mesh, in_specs=in_specs, out_specs=P("b"),
                                     check_vma=False))
-    # Half the batch per device is vectorised differently (other rounding, ~1e-16 per
-    # operation, over 300 steps and ~10 quasi-Newton steps): equal to 1e-9 relative.
-    for got, want in zip(sharded(qs, ts), jax.jit(loop)(qs, ts)):
-        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-12)
+    v, q, status = (np.asarray(x) for x in sharded(qs, ts))
+    assert np.all(status == 0) and np.all(np.isfinite(v)) and np.max(np.abs(q)) > 1.0
+    # The same program with the two halves swapped between the devices: each row comes out
+    # bit for bit the same, whichever device computed it and whatever the other one did
+    # meanwhile (the rows of a half are vectorised in the same order on either device).
+    swap = np.r_[128:256, 0:128]
+    for got, want in zip(sharded(qs[swap], ts[swap]), (v, q, status)):
+        np.testing.assert_array_equal(np.asarray(got), want[swap])
     print("factorizations on two devices at once finish")
 """)
 

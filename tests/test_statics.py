@@ -299,18 +299,40 @@ def test_invalid_row_under_vmap_gets_a_status_not_an_error(paper_robot):
 # -- implicit derivatives -----------------------------------------------------------------------
 
 
-T_JAC = (4.0, 2.5, 1.0)
+#: Tensions of the derivative tests; the first row is the point of the tip-Jacobian test.
+T_BATCH = jnp.array([[4.0, 2.5, 1.0], [8.0, 0.5, 0.5], [1.0, 6.0, 3.0]])
+#: A direction that mixes the tip's three coordinates: the gradient of w·tip checks every row
+#: of the tip Jacobian at once (and costs one reverse pass, not three).
+W = jnp.array([1.0, -0.6, 0.3])
+
+
+def tip_along_w(robot, tensions, s):
+    """w·tip of the equilibrium (default throw=True: the check must work under jit, vmap and
+    AD), by the quasi-Newton solve alone (these loads never need the continuation fallback)."""
+    sol = cr_jax.solve_statics(robot, tensions, friction_bound=s,
+                               solver=cr_jax.StaticsSolver(**QUASI_NEWTON_ONLY))
+    return jnp.dot(W, sol.tip_position)
+
+
+@jax.jit
+def reverse_gradients(robot, batch, s):
+    """Reverse-mode gradients d(w·tip)/dT (B, 3) of a batch of tensions: `vmap` of `grad`.
+    (`grad` of `vmap` is tests/test_derivatives.py::test_grad_of_vmap_matches_forward_mode_and_
+    central_differences, against forward mode too.)"""
+    return jax.vmap(jax.grad(tip_along_w, argnums=1), in_axes=(None, 0, None))(robot, batch, s)
 
 
 @pytest.mark.parametrize("mode", ["none", "loading"])
 def test_tip_jacobian_forward_reverse_and_central_differences(paper_robot, mode):
     s = friction_sign(paper_robot, mode)
-    t0 = jnp.asarray(T_JAC)
+    t0 = T_BATCH[0]
     jf = np.asarray(helpers.statics_tip_jacfwd(paper_robot, t0, s)[1])
-    jr = np.asarray(helpers.statics_tip_jacrev(paper_robot, t0, s))
     assert jf.shape == (3, 3)
-    # Both are the same implicit-function derivative −J⁻¹ ∂Q/∂T: round-off agreement.
-    np.testing.assert_allclose(jf, jr, rtol=0, atol=1e-12 * np.max(np.abs(jf)))
+    # Forward and reverse mode are the same implicit-function derivative −J⁻¹ ∂Q/∂T:
+    # round-off agreement (reverse mode along w, which weighs every row of the Jacobian).
+    reverse = np.asarray(reverse_gradients(paper_robot, T_BATCH, s)[0])
+    np.testing.assert_allclose(reverse, np.asarray(W) @ jf, rtol=0,
+                               atol=1e-12 * np.max(np.abs(jf)))
     # Central differences, h = 1e-3 N: truncation ~h² |∂³p/∂T³| ~ 1e-6·1e-4 m/N; Newton noise
     # ~1e-13 m / 2h ~ 1e-10 m/N. Entries are ~1e-2 m/N.
     h = 1e-3
@@ -318,33 +340,21 @@ def test_tip_jacobian_forward_reverse_and_central_differences(paper_robot, mode)
     for j in range(3):
         e = np.zeros(3)
         e[j] = h
-        plus = solve(np.asarray(T_JAC) + e, s)
-        minus = solve(np.asarray(T_JAC) - e, s)
+        plus = solve(np.asarray(t0) + e, s)
+        minus = solve(np.asarray(t0) - e, s)
         cd[:, j] = (np.asarray(plus.tip_position) - np.asarray(minus.tip_position)) / (2 * h)
     np.testing.assert_allclose(jf, cd, rtol=0, atol=1e-8)
     assert jf[0, 0] > 0  # more tension in cable 1 moves the tip toward +x
 
 
-def tip_x(robot, tensions, s):
-    return cr_jax.solve_statics(robot, tensions, friction_bound=s, throw=False).tip_position[0]
-
-
-@jax.jit
-def vmap_of_grad_and_grad_of_vmap_sum(robot, batch, s):
-    a = jax.vmap(jax.grad(tip_x, argnums=1), in_axes=(None, 0, None))(robot, batch, s)
-    b = jax.grad(lambda x: jnp.sum(jax.vmap(tip_x, in_axes=(None, 0, None))(robot, x, s)))(batch)
-    return a, b
-
-
-def test_vmap_of_grad_equals_grad_of_vmap_sum(paper_robot):
+def test_vmap_of_grad_is_the_forward_mode_jacobian_of_every_member(paper_robot):
     s = friction_sign(paper_robot, "loading")
-    batch = jnp.array([[4.0, 2.5, 1.0], [8.0, 0.5, 0.5], [1.0, 6.0, 3.0]])
-    a, b = (np.asarray(x) for x in vmap_of_grad_and_grad_of_vmap_sum(paper_robot, batch, s))
+    a = np.asarray(reverse_gradients(paper_robot, T_BATCH, s))
     assert a.shape == (3, 3)
-    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.max(np.abs(a)))
-    # The first row is the first row of the Jacobian above.
-    jf = np.asarray(helpers.statics_tip_jacfwd(paper_robot, batch[0], s)[1])
-    np.testing.assert_allclose(a[0], jf[0], rtol=0, atol=1e-12 * np.max(np.abs(jf)))
+    for k in range(T_BATCH.shape[0]):
+        jf = np.asarray(helpers.statics_tip_jacfwd(paper_robot, T_BATCH[k], s)[1])
+        np.testing.assert_allclose(a[k], np.asarray(W) @ jf, rtol=0,
+                                   atol=1e-12 * np.max(np.abs(jf)))
 
 
 def test_tip_load_equilibrium_is_stationary_point_of_total_potential():
