@@ -11,7 +11,8 @@ exactly) plus a Broyden secant correction (rank one per step, one residual per s
 exact Jacobian of G (3N + C forward-mode columns, 27 for the paper's robot) is needed only
 after a failed line search. At the straight robot with the pre-tension (the default start)
 the model depends on neither the displacements nor the pre-tension, so under `vmap` over
-those it is computed once for the whole batch; and rebuilds, which a batch pays whenever
+those it is computed once for the whole batch (a batch over friction factors pays one per
+member); and rebuilds, which a batch pays whenever
 any member needs one, are rare (a batch of the paper's robot: one member in 200).
 
 Steps are capped at `max_step` rad of bend or twist per subsegment, with the tension solve's
@@ -103,10 +104,10 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
 
     # At the default start (straight, with the pre-tension) the model depends on neither the
     # displacements nor the pre-tension: under `vmap` over those, one for the whole batch.
-    jac0, slopes, t0 = tension_model(x0, robot, s, load, iterations) if model is None else model
+    tensions_model = tension_model(x0, robot, s, load, iterations) if model is None else model
 
     def model(x):
-        return jac0 + jnp.sum((x[n:] - t0)[:, None, None] * slopes, axis=0)
+        return model_at(tensions_model, x, n)
 
     def refresh(state):
         # A new Jacobian of G at x. The barrier ties x to the loop's carry: computed from the
@@ -136,9 +137,11 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
         alpha, z_new, good = line_search(evaluate, measure, x, z, dx, ~live)
         good = good & live
         ds = alpha * dx
-        predicted = model(x + ds)
-        jac_g = secant_update(predicted + jac_g, ds, z_new[scale.size:] - z[scale.size:])
-        jac_g = jac_g - predicted  # the correction to the model at the new point
+        # The secant update of the Jacobian model(x + ds) + jac_g, kept as the correction to
+        # the model at the new point.
+        jac_g = secant_update(jac_g, model_times(tensions_model, x + ds, n, ds)
+                              + matvec(jac_g, ds), ds,
+                              z_new[scale.size:] - z[scale.size:])
         # A failed line search keeps the point and asks for the exact Jacobian, damped more.
         x = jnp.where(good, x + alpha * dx, x)
         z = jnp.where(good, z_new, z)
@@ -149,7 +152,7 @@ def joint_quasi_newton(x0, params, iterations, solver: StaticsSolver, skip, max_
 
     z0 = evaluate(x0)
     _, ok0, _ = measure(x0, z0)
-    correction = jnp.zeros_like(jac0) if correction is None else correction
+    correction = jnp.zeros_like(tensions_model[0]) if correction is None else correction
     state = (x0, z0, correction, 0, ok0, jnp.asarray(False), 0, jnp.zeros(()))
     x, z, correction, k, ok, _, restarts, _ = jax.lax.while_loop(active, step, state)
     res, _, _ = measure(x, z)
@@ -186,10 +189,25 @@ def newton_direction(jac_g, tensions, gap, r, scale, damping):
     return dx
 
 
-def secant_update(jac, ds, dg):
-    """Broyden's rank-one update of a Jacobian J after a step ds that changed G by dg:
-    J + (dg − J ds) dsᵀ / (dsᵀ ds); J is kept for a vanishing step."""
+def model_at(model, x, n):
+    """The Jacobian model (m, m) of a `tension_model` (jac0, slopes, t0) at x (m,), n = 3N: a
+    contraction (one matrix product under `vmap`), not a broadcast sum, which would build a
+    (C, m, m) array per member and step."""
+    jac0, slopes, t0 = model
+    return jac0 + jnp.einsum("c,cij->ij", x[n:] - t0, slopes)
+
+
+def model_times(model, x, n, v):
+    """`model_at`(model, x, n) v (m,) without forming the matrix."""
+    jac0, slopes, t0 = model
+    return matvec(jac0, v) + jnp.einsum("c,cij,j->i", x[n:] - t0, slopes, v)
+
+
+def secant_update(correction, jac_ds, ds, dg):
+    """Broyden's rank-one update of a Jacobian J after a step ds that changed G by dg,
+    J + (dg − J ds) dsᵀ / (dsᵀ ds), applied to a correction of J (m, m) (J minus a model
+    that is not updated) from J ds (m,); kept for a vanishing step."""
     norm2 = jnp.sum(ds * ds)
     usable = norm2 > 0
-    update = (dg - matvec(jac, ds))[:, None] * ds[None, :] / jnp.where(usable, norm2, 1.0)
-    return jnp.where(usable, jac + update, jac)
+    update = (dg - jac_ds)[:, None] * ds[None, :] / jnp.where(usable, norm2, 1.0)
+    return jnp.where(usable, correction + update, correction)

@@ -21,11 +21,12 @@ from .._workflows import (
 )
 from ._parameters import (
     DEFAULT_RECORDING_PARAMETERS,
+    PRETENSION_FLOOR,
     RecordingModel,
     quantities,
     recording_blocks,
 )
-from ._predict import recording_jacobian, recording_markers
+from ._predict import FIT_ROW_SOLVER, recording_jacobian, recording_markers
 from ._result import RecordingFit, estimates
 
 
@@ -38,13 +39,14 @@ class _Objective:
         self.measured, self.rows = np.asarray(measured), np.asarray(rows)
         self.translation0 = jnp.asarray(translation0)
         self.specs = [(f"{b.name}.{label}", ParameterSpec(None, unit, "scale" if b.log
-                                                          else "offset"))
+                                                          else "offset",
+                                                          lower=_lower(model, b, label)))
                       for b in chosen for label, unit in zip(b.labels, b.units)]
         self.evaluations = 0
 
     def markers(self, u):
         return recording_markers(self.model, self.chosen, u, self.translation0, self.history,
-                         self.rows)
+                                 self.rows, FIT_ROW_SOLVER)
 
     def __call__(self, u):
         markers, x, ok = self.markers(u)
@@ -55,6 +57,21 @@ class _Objective:
                                 self.rows, x)
 
         return markers - self.measured[self.rows], jacobian, ok
+
+
+#: The fit stops where its next Gauss-Newton step is shorter than this many standard errors of
+#: the estimate: on real data the last steps of a long crawl, each costing a Jacobian,
+#: change the estimate by far less than its interval.
+RESOLUTION = 0.1
+
+
+def _lower(model: RecordingModel, block, label) -> float:
+    """The lower bound of an unknown: the pre-tension's x = start + u stops at
+    −`PRETENSION_FLOOR` (there T is 0 in effect and flat in x), the others are free."""
+    if block.name != "pretension":
+        return -math.inf
+    first = int(np.flatnonzero(np.asarray(model.cable_segment) == int(label) - 1)[0])
+    return -float(model.pretension[first]) - PRETENSION_FLOOR
 
 
 def _start(objective: _Objective, start):
@@ -112,8 +129,8 @@ def fit_recording(
         translation0 = np.mean(measured[fit_rows] - np.asarray(first), axis=0)
     objective = _Objective(model, chosen, history, measured, fit_rows, translation0)
     p = len(objective.specs)
-    u, cost, steps, success, message = levenberg_marquardt(objective, u0, options.steps,
-                                                           options.tol, options.verbose)
+    u, cost, steps, success, message = levenberg_marquardt(
+        objective, u0, options.steps, options.tol, options.verbose, RESOLUTION)
     res, jac, ok = objective(u)
     seconds = time.perf_counter() - clock
     r, j = res.reshape(-1), jac().reshape(-1, p)

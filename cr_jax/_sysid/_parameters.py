@@ -44,6 +44,8 @@ START_FRICTION, START_PRESLIDING = 0.05, 5e-4
 #: The pre-tension is fitted as T = ½ (x + sqrt(x² + ε²)), x = start + u N: smooth, >= 0, and
 #: free to reach 0 (a log-factor cannot), with ε (N) this.
 PRETENSION_SMOOTHING = 0.01
+#: The fit keeps x >= −this (N): there T = 2.5e-4 N, 0 in effect, and T is flat in x.
+PRETENSION_FLOOR = 0.1
 MM = 1e-3
 
 

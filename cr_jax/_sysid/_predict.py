@@ -21,8 +21,14 @@ from .._model import forward_kinematics
 from .._statics import StaticsSolver, joint_residual, solve_statics
 from ._parameters import RecordingModel, quantities
 
-#: The statics settings of every row (the defaults).
+#: The statics settings of a prediction (the defaults).
 ROW_SOLVER = StaticsSolver()
+#: The statics settings of a fit's rows: a step budget of 40 (rows converge from straight in
+#: ≤ 12 steps at plausible parameters), so that a trial step of the fit into implausible
+#: parameters, which it rejects anyway, fails fast instead of running every row of its
+#: batch through the continuation fallback. Only traced values differ from `ROW_SOLVER`:
+#: both settings run one compiled program.
+FIT_ROW_SOLVER = StaticsSolver(max_steps=40)
 #: Rows per compiled call: every call has this shape (the last chunk padded), so each program
 #: compiles once whatever the number of rows.
 CHUNK = 128
@@ -63,21 +69,27 @@ def _row_params(qs, dk, sk):
 
 
 @partial(jax.jit, static_argnums=(1,))
-def solve_rows(model: RecordingModel, chosen, u, translation0, history, rows):
+def solve_rows(model: RecordingModel, chosen, u, translation0, history, rows,
+               solver=ROW_SOLVER):
     """Markers (R, 3) m in the camera frame, the joint unknowns (q, tensions) (R, 3N + C) and
     whether each row converged (R,), for unknowns u at the rows `rows` (R,) of the
-    displacement history (K, C) m. Every row starts straight with the pre-tension: there the
-    quasi-Newton model of the solve is the same for every row, so the batch builds it once
+    displacement history (K, C) m, each solved with the `StaticsSolver` `solver`. Every row
+    starts straight with the pre-tension: there the quasi-Newton model of the solve is the
+    same for every row of one friction state, so without friction the batch builds it once
     (a warm start would build one per row)."""
     qs, d, s = _row_inputs(model, chosen, u, translation0, history, rows)
 
     def one(dk, sk):
         sol = solve_statics(qs.robot, Displacements(dk, pretension=qs.pretension),
-                            friction_bound=sk, solver=ROW_SOLVER, throw=False)
+                            friction_bound=sk, solver=solver, throw=False)
         x = jnp.concatenate([sol.q.reshape(-1), sol.tensions])
         return (_marker(x, qs.robot, qs.rotation, qs.translation, qs.marker_offset), x,
                 sol.status == 0)
 
+    if model.friction == "none":
+        # One friction state for every row (s = 0): the solve's Jacobian model, which depends
+        # on it, is then built once for the batch instead of once per row.
+        return jax.vmap(one, in_axes=(0, None))(d, s[0])
     return jax.vmap(one)(d, s)
 
 
@@ -122,13 +134,13 @@ def _padded(a: np.ndarray, k: int, real: int) -> np.ndarray:
     return np.concatenate([part, np.repeat(part[-1:], CHUNK - real, axis=0)])
 
 
-def recording_markers(model, chosen, u, translation0, history, rows):
+def recording_markers(model, chosen, u, translation0, history, rows, solver=ROW_SOLVER):
     """`solve_rows` over any number of rows, chunk by chunk: markers (R, 3), the joint unknowns
     (R, 3N + C) and whether each converged (R,)."""
     u, t0, hist = jnp.asarray(u), jnp.asarray(translation0), jnp.asarray(history)
     out = []
     for idx, real in chunks(rows):
-        m, x, ok = solve_rows(model, chosen, u, t0, hist, jnp.asarray(idx))
+        m, x, ok = solve_rows(model, chosen, u, t0, hist, jnp.asarray(idx), solver)
         out.append((m[:real], x[:real], ok[:real]))
     return tuple(np.concatenate([np.asarray(o[i]) for o in out]) for i in range(3))
 

@@ -9,15 +9,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._fit_model import FitModel
-from ._fit_specs import bounded_step
+from ._fit_specs import bounded_step, held_at_bound
 
 
-def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
+def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose, resolution=None):
     """Levenberg-Marquardt (Marquardt's diagonal scaling, gain-ratio damping update) from u0.
-    A step is cut where it would take a log-factor past its bound (`bounded_step`); a trial
+    A step is cut where it would take an unknown past its bound (`bounded_step`), and unknowns
+    held at a bound by the descent are left out of the next steps' systems; a trial
     whose statics solve fails counts as a rejected step. `model(u)` returns `(residuals,
     jacobian, ok, ...)`; the Jacobian may be a callable that computes it, called only for an
-    accepted step (where it costs more than the residuals).
+    accepted step (where it costs more than the residuals). With a `resolution` κ it also stops
+    where the Gauss-Newton step is shorter than κ standard errors of the estimate (its
+    length in the metric JᵀJ/σ², σ² = |r|²/(n − P)): on real data the residuals' own noise
+    decides, not the statics solver's.
 
     **Returns:** `(u, cost history (½|r|² m² per accepted step), steps, success, message)`.
     """
@@ -33,20 +37,30 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
     message, success, steps = "step limit reached", False, 0
     for steps in range(1, max_steps + 1):
         jtj, g = j.T @ j, j.T @ r
-        if not np.any(g):
+        # Unknowns at a bound that the descent pushes outward are held; the step solves for
+        # the others (the reduced system, the whole one when none is held).
+        free = ~held_at_bound(model.specs, u, g)
+        jtj_f, g_f = jtj[np.ix_(free, free)], g[free]
+        if not np.any(g_f):
             message, success = "gradient is zero", True
             break
         # Decrease predicted by the undamped Gauss-Newton model: at the noise floor it falls
         # below what the solver tolerance (~1e-10 relative) can resolve, so stop there.
-        predicted_gn = 0.5 * float(g @ np.linalg.lstsq(jtj, g, rcond=None)[0])
+        predicted_gn = 0.5 * float(g_f @ np.linalg.lstsq(jtj_f, g_f, rcond=None)[0])
         if predicted_gn <= 1e-10 * cost:
             message, success = "converged (predicted decrease below tolerance)", True
             break
-        d = np.maximum(np.diag(jtj), 1e-12 * max(np.max(np.diag(jtj)), 1e-300))
+        sigma2 = 2.0 * cost / max(r.size - u.size, 1)  # the residuals' variance
+        if resolution is not None and 2.0 * predicted_gn <= resolution**2 * sigma2:
+            message, success = (f"converged (the next step is below {resolution:g} standard "
+                                "errors)"), True
+            break
+        d = np.maximum(np.diag(jtj_f), 1e-12 * max(np.max(np.diag(jtj_f)), 1e-300))
         accepted = False
         for _ in range(12):
+            step = np.zeros_like(u)
             try:
-                step = -np.linalg.solve(jtj + lam * np.diag(d), g)
+                step[free] = -np.linalg.solve(jtj_f + lam * np.diag(d), g_f)
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
@@ -70,7 +84,8 @@ def levenberg_marquardt(model: FitModel, u0, max_steps, tol, verbose):
         u, r, j, cost = u + step, r_t, _evaluated(jac_t).reshape(-1, u.size), cost_t
         history.append(cost)
         if verbose:
-            print(f"  LM step {steps}: cost {cost:.6e} m^2, max |du| {np.max(np.abs(step)):.2e}")
+            print(f"  LM step {steps}: cost {cost:.6e} m^2, max |du| {np.max(np.abs(step)):.2e}, "
+                  f"damping {lam:.1e}, gain ratio {rho:.3f}")
         if np.max(np.abs(step)) < tol or decrease <= 1e-14 * cost:
             message, success = "converged (step below tolerance)", True
             break

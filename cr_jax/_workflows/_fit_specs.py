@@ -21,13 +21,16 @@ class ParameterSpec:
     """One fitted unknown: the robot leaf it scales (or "pretension"; None: a frame unknown), its
     unit, and its kind: "scale" (all entries by one factor e^(power u)), "entry" (entry `index`),
     "offset" or "translation" (axis `index`, in mm) or "rotation" (rotation-vector component
-    `index`, rad)."""
+    `index`, rad). `lower`: the smallest value of the unknown (a fit's steps stop there), e.g.
+    where a smooth non-negative map of it is 0 in effect and flat, so that Gauss-Newton would
+    step without bound."""
 
     leaf: str | None
     unit: str
     kind: str
     index: int | None = None
     power: float = 1.0
+    lower: float = -math.inf
 
     @property
     def log_factor(self) -> bool:
@@ -151,14 +154,31 @@ def log_factor_mask(specs) -> np.ndarray:
     return np.array([spec.log_factor for _, spec in specs])
 
 
+def step_bounds(specs) -> tuple[np.ndarray, np.ndarray]:
+    """(P,) the smallest and largest values of the unknowns: ±`MAX_LOG_FACTOR` for log-factors,
+    each spec's `lower` (and no upper bound) for the others."""
+    log = log_factor_mask(specs)
+    lower = np.array([spec.lower for _, spec in specs])
+    return (np.where(log, np.maximum(lower, -MAX_LOG_FACTOR), lower),
+            np.where(log, MAX_LOG_FACTOR, math.inf))
+
+
 def bounded_step(specs, u: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """`step` cut so that every log-factor of u + step stays within ±`MAX_LOG_FACTOR` (the
-    entries that stay inside are left bit for bit)."""
+    """`step` cut so that u + step stays within `step_bounds` (the entries that stay inside are
+    left bit for bit)."""
+    lo, hi = step_bounds(specs)
     trial = u + step
-    over = log_factor_mask(specs) & (np.abs(trial) > MAX_LOG_FACTOR)
-    if not over.any():
+    outside = (trial < lo) | (trial > hi)
+    if not outside.any():
         return step
-    return np.where(over, np.sign(trial) * MAX_LOG_FACTOR - u, step)
+    return np.where(outside, np.clip(trial, lo, hi) - u, step)
+
+
+def held_at_bound(specs, u: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+    """(P,) bool: the unknowns at a bound of `step_bounds` that the descent direction −gradient
+    pushes outward. A bounded Gauss-Newton step holds them and solves for the others."""
+    lo, hi = step_bounds(specs)
+    return ((u <= lo) & (gradient > 0)) | ((u >= hi) & (gradient < 0))
 
 
 def at_bound(specs, u: np.ndarray) -> list[str]:
