@@ -31,11 +31,16 @@ class RESULTS(eqx.Enumeration):
                          "straight to it, has neighbouring disks colliding or the backbone "
                          "passing through itself")
     integration_failed = "the integration failed"
+    bound_reached = ("a fitted unknown stopped at a bound of the fit: the data do not "
+                     "determine it")
+    statics_failed = "a statics solve at the result did not converge"
+    target_out_of_reach = "the target is out of reach: the closest pose found is returned"
 
 
 #: The members in order: `NAMES[code]` is the member of the integer code `code`.
 NAMES = ("successful", "max_steps_reached", "non_finite", "invalid_input", "line_search_failed",
-         "continuation_failed", "implausible_shape", "integration_failed")
+         "continuation_failed", "implausible_shape", "integration_failed", "bound_reached",
+         "statics_failed", "target_out_of_reach")
 #: The integer code of each member, by name.
 CODES = {name: code for code, name in enumerate(NAMES)}
 
@@ -43,6 +48,26 @@ CODES = {name: code for code, name in enumerate(NAMES)}
 def status_message(status) -> str:
     """The message of the integer code `status` (of the highest code of a batch)."""
     return RESULTS[getattr(RESULTS, NAMES[int(np.max(np.asarray(status)))])]
+
+
+def optimiser_status(success: bool) -> int:
+    """The code of an optimiser's outcome: successful, or its step limit reached (the only way a
+    fit's optimiser stops short)."""
+    return CODES["successful" if success else "max_steps_reached"]
+
+
+class StatusMixin:
+    """`success`, `result` of a result type with an integer `status` field (host values)."""
+
+    @property
+    def success(self) -> bool:
+        """True where the job succeeded (status 0)."""
+        return bool(np.asarray(self.status) == 0)
+
+    @property
+    def result(self):
+        """`status` as a `RESULTS` item."""
+        return status_item(self.status)
 
 
 def status_item(status):

@@ -79,7 +79,8 @@ def _case(imported, marker, session, friction, stride, rigid=False, verbose=Fals
     cost, measured 2026-12-25)."""
     if start is None:
         fits = [_fit(_model(imported, marker, "none", rigid,
-                            None if p == "config" else p), session,
+                            None if p == "config" else np.full(imported.robot.n_cables, p)),
+                     session,
                      _params("none", rigid), stride, verbose) for p in PRETENSION_STARTS]
         start = min(fits, key=lambda f: f.cost_history[-1])
         if friction == "none":

@@ -179,6 +179,7 @@ def test_shapes_that_do_not_fit_the_tensions_end_as_a_failed_fit():
         warnings.simplefilter("always")
         fit = cr_jax.fit_parameters(ROBOT, zero, ("E", "G"))
     assert not fit.success and "bound" in fit.message and "'E'" in fit.message
+    assert fit.result == cr_jax.RESULTS.bound_reached
     assert np.all(np.isfinite(fit.values)) and np.isfinite(fit.rms)
     assert fit.values[0] == pytest.approx(float(ROBOT.youngs_modulus[0]) * math.exp(50.0))
     assert any("implausible RMS" in str(w.message) for w in caught)

@@ -53,7 +53,8 @@ def test_reachable_pose_with_orientation_is_reached():
 def test_target_out_of_reach_reports_the_distance():
     target = np.array([0.05, 0.0, 0.30])  # 0.30 m along the axis: beyond the 0.24 m robot
     result = inverse_statics(ROBOT, target, options=OPTIONS)
-    assert not result.reached
+    assert not result.reached and not result.success
+    assert result.result == cr_jax.RESULTS.target_out_of_reach
     assert "out of reach" in result.message
     tip = np.asarray(forward(result.tensions).tip_position)
     np.testing.assert_allclose(result.position_error, np.linalg.norm(tip - target), atol=1e-9)

@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._io import OpenCRRecording
+from .._status import CODES, optimiser_status
 from .._workflows import (
     MAX_LOG_FACTOR,
     FitOptions,
@@ -137,16 +138,18 @@ def fit_recording(
     sigma2 = float(r @ r) / max(r.size - p, 1)
     cov_u, poorly = covariance(j, sigma2)
     values = estimates(model, chosen, u, translation0, cov_u)
+    status = optimiser_status(success)
     if not ok.all():
-        success, message = False, f"{int((~ok).sum())} train rows did not converge at the fit"
+        status, message = (CODES["statics_failed"],
+                           f"{int((~ok).sum())} train rows did not converge at the fit")
     elif bound := at_bound(objective.specs, u):
-        success, message = False, (f"{bound} stopped at the bound of the fit (a factor "
-                                   f"e^±{MAX_LOG_FACTOR:g} from the start): the data do not "
-                                   "bound them")
+        status = CODES["bound_reached"]
+        message = (f"{bound} stopped at the bound of the fit (a factor e^±{MAX_LOG_FACTOR:g} "
+                   "from the start): the data do not bound them")
     return RecordingFit(
         model=model, params=tuple(params), unknowns=u, translation0=translation0,
         labels=tuple(n for n, _ in objective.specs), **values, poorly_determined=poorly,
         sigma=math.sqrt(sigma2), cost_history=np.asarray(cost), num_steps=int(steps),
-        evaluations=objective.evaluations, success=bool(success),
+        evaluations=objective.evaluations, status=status,
         message=message, seconds=seconds, fit_rows=fit_rows,
         quantities=quantities(model, chosen, jnp.asarray(u), jnp.asarray(translation0)))

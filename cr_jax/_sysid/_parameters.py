@@ -90,6 +90,13 @@ class RecordingModel(eqx.Module):
     marker_offset: float = 0.0
     friction: str = eqx.field(default="none", static=True)
 
+    def __check_init__(self):
+        c = self.robot.n_cables
+        if len(self.cable_segment) != c or jnp.shape(self.pretension) != (c,):
+            raise ValueError(f"RecordingModel: cable_segment and pretension must have one entry "
+                             f"per cable ({c}), got {len(self.cable_segment)} and shape "
+                             f"{jnp.shape(self.pretension)}")
+
     @property
     def n_segments(self) -> int:
         return len(self.segment_disks)

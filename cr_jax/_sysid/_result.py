@@ -8,6 +8,7 @@ import re
 import numpy as np
 
 from .._io import OpenCRRecording
+from .._status import StatusMixin
 from ._parameters import RecordingModel, recording_blocks, recording_values
 from ._predict import recording_markers, rmse_mm
 
@@ -36,7 +37,7 @@ def estimates(model: RecordingModel, chosen, u, translation0, cov_u) -> dict:
                 correlation=corr)
 
 
-class RecordingFit:
+class RecordingFit(StatusMixin):
     """Result of `fit_recording` (SI units).
 
     - `labels`, `units`, `values`, `std`, `ci_low`, `ci_high` (P,): each fitted unknown
@@ -47,8 +48,10 @@ class RecordingFit:
       error on the log scale).
     - `quantities`: the fitted robot, pre-tension, motor zeros, camera transform and marker
       offset (`Quantities`); `sigma` m: the residual noise estimate per coordinate.
-    - `cost_history`, `num_steps`, `evaluations`, `success`, `message`, `seconds` (wall time of
-      the fit, compilation included); `fit_rows`: the rows fitted.
+    - `cost_history`, `num_steps`, `evaluations`, `status` (a `RESULTS` code: 0, or
+      `max_steps_reached`, `bound_reached`, `statics_failed`), `success` (status 0), `result`,
+      `message` (what happened, with its details), `seconds` (wall time of the fit,
+      compilation included); `fit_rows`: the rows fitted.
     """
 
     def __init__(self, **fields):

@@ -9,6 +9,7 @@ import equinox as eqx
 import numpy as np
 
 from .._model import Robot
+from .._status import StatusMixin
 from ._fit_specs import reported_value
 
 Z95 = 1.959963984540054  # the two-sided 95 % quantile of the standard normal distribution
@@ -82,7 +83,7 @@ def parameter_estimates(specs, robot: Robot, fitted: Robot, linear: dict, cov_u,
                 covariance=cov, correlation=corr)
 
 
-class FitResult(eqx.Module):
+class FitResult(eqx.Module, StatusMixin):
     """Result of `fit_parameters` (SI units; see `to_dict` for a JSON-ready summary).
 
     - `names`, `units`: the fitted parameters; `values`, `initial` (P,).
@@ -106,8 +107,10 @@ class FitResult(eqx.Module):
     - `model`: "tension", "displacement" or "history".
     - `cost_history`: ½|r|² (m²) per accepted step; `num_steps`: the optimiser's steps (summed
       over the reweighting rounds of a robust loss); `evaluations`: model (kernel) evaluations;
-      `success`: the optimiser stopped at a minimum, inside the bounds of the unknowns, with
-      every statics solve converged (`message` says why not); `method`, `seconds`.
+      `status`: a `RESULTS` code, 0 where the optimiser stopped at a minimum, inside the
+      bounds of the unknowns, with every statics solve converged (else `max_steps_reached`,
+      `bound_reached` or `statics_failed`); `success` (status 0), `result` (the item);
+      `message` says what happened, with its details; `method`, `seconds`.
     """
 
     names: tuple[str, ...] = eqx.field(static=True)
@@ -129,7 +132,7 @@ class FitResult(eqx.Module):
     cost_history: np.ndarray
     num_steps: int
     evaluations: int
-    success: bool
+    status: int
     message: str = eqx.field(static=True)
     method: str = eqx.field(static=True)
     seconds: float
@@ -186,7 +189,8 @@ class FitResult(eqx.Module):
             "cost_history_m2": np.asarray(self.cost_history).tolist(),
             "num_steps": int(self.num_steps),
             "evaluations": int(self.evaluations),
-            "success": bool(self.success),
+            "success": self.success,
+            "status": int(self.status),
             "message": self.message,
             "method": self.method,
             "seconds": float(self.seconds),

@@ -35,6 +35,7 @@ import numpy as np
 from .._io import Measurements, check_measurements
 from .._model import Robot, check_robot
 from .._statics import StaticsSolver, resolve_solver
+from .._status import CODES, optimiser_status
 from .._validation import check_tensions
 from ._fit_model import FitModel
 from ._fit_optimisers import adam, levenberg_marquardt
@@ -205,8 +206,8 @@ def fit_parameters(
     the RMS residual exceeds 5 % of the robot length, if the noise estimate exceeds 3 x
     `FitOptions.noise_std`, or if a parameter is not identifiable from the data (singular
     JᵀJ). Positive parameters stay within a factor e^±50 of their start; a fit that ends at
-    that bound (or where the statics solve fails) has `success` False and says so in
-    `message`.
+    that bound (or where the statics solve fails) has `success` False, its `status` says why
+    (`RESULTS.bound_reached`, `statics_failed`) and `message` which.
     """
     options, data, specs, pretension, m = _check_inputs(robot, data, params, options,
                                                         pretension)
@@ -223,13 +224,15 @@ def fit_parameters(
                              f"samples {np.flatnonzero(~first.ok).tolist()}")
         model.start = initial_registration(first.base, data.positions, model.present)
     u, history_, steps, success, message = _optimise(model, p, options)
+    status = optimiser_status(success)
     r, j, ok, fitted, offset = model(u)
     pred = model.predict(u)
     seconds = time.perf_counter() - start
     if not ok.all():
-        success, message = False, "the statics solve failed at the fitted parameters"
+        status, message = CODES["statics_failed"], ("the statics solve failed at the fitted "
+                                                    "parameters")
     elif bound := at_bound(specs, u):
-        success, message = False, (
+        status, message = CODES["bound_reached"], (
             f"{bound} stopped at the bound of the fit (a factor e^±{MAX_LOG_FACTOR:g} from the "
             "start): the data do not bound them (does the model fit the data?)")
     sigma2 = float(r @ r) / (m - p)
@@ -253,7 +256,7 @@ def fit_parameters(
         names=names, **estimates, robot=fitted, offset=offset, predicted=pred.positions,
         residuals=res, sample_rms=sample_rms, rms=rms, sigma=math.sqrt(sigma2),
         cost_history=np.asarray(history_), num_steps=int(steps),
-        evaluations=model.evaluations, success=bool(success), message=message,
+        evaluations=model.evaluations, status=status, message=message,
         method=options.method, seconds=seconds, disks=tuple(data.disks),
         **_frame_fields(specs, pred, estimates), present=present,
         weights=np.where(present, model.marker_weights, 0.0), tension_residuals=res_t,

@@ -29,11 +29,12 @@ import numpy as np
 
 from .._model import Robot, check_robot, friction_sign
 from .._statics import StaticsSolution, StaticsSolver, resolve_solver
+from .._status import CODES, StatusMixin
 from .._validation import check_friction_iterations, check_positive_int
 from ._displacement_jacobian import tip_jacobian
 
 
-class InverseResult(eqx.Module):
+class InverseResult(eqx.Module, StatusMixin):
     """Result of `inverse_statics`.
 
     - `tensions` (C,) N: the best tensions found (0 <= T <= T_max).
@@ -41,8 +42,10 @@ class InverseResult(eqx.Module):
     - `tip_position` (3,) m; `target_position` (3,) m; `position_error` m = |p_tip - p*|.
     - `orientation_error` rad: angle of R_tip R*ᵀ (0 without a target rotation).
     - `reached`: position_error <= tol (and orientation_error <= rotation_tol if given).
-    - `num_steps` (Levenberg-Marquardt steps), `success` (the last statics solve converged),
-      `message`.
+    - `num_steps` (Levenberg-Marquardt steps); `status`: a `RESULTS` code, 0 where the target
+      is reached, else `statics_failed` (the last statics solve did not converge),
+      `max_steps_reached` or `target_out_of_reach`; `success` (status 0), `result`;
+      `message` (what happened, with the remaining distance).
     """
 
     tensions: np.ndarray
@@ -53,7 +56,7 @@ class InverseResult(eqx.Module):
     orientation_error: float
     reached: bool
     num_steps: int
-    success: bool
+    status: int
     message: str = eqx.field(static=True)
 
 
@@ -285,9 +288,16 @@ def inverse_statics(
                    f"(tolerance {1e3 * tol:.3g} mm)") + (
             f", orientation error {math.degrees(point.angle):.3g} deg"
             if r_star is not None else "") + f"; {message}"
+    if not point.ok:
+        status = CODES["statics_failed"]
+    elif reached(point):
+        status = CODES["successful"]
+    else:
+        status = CODES["max_steps_reached" if message == "step limit reached"
+                       else "target_out_of_reach"]
     sol = point.solution
     return InverseResult(
         tensions=point.tensions, solution=sol, tip_position=np.asarray(sol.tip_position),
         target_position=p_star, position_error=point.distance, orientation_error=point.angle,
-        reached=reached(point), num_steps=k, success=point.ok, message=message,
+        reached=reached(point), num_steps=k, status=status, message=message,
     )
