@@ -24,6 +24,7 @@ from ._config import enable_compilation_cache as enable_compilation_cache
 from ._model import (
     AbstractFrictionLaw as AbstractFrictionLaw,
     AbstractRateLaw as AbstractRateLaw,
+    ElastoPlastic as ElastoPlastic,
     ExternalLoad as ExternalLoad,
     FrictionStateRates as FrictionStateRates,
     ModelOptions as ModelOptions,

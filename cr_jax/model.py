@@ -17,6 +17,8 @@ friction state of every row from the motor history).
 from ._model import PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD
 from ._model import SERIES_SWITCH_THETA2 as SERIES_SWITCH_THETA2
 from ._model import SMOOTH_CORNER as SMOOTH_CORNER
+from ._model import STICK_FRACTION as STICK_FRACTION
+from ._model import AbstractPresliding as AbstractPresliding
 from ._model import ForceTerms as ForceTerms
 from ._model import KaneState as KaneState
 from ._model import Kinematics as Kinematics
@@ -51,6 +53,7 @@ from ._model import mass_matrix_from as mass_matrix_from
 from ._model import newton_blocks as newton_blocks
 from ._model import observables as observables
 from ._model import partial_velocities as partial_velocities
+from ._model import plastic_fraction as plastic_fraction
 from ._model import potential_energy as potential_energy
 from ._model import presliding_energy as presliding_energy
 from ._model import presliding_scale as presliding_scale

@@ -1,7 +1,9 @@
 """The "stiction" friction law: passivity on random states, the frictionless limit, the
-linearised coupling of the integrator against autodiff, and consistency with the statics
-(slow loading ends at the loading bound, slow unloading at the unloading bound, a rest state
-is the static equilibrium with the contacts' friction factors, a loading-bound start stays).
+linearised coupling of the integrator against autodiff (passivity and coupling also for the
+"elastoplastic" law, whose runs are in tests/test_elastoplastic.py), and consistency with the
+statics (slow loading ends at the loading bound, slow unloading at the unloading bound, a rest
+state is the static equilibrium with the contacts' friction factors, a loading-bound start
+stays).
 
 All simulations share one compiled program: a 4-disk paper robot with some damping (so that a
 run settles in a second), ROS34PW2, a `SampledTension` of 121 samples over 3 s."""
@@ -49,10 +51,14 @@ def _random_states(key, n, robot):
     return q, qd, zeta, tensions
 
 
+#: The presliding laws: the Dahl type ("stiction") and the elasto-plastic one.
+PRESLIDING = (STICTION, cr.ModelOptions(friction="elastoplastic"))
+
+
 @jax.jit
-def _power_terms(robot, q, qd, zeta, tensions):
-    """(-P_fric, Ė_b, D, accelerations, ζ̇) of the stiction law at one state."""
-    st = cr.model.kane_state(robot, q, qd, tensions, STICTION, friction_state=zeta)
+def _power_terms(robot, q, qd, zeta, tensions, model=STICTION):
+    """(-P_fric, Ė_b, D, accelerations, ζ̇) of a presliding law at one state."""
+    st = cr.model.kane_state(robot, q, qd, tensions, model, friction_state=zeta)
     stored_rate = jax.jvp(
         lambda z: cr.model.presliding_energy(robot, z), (zeta,), (st.friction_state_rate,)
     )[1]
@@ -65,10 +71,11 @@ def _power_terms(robot, q, qd, zeta, tensions):
     )
 
 
-def test_friction_never_generates_energy_on_random_states():
+@pytest.mark.parametrize("model", PRESLIDING, ids=lambda m: type(m.friction).__name__)
+def test_friction_never_generates_energy_on_random_states(model):
     q, qd, zeta, tensions = _random_states(jax.random.PRNGKey(0), 64, ROBOT)
     absorbed, stored_rate, dissipation, _, _ = jax.vmap(
-        _power_terms, in_axes=(None, 0, 0, 0, 0))(ROBOT, q, qd, zeta, tensions)
+        _power_terms, in_axes=(None, 0, 0, 0, 0, None))(ROBOT, q, qd, zeta, tensions, model)
     absorbed, stored_rate, dissipation = map(np.asarray, (absorbed, stored_rate, dissipation))
     # -P_fric comes from the power of the cable wrenches on the disks, E_b and D from the law.
     scale = np.max(np.abs(absorbed))
@@ -81,9 +88,8 @@ def test_friction_never_generates_energy_on_random_states():
 def test_zero_friction_is_frictionless_exactly():
     robot = cr.paper_robot(n_disks=4, friction_coefficient=0.0)
     q, qd, zeta, tensions = _random_states(jax.random.PRNGKey(1), 8, robot)
-    _, _, dissipation, qdd, zeta_rate = jax.vmap(_power_terms, in_axes=(None, 0, 0, 0, 0))(
-        robot, q, qd, zeta, tensions
-    )
+    _, _, dissipation, qdd, zeta_rate = jax.vmap(
+        _power_terms, in_axes=(None, 0, 0, 0, 0, None))(robot, q, qd, zeta, tensions, STICTION)
     none = cr.ModelOptions(friction="none")
     frictionless = jax.jit(jax.vmap(lambda *a: cr.model.accelerations(robot, *a, none)))(
         q, qd, tensions)
@@ -94,18 +100,18 @@ def test_zero_friction_is_frictionless_exactly():
 
 
 @jax.jit
-def _coupling_matrices(robot, q, qd, tensions, zeta):
+def _coupling_matrices(robot, q, qd, tensions, zeta, model):
     """A, B of `PreslidingCoupling` and their forward-mode counterparts, and K_p."""
-    _, _, coupling = cr.model.newton_blocks(robot, q, qd, tensions, STICTION, zeta)
+    _, _, coupling = cr.model.newton_blocks(robot, q, qd, tensions, model, zeta)
     n3 = 3 * robot.n_disks
 
     def rate_of(v):
         return cr.model.kane_state(
-            robot, q, v.reshape(q.shape), tensions, STICTION, friction_state=zeta
+            robot, q, v.reshape(q.shape), tensions, model, friction_state=zeta
         ).friction_state_rate
 
     def force_of(z):
-        st = cr.model.kane_state(robot, q, qd, tensions, STICTION, friction_state=z)
+        st = cr.model.kane_state(robot, q, qd, tensions, model, friction_state=z)
         return st.mass_matrix @ st.accelerations().reshape(n3)
 
     a_exact = jax.jacfwd(rate_of)(qd.reshape(n3)).reshape(-1, n3)
@@ -117,9 +123,11 @@ def _coupling_matrices(robot, q, qd, tensions, zeta):
     return a_exact, b_exact, a_ours, b_ours, coupling.stiffness()
 
 
-def test_presliding_coupling_matches_autodiff():
+@pytest.mark.parametrize("model", PRESLIDING, ids=lambda m: type(m.friction).__name__)
+def test_presliding_coupling_matches_autodiff(model):
     """The integrator's A = ∂ζ̇/∂q̇ and B = ∂Q/∂ζ (through M q̈) against forward-mode
-    Jacobians of the vector field, inside the band (clip inactive)."""
+    Jacobians of the vector field, inside the band (clip inactive; for the elasto-plastic law
+    in its stick region and its transition to sliding)."""
     robot = ROBOT
     q, qd, _, _ = _random_states(jax.random.PRNGKey(2), 1, robot)
     q, qd = q[0] * 0.3, qd[0]
@@ -131,8 +139,9 @@ def test_presliding_coupling_matches_autodiff():
         ),
         tensions,
     )
-    zeta = 0.5 * beta * jnp.asarray(np.random.default_rng(3).uniform(-1, 1, beta.shape))
-    a_exact, b_exact, a_ours, b_ours, k_ours = _coupling_matrices(robot, q, qd, tensions, zeta)
+    zeta = 0.98 * beta * jnp.asarray(np.random.default_rng(3).uniform(-1, 1, beta.shape))
+    a_exact, b_exact, a_ours, b_ours, k_ours = _coupling_matrices(robot, q, qd, tensions, zeta,
+                                                                  model)
     assert np.max(np.abs(a_exact)) > 0 and np.max(np.abs(b_exact)) > 0
     np.testing.assert_allclose(a_ours, a_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(a_exact)))
     np.testing.assert_allclose(b_ours, b_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(b_exact)))

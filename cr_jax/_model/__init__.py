@@ -18,6 +18,9 @@ from ._cables import safe_norm as safe_norm
 from ._cables import segment_tensions as segment_tensions
 from ._cables import segment_tensions_exact as segment_tensions_exact
 from ._cables import segment_tensions_iterated as segment_tensions_iterated
+from ._elastoplastic import STICK_FRACTION as STICK_FRACTION
+from ._elastoplastic import ElastoPlastic as ElastoPlastic
+from ._elastoplastic import plastic_fraction as plastic_fraction
 from ._forces import ExternalLoad as ExternalLoad
 from ._forces import ForceTerms as ForceTerms
 from ._forces import cable_forces as cable_forces
@@ -80,6 +83,7 @@ from ._robot import Robot as Robot
 from ._robot import check_robot as check_robot
 from ._robot import paper_robot as paper_robot
 from ._stiction import PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD
+from ._stiction import AbstractPresliding as AbstractPresliding
 from ._stiction import PreslidingCoupling as PreslidingCoupling
 from ._stiction import Stiction as Stiction
 from ._stiction import contact_angles_at as contact_angles_at

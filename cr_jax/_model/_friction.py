@@ -11,7 +11,9 @@ scaled by ḋ_sat:
   smooth derivatives;
 - `Stiction` ("stiction", in `_stiction`): s from a presliding state per contact that is part
   of the ODE state: the contacts stick anywhere inside the capstan band at rest and slide at
-  its bounds;
+  its bounds (Dahl type);
+- `ElastoPlastic` ("elastoplastic", in `_elastoplastic`): the same with a true stick region,
+  in which a vibration does not move the state;
 - `NoFriction` ("none"): s = 0.
 
 ḋ_dsk is negative while a cable is pulled in, which gives s < 0: the "loading" sign of the

@@ -29,7 +29,9 @@ class ModelOptions(eqx.Module):
       `Stiction()` "stiction" — stick-slip friction: a presliding state per contact (Dahl
       type, length `Robot.presliding_length`) integrated with the motion, which holds any
       tension ratio inside the capstan band at rest (needs the exact friction fixed point,
-      `friction_iterations=None`); `NoFriction()` "none" — frictionless.
+      `friction_iterations=None`); `ElastoPlastic()` "elastoplastic" — the same with a true
+      stick region (elastic below `stick_fraction` of the capstan limit), which the robot's
+      own vibration does not walk across the band; `NoFriction()` "none" — frictionless.
     - `damping`: Kelvin–Voigt damping of the robot (bool).
     - `friction_iterations`: None for the exact friction fixed point, or the paper's number of
       friction rounds (int >= 1).

@@ -112,8 +112,9 @@ class Robot(eqx.Module):
     - `youngs_modulus`, `shear_modulus` (N,) Pa; `area_moment` (Jxx), `polar_moment` (Jzz) (N,) m⁴.
     - `hole_radius` (C,) m; `hole_angle` (C,) rad; `tie_disk` static tuple of C ints in 1..N.
     - `friction_coefficient` μ (); `saturation_speed` ḋ_sat () m/s (the paper's dynamic
-      friction law); `presliding_length` δ () m (the "stiction" law: how far a cable slides
-      over a disk before its friction nears the capstan limit; see `ModelOptions`).
+      friction law); `presliding_length` δ () m (the "stiction" and "elastoplastic" laws:
+      how far a cable slides over a disk before its friction nears the capstan limit, F_c/δ
+      the stiffness of a stuck contact; see `ModelOptions`).
     - `bending_damping` C_b () N m² s; `torsion_damping` C_t () N m s.
     - `gravity` (3,) m/s², base frame (default: 9.81 along −x0; the robot axis is +z0).
     - `tendon_compliance` (C,) 1/N: 1/(E_t A_t) of each cable, 0 for an inextensible one (the

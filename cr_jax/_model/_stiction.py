@@ -31,6 +31,7 @@ The law is Dahl's (P. R. Dahl, "Solid friction damping of mechanical vibrations"
 
 from __future__ import annotations
 
+import abc
 from typing import ClassVar
 
 import equinox as eqx
@@ -61,20 +62,30 @@ def stiction_factor(robot: Robot, zeta: jax.Array, beta: jax.Array) -> jax.Array
     return jnp.clip(zeta / beta, -1.0, 1.0) * robot.contact_mask
 
 
+def dahl_hardening(ratio: jax.Array, slide: jax.Array) -> jax.Array:
+    """w = sign(ḋ_dsk) ζ/β of the Dahl law, ζ̇ ∝ ḋ_dsk (1 - w): `ratio` ζ/β and `slide` ḋ_dsk
+    (N-1, C each)."""
+    return jnp.sign(slide) * ratio
+
+
 def stiction_rates(robot: Robot, zeta: jax.Array, beta: jax.Array, eta: jax.Array,
-                   tensions: jax.Array, slide: jax.Array) -> FrictionStateRates:
-    """ζ̇ (N-1, C) 1/s, E_b and D of the "stiction" law (module docstring).
+                   tensions: jax.Array, slide: jax.Array,
+                   hardening=dahl_hardening) -> FrictionStateRates:
+    """ζ̇ (N-1, C) 1/s, E_b and D of a presliding law δ F_0 ζ̇ = (F_c/β) ḋ_dsk (1 - w) (module
+    docstring; w = `hardening`(ζ/β, ḋ_dsk), the Dahl law's by default).
 
     `zeta`, `beta`, `eta` (N-1, C); `tensions` (N, C) N, the segment tensions made with
-    `stiction_factor`; `slide` ḋ_dsk (N-1, C) m/s."""
+    `stiction_factor`; `slide` ḋ_dsk (N-1, C) m/s. D = Σ F_c ((s - ζ/β) ḋ + (ζ/β) ḋ w) >= 0
+    under the conditions of `AbstractPresliding`."""
     limit = tension_ratio(robot, eta) * (tensions[:-1] + tensions[1:])  # F_c, 0 where no contact
     ratio = zeta / beta
     s = stiction_factor(robot, zeta, beta)
-    speed = jnp.abs(slide)
+    # slide·w is |ḋ| ζ/β for the Dahl law, bit for bit (a product with ±1 rounds symmetrically).
+    held = slide * hardening(ratio, slide)
     scale = robot.presliding_length * PRESLIDING_REFERENCE_LOAD
-    rate = limit / (scale * beta) * (slide - speed * ratio)
+    rate = limit / (scale * beta) * (slide - held)
     stored = presliding_energy(robot, zeta)
-    dissipation = jnp.sum(limit * ((s - ratio) * slide + speed * ratio * ratio))
+    dissipation = jnp.sum(limit * ((s - ratio) * slide + held * ratio))
     return FrictionStateRates(rate=rate, stored=stored, dissipation=dissipation)
 
 
@@ -98,13 +109,24 @@ def friction_state_from_factor(robot: Robot, s: jax.Array, q: jax.Array,
     return s * presliding_scale(robot, contact_angles_at(robot, q), applied) * robot.contact_mask
 
 
-class Stiction(AbstractFrictionLaw):
-    """Stick-slip belt friction ("stiction"): a presliding state ζ per contact in the ODE state
-    (module docstring), s = clip(ζ/β, -1, 1); with the exact friction fixed point only."""
+class AbstractPresliding(AbstractFrictionLaw):
+    """A presliding law: a state ζ per contact in the ODE state (module docstring),
+    s = clip(ζ/β, -1, 1), δ F_0 ζ̇ = (F_c/β) ḋ_dsk (1 - w) with the law's `hardening` w; with the
+    exact friction fixed point only.
 
-    alias: ClassVar[str] = "stiction"
+    Passive (D >= 0, `stiction_rates`) when w ḋ ζ >= 0 everywhere and w >= 1 - β/|ζ| where
+    the state lies beyond the band (|ζ| > β) and moves outward (ḋ ζ > 0): inside the band
+    D = Σ F_c (ζ/β) ḋ w, beyond it F_c ((1 - |r|) |ḋ| + |r| |ḋ| w) outward and
+    F_c ((|r| - 1) |ḋ| + r ḋ w) inward (r = ζ/β), each >= 0. Steady sliding drives
+    sign(ḋ) ζ/β to 1 (s = ±1, the capstan bounds) when w < 1 below it and w = 1 at it."""
+
     state_size: ClassVar[int] = 1
     exact_fixed_point: ClassVar[bool] = True
+
+    @abc.abstractmethod
+    def hardening(self, ratio: jax.Array, slide: jax.Array) -> jax.Array:
+        """w (N-1, C) at the ratios ζ/β and sliding rates ḋ_dsk (N-1, C each): the fraction of
+        the sliding that does not deflect the state."""
 
     def factor(self, robot, slide, eta, applied, state):
         return stiction_factor(robot, state, presliding_scale(robot, eta, applied))
@@ -113,10 +135,21 @@ class Stiction(AbstractFrictionLaw):
         beta = presliding_scale(robot, eta, applied)
         s = stiction_factor(robot, state, beta)
         seg = friction_tensions(robot, applied, eta, s, None)
-        return s, seg, stiction_rates(robot, state, beta, eta, seg, slide)
+        return s, seg, stiction_rates(robot, state, beta, eta, seg, slide, self.hardening)
 
     def coupling(self, robot, kin, qd, applied, state):
-        return presliding_coupling(robot, kin, qd, applied, state)
+        return presliding_coupling(robot, kin, qd, applied, state, self.hardening)
+
+
+class Stiction(AbstractPresliding):
+    """Stick-slip belt friction of the Dahl type ("stiction"): w = sign(ḋ) ζ/β (module
+    docstring). Every sliding displacement moves the state, also inside the band: under a
+    vibration the state ratchets toward the middle of the band (`ElastoPlastic` does not)."""
+
+    alias: ClassVar[str] = "stiction"
+
+    def hardening(self, ratio, slide):
+        return dahl_hardening(ratio, slide)
 
 
 class PreslidingCoupling(eqx.Module):
@@ -159,9 +192,10 @@ class PreslidingCoupling(eqx.Module):
 
 
 def presliding_coupling(robot: Robot, kin: Kinematics, qd: jax.Array, applied: jax.Array,
-                        zeta: jax.Array) -> PreslidingCoupling:
+                        zeta: jax.Array, hardening=dahl_hardening) -> PreslidingCoupling:
     """`PreslidingCoupling` at the pose `kin`, rates q̇ (N, 3), applied tensions (C,) N >= 0 and
-    presliding states ζ (N-1, C)."""
+    presliding states ζ (N-1, C) of a law with the `hardening` w (`stiction_rates`; w is
+    constant along a ray of ḋ_dsk, so ∂ζ̇/∂ḋ_dsk = (F_c/(δ F_0 β)) (1 - w))."""
     n3 = 3 * robot.n_disks
     v, w = partial_velocities(kin)
     f, _ = cable_segments(robot, kin)
@@ -173,7 +207,7 @@ def presliding_coupling(robot: Robot, kin: Kinematics, qd: jax.Array, applied: j
     seg = friction_tensions(robot, applied, eta, s, None)
     limit = tension_ratio(robot, eta) * (seg[:-1] + seg[1:])
     scale = robot.presliding_length * PRESLIDING_REFERENCE_LOAD
-    gain = limit / (scale * beta) * (1.0 - jnp.sign(slide) * zeta / beta)
+    gain = limit / (scale * beta) * (1.0 - hardening(zeta / beta, slide))
     inside = jnp.abs(zeta) < beta
     dsdz = jnp.where(inside, 1.0 / beta, 0.0) * robot.contact_mask
     return PreslidingCoupling(dmat=dmat, sensitivity=tension_sensitivity(robot, seg, eta, s),
