@@ -190,7 +190,9 @@ def main(argv=None) -> int:
             if friction == "none" and not rigid:
                 ablations[name] = _numbers(*free)
                 continue
-            f, t, v = _case(imported, marker, session, friction, args.stride, rigid)
+            # A friction model starts from the friction-free fit, as the main case does.
+            f, t, v = _case(imported, marker, session, friction, args.stride, rigid,
+                            start=None if rigid else free[0])
             ablations[name] = _numbers(f, t, v)
             print(f"{name}: train {t['rmse_mm']:.2f} mm, val {v['rmse_mm']:.2f} mm")
         t, v = _unfitted(imported, marker, session)
