@@ -11,7 +11,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from .._status import CODES, status_item, status_message
+from .._status import CODES, StatusMixin, status_message
 #: Where the step budget is set, appended to diffrax's advice to raise `max_steps`.
 MAX_STEPS_HINT = " (`Integrator(max_steps=...)`; `cr-jax simulate --max-steps N`)"
 
@@ -55,7 +55,7 @@ class Energies(eqx.Module):
         return b - b[..., :1]
 
 
-class SimulationResult(eqx.Module):
+class SimulationResult(eqx.Module, StatusMixin):
     """A simulated trajectory at the output times.
 
     - `ts` (T,) s; `q`, `qd` (T, N, 3) (β, γ [1/m], ε [rad] and their rates per s).
@@ -100,15 +100,6 @@ class SimulationResult(eqx.Module):
     displacements: jax.Array | None = None
     slack: jax.Array | None = None
     elongation: jax.Array | None = None
-
-    @property
-    def success(self) -> bool:
-        return bool(np.asarray(self.status) == 0)
-
-    @property
-    def result(self):
-        """`status` as a `RESULTS` item."""
-        return status_item(self.status)
 
     @property
     def message(self) -> str:
