@@ -191,8 +191,13 @@ def main(argv=None) -> int:
                 ablations[name] = _numbers(*free)
                 continue
             # A friction model starts from the friction-free fit, as the main case does.
-            f, t, v = _case(imported, marker, session, friction, args.stride, rigid,
-                            start=None if rigid else free[0])
+            try:
+                f, t, v = _case(imported, marker, session, friction, args.stride, rigid,
+                                start=None if rigid else free[0])
+            except ValueError as err:  # e.g. rigid tendons: rows over-constrained at the start
+                ablations[name] = dict(error=str(err))
+                print(f"{name}: not fitted ({err})")
+                continue
             ablations[name] = _numbers(f, t, v)
             print(f"{name}: train {t['rmse_mm']:.2f} mm, val {v['rmse_mm']:.2f} mm")
         t, v = _unfitted(imported, marker, session)
