@@ -14,15 +14,27 @@
   modules are handed out heaviest first (`HEAVY_MODULES`, with `--no-loadscope-reorder`; xdist's
   own order is by number of tests, which left two 1-minute modules for the end of a cold run):
   longest-first keeps both workers busy until the end.
+- XLA compiles most of the suite's programs without its backend (LLVM) optimisations
+  (`JAX_DISABLE_MOST_OPTIMIZATIONS=1`, set before jax is imported so that the subprocesses of
+  the CLI and notebook tests inherit it; an explicit value in the environment wins). Most
+  modules are dominated by compilation, of which LLVM's passes are ~1/3 (test_statics.py alone,
+  cold, one core: 141 s optimised, 94 s not); the programs are the same (XLA's graph passes,
+  fusion included, still run), only their machine code is slower. Modules whose time is spent
+  running long fits or simulations are marked `pytestmark = pytest.mark.optimised` and compile
+  optimised (test_sysid.py's quick fit: 29 s optimised, 194 s not). The benchmarks and
+  `scripts/regression_values.py --check` run the optimised build.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import pathlib
 import sys
 
-import jax
+os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -60,6 +72,24 @@ HEAVY_MODULES = (
     "test_cli.py",  # 24
     "test_linalg.py",  # 22
 )
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _xla_optimisation(request):
+    """Compile a module marked `optimised` with XLA's backend optimisations (module docstring),
+    in this process and in the subprocesses it starts."""
+    optimised = request.node.get_closest_marker("optimised") is not None
+    before = (jax.config.read("jax_disable_most_optimizations"),
+              os.environ.get("JAX_DISABLE_MOST_OPTIMIZATIONS"))
+    disable = before[0] and not optimised
+    jax.config.update("jax_disable_most_optimizations", disable)
+    os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1" if disable else "0"
+    yield
+    jax.config.update("jax_disable_most_optimizations", before[0])
+    if before[1] is None:
+        del os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"]
+    else:
+        os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = before[1]
 
 
 def pytest_collection_modifyitems(config, items):

@@ -19,6 +19,7 @@ import cr_jax
 from cr_jax.cli import main
 
 EXAMPLES = pathlib.Path(__file__).parents[1] / "examples"
+pytestmark = pytest.mark.optimised  # long fits and simulations (conftest.py)
 
 
 def run(capsys, *argv):

@@ -16,6 +16,7 @@ import cr_jax as cr
 from cr_jax.cli import main
 
 MODEL = cr.ModelOptions(friction="sat")
+pytestmark = pytest.mark.optimised  # long fits and simulations (conftest.py)
 INTEGRATOR = cr.Integrator(solver="ros34pw2", rtol=1e-6)
 DURATION, RATE, RAMP = 0.4, 100.0, 0.02  # s, Hz, s (41 samples)
 PRETENSION = 0.5  # N

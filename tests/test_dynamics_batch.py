@@ -28,6 +28,8 @@ import pytest
 
 import cr_jax
 
+pytestmark = pytest.mark.optimised  # long fits and simulations (conftest.py)
+
 N_SAMPLES = 401  # as in test_dynamics: shares simulate's compilation
 
 

@@ -11,6 +11,10 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
+pytestmark = pytest.mark.optimised  # long fits and simulations (conftest.py)
+
 SCRIPT = textwrap.dedent("""
     import diffrax
     import jax

@@ -26,6 +26,7 @@ from cr_jax.model import (
 
 DATA = cr.opencr_example_dir()
 PARAMS = cr.DEFAULT_RECORDING_PARAMETERS
+pytestmark = pytest.mark.optimised  # long fits and simulations (conftest.py)
 
 
 @pytest.fixture(scope="module")

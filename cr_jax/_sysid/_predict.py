@@ -29,9 +29,12 @@ ROW_SOLVER = StaticsSolver()
 #: batch through the continuation fallback. Only traced values differ from `ROW_SOLVER`:
 #: both settings run one compiled program.
 FIT_ROW_SOLVER = StaticsSolver(max_steps=40)
-#: Rows per compiled call: every call has this shape (the last chunk padded), so each program
-#: compiles once whatever the number of rows.
+#: Rows per compiled call: every call has one of these shapes (the last chunk padded), so each
+#: program compiles at most twice whatever the number of rows: `SMALL_CHUNK` when all the rows
+#: fit in it (half the padding of a few dozen rows), else `CHUNK` (a replay of 1,620 rows
+#: takes 7.0 s in chunks of 128 and 7.4-8.0 s in chunks of 64, one core, 2026-12-25).
 CHUNK = 128
+SMALL_CHUNK = 64
 
 
 def friction_states(friction: str, displacements, presliding) -> jax.Array:
@@ -121,17 +124,25 @@ def row_jacobians(model: RecordingModel, chosen, u, translation0, history, rows,
     return jax.vmap(solve_adjoint)(x, d, s, f_u, m_u)
 
 
+def chunk_size(n_rows: int) -> int:
+    """The rows per compiled call for `n_rows` rows: `SMALL_CHUNK` if they fit, else `CHUNK`."""
+    return SMALL_CHUNK if n_rows <= SMALL_CHUNK else CHUNK
+
+
 def chunks(rows: np.ndarray):
-    """(indices (CHUNK,) padded with the last row, how many are real) per chunk of `rows`."""
+    """(indices (`chunk_size`,) padded with the last row, how many are real) per chunk of
+    `rows`."""
     rows = np.asarray(rows)
-    for k in range(0, len(rows), CHUNK):
-        part = rows[k:k + CHUNK]
-        yield np.concatenate([part, np.full(CHUNK - len(part), part[-1])]), len(part)
+    size = chunk_size(len(rows))
+    for k in range(0, len(rows), size):
+        part = rows[k:k + size]
+        yield np.concatenate([part, np.full(size - len(part), part[-1])]), len(part)
 
 
 def _padded(a: np.ndarray, k: int, real: int) -> np.ndarray:
-    part = a[k * CHUNK:k * CHUNK + real]
-    return np.concatenate([part, np.repeat(part[-1:], CHUNK - real, axis=0)])
+    size = chunk_size(len(a))
+    part = a[k * size:k * size + real]
+    return np.concatenate([part, np.repeat(part[-1:], size - real, axis=0)])
 
 
 def recording_markers(model, chosen, u, translation0, history, rows, solver=ROW_SOLVER):
