@@ -105,22 +105,18 @@ def test_every_status_is_truthful(study_case):
     robots, tensions, s, _, _, sol = study_case
     status = np.asarray(sol.status)
     fraction = np.asarray(sol.load_fraction)
-    assert set(np.unique(status)) <= {0, 1, 5, 6}
+    # Every member ends with an answer: converged, or the implausible shape the load path ran
+    # into (6); none runs out of its 200 steps (the most any takes is 138, 2026-12-25). A load
+    # continuation that did not halve its step on a failed stage would leave 13 of these 240
+    # members at the step limit (status 1) instead of at status 6.
+    assert set(np.unique(status)) <= {0, 6}
+    assert int(np.max(np.asarray(sol.num_steps))) < int(cr_jax.StaticsSolver().max_steps)
     assert np.all(fraction[status == 0] == 1.0)
     for i in range(len(status)):
         robot, member = take(robots, i), take(sol, i)
         residual = float(scaled_residual(robot, member.q, tensions[i], s[i], fraction[i]))
         bound = tolerance(robot, member.q)
-        # A reported equilibrium (status 0 and 6, and 1 and 5 where the continuation stopped
-        # short: at its load fraction) is one.
-        if status[i] in (0, 6) or fraction[i] < 1.0:
-            assert residual <= 1.01 * bound, (i, status[i], residual, bound)
-        if status[i] == 0:
-            assert plausible(robot, member), i
-        elif status[i] == 6:
-            assert not plausible(robot, member), i
-        else:  # 1 and 5: not an equilibrium of the full load; a plausible shape on the path
-            assert status[i] == 1 or fraction[i] < 1.0, i
-            assert fraction[i] == 1.0 or plausible(robot, member), i
-            full = float(scaled_residual(robot, member.q, tensions[i], s[i], 1.0))
-            assert full > tolerance(robot, member.q), i
+        # A reported equilibrium (status 0, and 6 at the load fraction where the path met the
+        # implausible shape) is one.
+        assert residual <= 1.01 * bound, (i, status[i], residual, bound)
+        assert plausible(robot, member) == (status[i] == 0), i
