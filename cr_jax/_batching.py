@@ -169,8 +169,9 @@ def map_chunks(fn, pieces: list, workers: int | None = None, done=None) -> list:
 
 def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: str = "sweep",
                 workers: int | None = None):
-    """Apply a batched function `fn(chunk (chunk_size, ...)) -> pytree` over `batch` (B, ...)
-    in equal chunks (the last one padded by repeating the last row), then concatenate and trim.
+    """Apply a batched function `fn(chunk (chunk_size, ...)) -> pytree` over `batch` (B, ...),
+    an array or a pytree of arrays with the same leading axis, in equal chunks (the last one
+    padded by repeating the last row), then concatenate and trim.
 
     Equal chunk shapes mean one compilation for any B; results come back as numpy arrays. With
     several local devices each chunk is split across them (`batch_sharding`; `chunk_size` is
@@ -182,19 +183,22 @@ def chunked_map(fn, batch: np.ndarray, chunk_size: int, progress=None, label: st
     if sharding is not None:
         devices = sharding.mesh.size
         chunk_size = -(-chunk_size // devices) * devices
-    n = batch.shape[0]
+    n = jax.tree_util.tree_leaves(batch)[0].shape[0]
     n_chunks = -(-n // chunk_size)
     bar = Progress(n, label, progress_enabled(progress, n))
-    pieces = []
-    for k in range(n_chunks):
-        piece = batch[k * chunk_size:(k + 1) * chunk_size]
+
+    def cut(rows, k):
+        piece = rows[k * chunk_size:(k + 1) * chunk_size]
         if piece.shape[0] < chunk_size:
             pad = np.repeat(piece[-1:], chunk_size - piece.shape[0], axis=0)
             piece = np.concatenate([piece, pad])
-        pieces.append(piece)
+        return piece
+
+    pieces = [jax.tree_util.tree_map(lambda rows: cut(rows, k), batch) for k in range(n_chunks)]
 
     def run(piece):
-        return fn(jnp.asarray(piece) if sharding is None else jax.device_put(piece, sharding))
+        place = jnp.asarray if sharding is None else lambda a: jax.device_put(a, sharding)
+        return fn(jax.tree_util.tree_map(place, piece))
 
     parts = map_chunks(run, pieces, workers, lambda k: bar.update(min((k + 1) * chunk_size, n)))
     return concatenate(parts, n)

@@ -159,6 +159,28 @@ def test_non_converged_solves_are_reported_and_continuation_recovers():
                                np.asarray(cold.disk_positions), atol=SAME_EQUILIBRIUM_M)
 
 
+def test_only_the_members_that_need_it_run_the_continuation():
+    """A sweep runs the quasi-Newton solve for the whole batch and the load continuation only
+    for the members whose solve failed (30 N unloading: the restart limit after 19 steps),
+    as an eager `solve_statics` does: each row equals its single solve, status, load fraction
+    and step count included (the continuation's steps added to the first phase's)."""
+    tensions = np.array([[2.0, 1.0, 0.0], [30.0, 0.0, 0.0]])
+    sweep = cr_jax.sweep_statics(ROBOT, tensions, friction_bound="unloading", throw=False)
+    quasi_newton = cr_jax.solve_statics(ROBOT, tensions[1], friction_bound="unloading",
+                                        solver=cr_jax.StaticsSolver(continuation=False),
+                                        throw=False)
+    assert int(quasi_newton.status) == 4  # the fallback's case
+    for i, t in enumerate(tensions):
+        row = sweep.solution(i)
+        single = cr_jax.solve_statics(ROBOT, t, friction_bound="unloading", throw=False)
+        assert int(row.status) == int(single.status)
+        assert int(row.num_steps) == int(single.num_steps)
+        assert float(row.load_fraction) == float(single.load_fraction)
+        np.testing.assert_allclose(np.asarray(row.q), np.asarray(single.q), rtol=0, atol=1e-9)
+    assert float(sweep.solutions.load_fraction[1]) < 1.0  # the path stops at a fold
+    assert int(sweep.num_steps[1]) > int(quasi_newton.num_steps)
+
+
 def test_tighter_step_limit_is_reported_truthfully_through_a_sweep():
     """A sweep with `StaticsSolver(max_steps=2)` stops every solve after at most 2 steps and
     reports status 1 exactly for the equilibria that need more (the first steps do not depend on

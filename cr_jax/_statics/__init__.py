@@ -34,6 +34,9 @@ from ._solution import STEP_LIMIT as STEP_LIMIT
 from ._solution import NonConvergenceError as NonConvergenceError
 from ._solution import StaticsSolution as StaticsSolution
 from ._solution import check_converged as check_converged
+from ._solve import CONTINUATION as CONTINUATION
+from ._solve import QUASI_NEWTON as QUASI_NEWTON
+from ._solve import RETRY_STATUSES as RETRY_STATUSES
 from ._solve import solve_tensioned as solve_tensioned
 from ._solve import statics_arguments as statics_arguments
 from ._stretch import GAP_STIFFNESS as GAP_STIFFNESS

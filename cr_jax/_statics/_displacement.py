@@ -233,9 +233,9 @@ def pretension_argument(robot: Robot, pretension, throw=True):
 
 def solve_displaced(robot: Robot, displacements, pretension, friction_bound,
                     friction_iterations, load, q0, solver: StaticsSolver | None,
-                    throw: bool) -> StaticsSolution:
+                    throw: bool, phases=None) -> StaticsSolution:
     """`solve_statics` under `Displacements` (the arguments as there, `displacements` and
-    `pretension` the fields of the input)."""
+    `pretension` the fields of the input; `phases` as in `solve_with_fallback`)."""
     args = displacement_arguments(robot, displacements, friction_bound, friction_iterations,
                                   pretension, q0, throw)
     displacements, pretension, s, iterations, start, t0 = args
@@ -247,7 +247,7 @@ def solve_displaced(robot: Robot, displacements, pretension, friction_bound,
                                            iterations, settings, phases)
 
     traced = any_tracer(robot, displacements, pretension, s, load, start, t0, solver)
-    sol = solve_with_fallback(compiled, solver, traced)
+    sol = solve_with_fallback(compiled, solver, traced, phases)
     if not traced:
         warn_if_overconstrained(robot, sol, "solve_statics")
     return check_converged(sol, sol, "solve_statics") if throw else sol

@@ -113,12 +113,18 @@ solve_compiled = jax.jit(solve_program, static_argnums=(5, 7))
 RETRY_STATUSES = (STEP_LIMIT, NON_FINITE, RESTART_LIMIT, IMPLAUSIBLE_SHAPE)
 
 
-def solve_with_fallback(compiled, solver: StaticsSolver, traced: bool):
+def solve_with_fallback(compiled, solver: StaticsSolver, traced: bool, phases=None):
     """A solve with the fallback `solver` asks for. `compiled(phases, solver, warm)` runs the
     compiled solve (`warm`: from the caller's start, else from straight). Traced (under `jit`,
     `vmap` or a derivative), the continuation is part of the compiled program. Eagerly it is
     compiled and run only for a solve that needs it, so that a first solve compiles no path it
-    does not use (the continuation is a large part of the compile time)."""
+    does not use (the continuation is a large part of the compile time).
+
+    `phases` (QUASI_NEWTON or CONTINUATION) runs that phase alone, as the eager solve runs it,
+    also traced: a batch whose members run the quasi-Newton solve together and the
+    continuation only for those that need it (`sweep_statics`)."""
+    if phases is not None:
+        return compiled(phases, solver, phases != CONTINUATION)
     if not solver.continuation:
         return compiled(QUASI_NEWTON, solver, True)
     if traced:
@@ -133,8 +139,9 @@ def solve_with_fallback(compiled, solver: StaticsSolver, traced: bool):
 
 
 def solve_tensioned(robot: Robot, tensions, friction_bound, friction_iterations, load, q0,
-                    solver: StaticsSolver | None, throw: bool) -> StaticsSolution:
-    """`solve_statics` under `Tensions` (the arguments as there, `tensions` their values)."""
+                    solver: StaticsSolver | None, throw: bool, phases=None) -> StaticsSolution:
+    """`solve_statics` under `Tensions` (the arguments as there, `tensions` their values;
+    `phases` as in `solve_with_fallback`)."""
     tensions, s, iterations, q0 = statics_arguments(robot, tensions, friction_bound,
                                                     friction_iterations, q0, throw)
     solver = resolve_solver(solver)
@@ -144,5 +151,5 @@ def solve_tensioned(robot: Robot, tensions, friction_bound, friction_iterations,
                               settings, phases)
 
     traced = any_tracer(robot, tensions, s, load, q0, solver)
-    sol = solve_with_fallback(compiled, solver, traced)
+    sol = solve_with_fallback(compiled, solver, traced, phases)
     return check_converged(sol, sol, "solve_statics") if throw else sol

@@ -19,6 +19,9 @@ from .._batching import as_batching, chunked_map
 from .._inputs import Displacements, as_inputs
 from .._model import FRICTION_MODES, ExternalLoad, Robot, check_robot, friction_sign
 from .._statics import (
+    CONTINUATION,
+    QUASI_NEWTON,
+    RETRY_STATUSES,
     StaticsSolution,
     StaticsSolver,
     check_converged,
@@ -110,13 +113,25 @@ class SweepResult(eqx.Module):
         return text + f"; max residual {float(np.max(np.asarray(self.residual))):.2e} N m"
 
 
-def _solve_batch(robot, tensions, s, load, iterations, solver, pretension):
-    def one(x):
-        if pretension is None:
-            return solve_tensioned(robot, x, s, iterations, load, None, solver, False)
-        return solve_displaced(robot, x, pretension, s, iterations, load, None, solver, False)
+#: Members per compiled call of the continuation that a sweep runs for the members whose
+#: quasi-Newton solve failed (under `vmap` every member of a call pays for the slowest).
+RETRY_CHUNK = 8
 
-    return jax.vmap(one)(tensions)
+
+def _solve_batch(robot, tensions, s, load, iterations, solver, pretension, phases=None,
+                 budgets=None):
+    """`vmap` of the solve over the inputs `tensions` (B, C); `phases` as in
+    `solve_with_fallback` (None: both, traced); `budgets` (B,) the members' step limits (None:
+    the solver's)."""
+    def one(x, budget):
+        settings = solver if budget is None else eqx.tree_at(lambda r: r.max_steps, solver,
+                                                             budget)
+        if pretension is None:
+            return solve_tensioned(robot, x, s, iterations, load, None, settings, False, phases)
+        return solve_displaced(robot, x, pretension, s, iterations, load, None, settings, False,
+                               phases)
+
+    return jax.vmap(one)(tensions, budgets)
 
 
 _solve_batch_compiled = eqx.filter_jit(_solve_batch)
@@ -136,14 +151,45 @@ def _batch_solve(robot, inputs, s, options, check, batching):
     x = check(robot, inputs)
     s_arr = jnp.asarray(s, dtype=jnp.float64)
     sol = chunked_map(
-        lambda chunk: _solve_batch_compiled(robot, chunk, s_arr, *options),
+        lambda chunk: _solve_batch_compiled(robot, chunk, s_arr, *options, QUASI_NEWTON),
         x,
         batching.chunk(DEFAULT_CHUNK),
         batching.progress,
         "sweep",
         batching.workers,
     )
-    return x, sol, np.full(x.shape[0], float(np.mean(np.asarray(s))))
+    return x, _continue_failed(robot, x, s_arr, options, sol, batching), np.full(
+        x.shape[0], float(np.mean(np.asarray(s))))
+
+
+def _continue_failed(robot, x, s, options, sol, batching):
+    """The load continuation for the members of a sweep whose quasi-Newton solve `sol` failed
+    (as an eager `solve_statics` runs it: from straight, with the steps left), in calls of
+    `RETRY_CHUNK` members, so that the others do not pay for it; `sol` with those rows
+    replaced (their steps summed)."""
+    solver = options[2]
+    max_steps = int(solver.max_steps)
+    steps = np.asarray(sol.num_steps)
+    rows = np.flatnonzero(np.isin(np.asarray(sol.status), RETRY_STATUSES) & (steps < max_steps))
+    if not solver.continuation or rows.size == 0:
+        return sol
+    retry = chunked_map(
+        lambda chunk: _solve_batch_compiled(robot, chunk[0], s, *options, CONTINUATION,
+                                            chunk[1]),
+        (x[rows], (max_steps - steps[rows]).astype(np.int32)),
+        RETRY_CHUNK,
+        False,
+        "sweep",
+        batching.workers,
+    )
+    retry = eqx.tree_at(lambda r: r.num_steps, retry, retry.num_steps + steps[rows])
+
+    def put(first, again):
+        merged = np.array(first, copy=True)
+        merged[rows] = again
+        return merged
+
+    return jax.tree_util.tree_map(put, sol, retry)
 
 
 def sweep_statics(
