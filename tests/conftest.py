@@ -27,6 +27,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import pathlib
@@ -74,22 +75,38 @@ HEAVY_MODULES = (
 )
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _xla_optimisation(request):
-    """Compile a module marked `optimised` with XLA's backend optimisations (module docstring),
-    in this process and in the subprocesses it starts."""
-    optimised = request.node.get_closest_marker("optimised") is not None
+@contextlib.contextmanager
+def _optimisation(node):
+    """XLA's backend optimisations on while `node` (a module or a test) runs if it is marked
+    `optimised` (module docstring), in this process and in the subprocesses it starts."""
+    optimised = node.get_closest_marker("optimised") is not None
     before = (jax.config.read("jax_disable_most_optimizations"),
               os.environ.get("JAX_DISABLE_MOST_OPTIMIZATIONS"))
     disable = before[0] and not optimised
     jax.config.update("jax_disable_most_optimizations", disable)
     os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "1" if disable else "0"
-    yield
-    jax.config.update("jax_disable_most_optimizations", before[0])
-    if before[1] is None:
-        del os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"]
-    else:
-        os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = before[1]
+    try:
+        yield
+    finally:
+        jax.config.update("jax_disable_most_optimizations", before[0])
+        if before[1] is None:
+            del os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"]
+        else:
+            os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = before[1]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _module_optimisation(request):
+    """A module marked `optimised` (`pytestmark`), its module fixtures included."""
+    with _optimisation(request.node):
+        yield
+
+
+@pytest.fixture(autouse=True)
+def _test_optimisation(request, _module_optimisation):
+    """A single test marked `optimised` (e.g. one parameter of a parametrized test)."""
+    with _optimisation(request.node):
+        yield
 
 
 def pytest_collection_modifyitems(config, items):

@@ -85,7 +85,7 @@ def test_notebooks_exist():
     names = [p.name for p in NOTEBOOKS]
     assert names == ["01_sweep_hysteresis.ipynb", "02_tip_jacobian.ipynb",
                      "03_identification.ipynb", "04_inverse_statics.ipynb",
-                     "05_mocap_identification.ipynb"]
+                     "05_mocap_identification.ipynb", "06_real_robot.ipynb"]
 
 
 def test_public_api_used_by_the_notebooks_is_exported():
@@ -123,7 +123,13 @@ def test_stored_outputs_match_the_sources(path):
                       f"since their outputs were stored; {RERUN}"
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+# The real robot's notebook runs a fit: compiled optimised (conftest.py), as test_sysid.py
+# compiles the same programs (the same imported robot, rows and solver).
+RUNS = [pytest.param(p, marks=pytest.mark.optimised) if p.name == "06_real_robot.ipynb" else p
+        for p in NOTEBOOKS]
+
+
+@pytest.mark.parametrize("path", RUNS, ids=lambda p: p.stem)
 def test_notebook_runs(path):
     book = runner.execute_notebook(path)  # ignores the stored outputs; writes nothing
     for k, cell in enumerate(book["cells"]):
