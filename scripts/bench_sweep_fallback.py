@@ -21,10 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax._batching import chunked_map
-from cr_jax._workflows._sweep import DEFAULT_CHUNK, _solve_batch_compiled
 
-BATCH = 256
+BATCH = 256  # one chunk of `sweep_statics` (its default chunk size)
 
 
 def rows(k: int, rng) -> np.ndarray:
@@ -53,11 +51,17 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args(argv)
     robot = cr.paper_robot()
-    s = jnp.asarray(cr.model.friction_sign(robot, "unloading"))
-    options = (None, None, cr.StaticsSolver(), None)
     batching = cr.Batching(workers=args.workers)
+
+    @jax.jit
+    def in_batch_program(t):
+        # Traced, a solve carries its continuation in its own program: under `vmap` a chunk
+        # runs it while any member needs it.
+        return jax.vmap(lambda row: cr.solve_statics(robot, row, friction_bound="unloading",
+                                                     throw=False))(t)
+
     rng = np.random.default_rng(0)
-    print(f"paper robot, {BATCH} rows, unloading friction, chunks of {DEFAULT_CHUNK}, "
+    print(f"paper robot, {BATCH} rows, unloading friction, one chunk, "
           f"{args.workers} worker(s); median of {args.repeats} after compilation")
     print("| rows needing the fallback | continuation only for them (s) | converged | "
           "continuation in the batch's program (s) | converged | ratio |")
@@ -70,8 +74,7 @@ def main(argv=None) -> int:
                                     batching=batching).solutions
 
         def in_batch():
-            return chunked_map(lambda c: _solve_batch_compiled(robot, c, s, *options), t,
-                               DEFAULT_CHUNK, False, "sweep", args.workers)
+            return in_batch_program(jnp.asarray(t))
 
         first_a, warm_a = timed(lambda: jax.block_until_ready(two_pass().q), args.repeats)
         first_b, warm_b = timed(lambda: jax.block_until_ready(in_batch().q), args.repeats)

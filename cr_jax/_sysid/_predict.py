@@ -16,8 +16,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._batching import map_chunks
 from .._inputs import Displacements
-from .._model import forward_kinematics
+from .._model import forward_kinematics, lu_factor, lu_solve
 from .._statics import StaticsSolver, joint_residual, solve_statics
 from ._parameters import RecordingModel, quantities
 
@@ -118,7 +119,8 @@ def row_jacobians(model: RecordingModel, chosen, u, translation0, history, rows,
         f_x = jax.jacfwd(lambda y: joint_residual(y, params, None))(xk)
         m_x = jax.jacfwd(lambda y: _marker(y, qs.robot, qs.rotation, qs.translation,
                                            qs.marker_offset))(xk)
-        lam = jnp.linalg.solve(f_x.T, m_x.T)
+        # (LU one member at a time: LAPACK's batched kernels stall two chunks in flight.)
+        lam = lu_solve(lu_factor(f_x), m_x.T, transpose=True)
         return mu - lam.T @ fu
 
     return jax.vmap(solve_adjoint)(x, d, s, f_u, m_u)
@@ -145,26 +147,29 @@ def _padded(a: np.ndarray, k: int, real: int) -> np.ndarray:
     return np.concatenate([part, np.repeat(part[-1:], size - real, axis=0)])
 
 
-def recording_markers(model, chosen, u, translation0, history, rows, solver=ROW_SOLVER):
-    """`solve_rows` over any number of rows, chunk by chunk: markers (R, 3), the joint unknowns
-    (R, 3N + C) and whether each converged (R,)."""
+def recording_markers(model, chosen, u, translation0, history, rows, solver=ROW_SOLVER,
+                      workers=None):
+    """`solve_rows` over any number of rows, chunk by chunk (up to `workers` chunks at once,
+    default one per core: `map_chunks`): markers (R, 3), the joint unknowns (R, 3N + C) and
+    whether each converged (R,)."""
     u, t0, hist = jnp.asarray(u), jnp.asarray(translation0), jnp.asarray(history)
-    out = []
-    for idx, real in chunks(rows):
-        m, x, ok = solve_rows(model, chosen, u, t0, hist, jnp.asarray(idx), solver)
-        out.append((m[:real], x[:real], ok[:real]))
-    return tuple(np.concatenate([np.asarray(o[i]) for o in out]) for i in range(3))
+    pieces = list(chunks(rows))
+    out = map_chunks(lambda p: solve_rows(model, chosen, u, t0, hist, jnp.asarray(p[0]), solver),
+                     pieces, workers)
+    return tuple(np.concatenate([o[i][:real] for o, (_, real) in zip(out, pieces)])
+                 for i in range(3))
 
 
-def recording_jacobian(model, chosen, u, translation0, history, rows, x):
-    """`row_jacobians` over any number of rows at their joint unknowns x (R, 3N + C):
-    (R, 3, P)."""
+def recording_jacobian(model, chosen, u, translation0, history, rows, x, workers=None):
+    """`row_jacobians` over any number of rows at their joint unknowns x (R, 3N + C), chunks
+    as `recording_markers`: (R, 3, P)."""
     u, t0, hist = jnp.asarray(u), jnp.asarray(translation0), jnp.asarray(history)
-    out = []
-    for k, (idx, real) in enumerate(chunks(rows)):
-        out.append(np.asarray(row_jacobians(model, chosen, u, t0, hist, jnp.asarray(idx),
-                                            jnp.asarray(_padded(np.asarray(x), k, real))))[:real])
-    return np.concatenate(out)
+    x = np.asarray(x)
+    pieces = [(idx, jnp.asarray(_padded(x, k, real)), real)
+              for k, (idx, real) in enumerate(chunks(rows))]
+    out = map_chunks(lambda p: row_jacobians(model, chosen, u, t0, hist, jnp.asarray(p[0]), p[1]),
+                     pieces, workers)
+    return np.concatenate([o[:p[2]] for o, p in zip(out, pieces)])
 
 
 def rmse_mm(markers, measured, *, mean_offset: bool) -> float:
