@@ -23,8 +23,8 @@ from ._config import enable_compilation_cache as enable_compilation_cache
 # -- the robot, its model options and its inputs ---------------------------------------------
 from ._model import (
     AbstractFrictionLaw as AbstractFrictionLaw,
+    AbstractPresliding as AbstractPresliding,
     AbstractRateLaw as AbstractRateLaw,
-    ElastoPlastic as ElastoPlastic,
     ExternalLoad as ExternalLoad,
     FrictionStateRates as FrictionStateRates,
     ModelOptions as ModelOptions,

@@ -17,8 +17,6 @@ friction state of every row from the motor history).
 from ._model import PRESLIDING_REFERENCE_LOAD as PRESLIDING_REFERENCE_LOAD
 from ._model import SERIES_SWITCH_THETA2 as SERIES_SWITCH_THETA2
 from ._model import SMOOTH_CORNER as SMOOTH_CORNER
-from ._model import STICK_FRACTION as STICK_FRACTION
-from ._model import AbstractPresliding as AbstractPresliding
 from ._model import ForceTerms as ForceTerms
 from ._model import KaneState as KaneState
 from ._model import Kinematics as Kinematics

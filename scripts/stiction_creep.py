@@ -1,11 +1,14 @@
 """Creep of the stick-slip friction laws under the robot's own vibration (issue 30): the paper
 robot with its own parameters, cable 1 ramped 0 -> 5 N over 8 s and held to 16 s.
 
-    python -u scripts/stiction_creep.py [--laws stiction,elastoplastic] [--damping 1,10]
+    python -u scripts/stiction_creep.py [--laws dahl,stiction] [--damping 1,10]
         [--delta 1e-4,1e-5] [--rtol 1e-6] [--solver tsit5] [--save FILE.npz]
         [--precision 1e-4,1e-5,1e-6,1e-7]
 
-For every combination of law (an alias, or elastoplastic:STICK_FRACTION), bending-damping
+The laws: "dahl", the Dahl-type law that "stiction" was before issue 30, defined here as a
+user's presliding law (`Dahl`), which creeps; an alias of the library ("stiction", the
+elasto-plastic law that holds, or "sat"); or "stiction:R_BA" for the stiction law with the
+stick fraction `Robot.stick_fraction` = R_BA. For every combination of law, bending-damping
 factor (x the paper robot's 1e-6 N m² s), presliding length δ (m) and rtol it prints the tip x
 (mm) and its place in the static band (% of the band from the loading bound, from
 `solve_statics` at the two bounds) at 8, 8.5, 9, 10, 12, 14 and 16 s, the rest position about
@@ -15,7 +18,7 @@ cycles and prints, in bins of 1 s, the amplitude (peak to peak, mm), the change 
 and that change over amplitude·|s|: a Dahl-type state ratchets toward s = 0 by an amount
 ∝ amplitude·|s| on every cycle (a constant last column), a state in a true stick region does
 not move. The walk under a dither about a held state inside the band, and the other checks of
-issue 30 for either law: `python tests/test_elastoplastic.py LAW`. (A dither about the
+issue 30 for either law: `python tests/test_stiction_hold.py LAW`. (A dither about the
 loading bound itself is no test of creep: its rising half loads the contacts further along the
 loading curve, 22 mm/N of tip x at 5 N, and leaves the rest state there, as a real contact
 with static friction would.) `--precision` prints a work-precision table instead: steps, wall
@@ -56,19 +59,33 @@ def vibration_period(ts: np.ndarray, x: np.ndarray) -> float:
     return float(1.0 / freq[1 + np.argmax(spectrum[1:])])
 
 
-def friction(spec: str):
-    """The friction law of a `--laws` entry: an alias, or "elastoplastic:r_ba" for
-    `ElastoPlastic(stick_fraction=r_ba)`."""
+class Dahl(cr.AbstractPresliding):
+    """The Dahl-type presliding law, w = sign(ḋ) ζ/β ("stiction" before issue 30; the
+    hardening of `AbstractPresliding`, docs/model.md "Defining a friction law"): every sliding
+    displacement moves its state, also inside the band, so the robot's ringing ratchets a held
+    state toward the middle of the band."""
+
+    def hardening(self, robot, ratio, slide):
+        return jnp.sign(slide) * ratio
+
+
+def friction(spec: str, robot: cr.Robot):
+    """(law, robot) of a `--laws` entry: "dahl" (`Dahl`), an alias, or "stiction:r_ba" for the
+    stiction law on `robot` with `stick_fraction` r_ba."""
     name, _, stick = spec.partition(":")
-    return cr.ElastoPlastic(stick_fraction=float(stick)) if stick else name
+    if stick:
+        robot = eqx.tree_at(lambda r: r.stick_fraction, robot,
+                            jnp.asarray(float(stick), jnp.float64))
+    return (Dahl() if name == "dahl" else name), robot
 
 
 def run(robot: cr.Robot, law: str, integrator: cr.Integrator):
-    """The ramp and hold with `law`; (result, wall s)."""
+    """The ramp and hold with the `--laws` entry `law`; (result, wall s)."""
     profile = cr.RampTension([5.0, 0.0, 0.0], RAMP)
+    friction_law, robot = friction(law, robot)
     start = time.perf_counter()
     res = cr.simulate(robot, cr.Tensions(profile), END, sample_rate=RATE,
-                      model=cr.ModelOptions(friction=friction(law)), integrator=integrator)
+                      model=cr.ModelOptions(friction=friction_law), integrator=integrator)
     return res, time.perf_counter() - start
 
 
@@ -145,8 +162,8 @@ def work_precision(robot: cr.Robot, laws, solver: str, rtols, lo: float, hi: flo
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--laws", default="stiction,elastoplastic",
-                   help="aliases or elastoplastic:STICK_FRACTION, comma separated")
+    p.add_argument("--laws", default="dahl,stiction",
+                   help="dahl, aliases or stiction:STICK_FRACTION, comma separated")
     p.add_argument("--damping", default="1", help="bending-damping factors, comma separated")
     p.add_argument("--delta", default="1e-4", help="presliding lengths (m), comma separated")
     p.add_argument("--rtol", default="1e-6", help="integrator rtols, comma separated")

@@ -62,7 +62,7 @@ HEAVY_MODULES = (
     "test_compiled_statics.py",  # 89
     "test_sharding.py",  # 82: one subprocess that compiles its programs anew
     "test_stiction.py",  # 64
-    "test_elastoplastic.py",  # ~60 (new, issue 30; one fixture: 4 runs of 22 s)
+    "test_stiction_hold.py",  # ~60 (new, issue 30; one fixture: 4 runs of 22 s)
     "test_dynamics.py",  # 60
     "test_cli_workflows.py",  # 59
     "test_notebooks.py",  # 56

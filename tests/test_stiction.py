@@ -1,9 +1,10 @@
-"""The "stiction" friction law: passivity on random states, the frictionless limit, the
-linearised coupling of the integrator against autodiff (passivity and coupling also for the
-"elastoplastic" law, whose runs are in tests/test_elastoplastic.py), and consistency with the
-statics (slow loading ends at the loading bound, slow unloading at the unloading bound, a rest
-state is the static equilibrium with the contacts' friction factors, a loading-bound start
-stays).
+"""The "stiction" friction law (elasto-plastic): passivity on random states, the frictionless
+limit, the stick region against the Dahl-type law's ratchet under a vibration, the linearised
+coupling of the integrator against autodiff, and consistency with the statics (slow loading
+ends at the loading bound, slow unloading at the unloading bound, a rest state is the static
+equilibrium with the contacts' friction factors, a loading-bound start stays, the history
+statics follow the slow dynamics). The paper robot's own runs (hold, step, stairs, dither,
+bounds) are in tests/test_stiction_hold.py.
 
 All simulations share one compiled program: a 4-disk paper robot with some damping (so that a
 run settles in a second), ROS34PW2, a `SampledTension` of 121 samples over 3 s."""
@@ -51,8 +52,12 @@ def _random_states(key, n, robot):
     return q, qd, zeta, tensions
 
 
-#: The presliding laws: the Dahl type ("stiction") and the elasto-plastic one.
-PRESLIDING = (STICTION, cr.ModelOptions(friction="elastoplastic"))
+class Dahl(cr.AbstractPresliding):
+    """The Dahl-type presliding law, w = sign(ḋ) ζ/β ("stiction" before issue 30), a
+    user-defined law: every sliding displacement moves its state, also inside the band."""
+
+    def hardening(self, robot, ratio, slide):
+        return jnp.sign(slide) * ratio
 
 
 @jax.jit
@@ -71,11 +76,10 @@ def _power_terms(robot, q, qd, zeta, tensions, model=STICTION):
     )
 
 
-@pytest.mark.parametrize("model", PRESLIDING, ids=lambda m: type(m.friction).__name__)
-def test_friction_never_generates_energy_on_random_states(model):
+def test_friction_never_generates_energy_on_random_states():
     q, qd, zeta, tensions = _random_states(jax.random.PRNGKey(0), 64, ROBOT)
     absorbed, stored_rate, dissipation, _, _ = jax.vmap(
-        _power_terms, in_axes=(None, 0, 0, 0, 0, None))(ROBOT, q, qd, zeta, tensions, model)
+        _power_terms, in_axes=(None, 0, 0, 0, 0, None))(ROBOT, q, qd, zeta, tensions, STICTION)
     absorbed, stored_rate, dissipation = map(np.asarray, (absorbed, stored_rate, dissipation))
     # -P_fric comes from the power of the cable wrenches on the disks, E_b and D from the law.
     scale = np.max(np.abs(absorbed))
@@ -97,6 +101,45 @@ def test_zero_friction_is_frictionless_exactly():
     np.testing.assert_allclose(np.asarray(qdd), np.asarray(frictionless), rtol=1e-11,
                                atol=1e-11 * float(np.max(np.abs(frictionless))))
     assert np.all(np.asarray(zeta_rate) == 0.0) and np.all(np.asarray(dissipation) == 0.0)
+
+
+@jax.jit
+def _vibrated_states(robot, start, amplitude):
+    """The ratio r = ζ/β (K,) of contacts loaded far above F_0 (β² ≈ 2 t T_app/F_0, so
+    r' = (ḋ/δ)(1 - w)) from `start` (K,) under 20 cycles of a sliding ḋ of `amplitude` (K,)
+    presliding lengths, for each law's w (Dahl, stiction): (2, 21, K), r at the start of
+    every cycle and at the end (explicit steps of 1/200 of a cycle: exact inside the stick
+    region, where w = 0)."""
+    phase = jnp.linspace(0.0, 2.0 * jnp.pi * 20, 20 * 200 + 1)
+    slide = jnp.diff(jnp.sin(phase))[:, None] * amplitude  # presliding lengths per step
+
+    def walk(law):
+        def step(r, d):
+            r = r + d * (1.0 - law.hardening(robot, r, d))
+            return r, r
+
+        _, path = jax.lax.scan(step, start, slide)
+        return jnp.concatenate([start[None], path[199::200]])
+
+    return jnp.stack([walk(Dahl()), walk(cr.Stiction())])
+
+
+def test_a_vibration_walks_the_dahl_state_but_not_the_stiction_state():
+    """Held states r = -0.9 (inside the stick region, r_ba = 0.97) and -0.995 (in the
+    transition to sliding) under 20 cycles of sliding ±0.01 δ. The Dahl state ratchets toward
+    the middle of the band by ~4 |r| a/δ per cycle, however small the vibration: measured
+    0.035 per cycle at first, 0.017 after 20 cycles, -0.9 -> -0.40. The stiction state does
+    not move in its stick region; near the bound it ratchets ever more slowly toward it
+    (1.4e-2, then 1.4e-4 per cycle, -0.995 -> -0.965: the outward peaks at -0.975)."""
+    dahl, stiction = np.asarray(_vibrated_states(ROBOT, jnp.array([-0.9, -0.995]),
+                                                 jnp.array([0.01, 0.01])))
+    dahl_walk, stiction_walk = np.diff(dahl, axis=0), np.diff(stiction[:, 1])
+    assert np.all(dahl_walk[0] > 0.02) and np.all(dahl_walk[-1] > 0.01)  # Dahl walks on
+    assert np.all(dahl[-1] > -0.5)
+    np.testing.assert_allclose(stiction[:, 0], -0.9, rtol=0, atol=1e-12)  # elastic: stays
+    assert np.all(stiction_walk > 0) and np.all(np.diff(stiction_walk) < 0)  # slows down
+    assert stiction_walk[-1] < 0.02 * dahl_walk[-1, 1]
+    assert -0.975 < stiction[-1, 1] < -0.96  # still near the bound
 
 
 @jax.jit
@@ -123,11 +166,10 @@ def _coupling_matrices(robot, q, qd, tensions, zeta, model):
     return a_exact, b_exact, a_ours, b_ours, coupling.stiffness()
 
 
-@pytest.mark.parametrize("model", PRESLIDING, ids=lambda m: type(m.friction).__name__)
-def test_presliding_coupling_matches_autodiff(model):
+def test_presliding_coupling_matches_autodiff():
     """The integrator's A = ∂ζ̇/∂q̇ and B = ∂Q/∂ζ (through M q̈) against forward-mode
-    Jacobians of the vector field, inside the band (clip inactive; for the elasto-plastic law
-    in its stick region and its transition to sliding)."""
+    Jacobians of the vector field, inside the band (clip inactive), in the stick region and in
+    its transition to sliding."""
     robot = ROBOT
     q, qd, _, _ = _random_states(jax.random.PRNGKey(2), 1, robot)
     q, qd = q[0] * 0.3, qd[0]
@@ -141,7 +183,7 @@ def test_presliding_coupling_matches_autodiff(model):
     )
     zeta = 0.98 * beta * jnp.asarray(np.random.default_rng(3).uniform(-1, 1, beta.shape))
     a_exact, b_exact, a_ours, b_ours, k_ours = _coupling_matrices(robot, q, qd, tensions, zeta,
-                                                                  model)
+                                                                  STICTION)
     assert np.max(np.abs(a_exact)) > 0 and np.max(np.abs(b_exact)) > 0
     np.testing.assert_allclose(a_ours, a_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(a_exact)))
     np.testing.assert_allclose(b_ours, b_exact, rtol=1e-9, atol=1e-9 * np.max(np.abs(b_exact)))
@@ -177,11 +219,11 @@ def test_slow_loading_and_unloading_end_at_the_static_bounds(ramp_result):
     res = ramp_result
     x = np.asarray(res.tip_position[:, 0])
     up, down = _band_fraction(x[150], [5.0, 0, 0]), _band_fraction(x[-1], [2.0, 0, 0])
-    # Measured: 1.3 % and 100.0 % of the band (0 = loading, 1 = unloading bound).
+    # Measured: 0.2 % and 100.0 % of the band (0 = loading, 1 = unloading bound).
     assert up < 0.05 and down > 0.95, (up, down)
     e = res.energies
-    # The books close to the integration error (3e-4 of the heat at rtol 1e-5, 2e-6 at 1e-7);
-    # the stored presliding energy (2 % of the heat) left out would be 70x more.
+    # The books close to the integration error (2.2e-4 of the heat at rtol 1e-5); the stored
+    # presliding energy (up to 2.4 % of the heat) left out would be 100x more.
     assert float(np.max(np.abs(e.balance_error))) < 1e-3 * float(e.friction_loss[-1])
     assert float(np.max(e.presliding)) > 1e-2 * float(e.friction_loss[-1])
     assert np.all(np.diff(np.asarray(e.friction_loss)) >= -1e-12)
@@ -190,9 +232,12 @@ def test_slow_loading_and_unloading_end_at_the_static_bounds(ramp_result):
 
 def test_slow_cycle_traces_the_hysteresis_loop_of_the_statics():
     """0 -> 10 N -> 0 in cable 1 over 2.5 s (light damping: no viscous lag) against
-    `hysteresis_loop`: on both branches within 5 % of the widest band (2.5 % measured); after
-    the reversal at 10 N the contacts stick and the tip crosses the band while the tension
-    falls to ~8.5 N, where the statics jump from one bound to the other."""
+    `hysteresis_loop`: the loading branch within 5 % of the widest band of its bound (2.3 %
+    measured); after the reversal at 10 N the contacts stick and the tip crosses the band while
+    the tension falls to ~8.5 N, where the statics jump from one bound to the other; below
+    7.5 N the unloading branch rings about its bound, 1.5 % of the band away on average and
+    5.1 % at most (measured): the ringing reverses the sliding, and a contact that slides back
+    is elastic and loses nothing (the Dahl-type law's micro-slip damped it, 2.5 %)."""
     robot = eqx.tree_at(lambda r: r.bending_damping, ROBOT, jnp.asarray(1e-5, jnp.float64))
     times = np.linspace(0.0, DURATION, SAMPLES)
     cable1 = 5.0 * (1.0 - np.cos(2.0 * np.pi * np.clip(times / 2.5, 0.0, 1.0)))
@@ -210,7 +255,8 @@ def test_slow_cycle_traces_the_hysteresis_loop_of_the_statics():
     x_down = np.interp(tension, applied[down][::-1], x[down][::-1])
     assert np.max(np.abs(x_up - lo)) < 0.05 * band
     sliding = tension <= 7.5
-    assert np.max(np.abs(x_down - hi)[sliding]) < 0.05 * band
+    assert abs(np.mean((x_down - hi)[sliding])) < 0.025 * band
+    assert np.max(np.abs(x_down - hi)[sliding]) < 0.075 * band
     stuck = tension >= 8.5  # between the bounds while the contacts cross the band
     assert np.all(x_down[stuck] > lo[stuck] - 0.05 * band)
     assert np.all(x_down[stuck] < hi[stuck] - 0.1 * band)
@@ -270,8 +316,8 @@ def test_start_at_the_loading_bound_stays_there():
     values[:, 0] = 5.0
     res = _run(times, values, initial=start, initial_friction="loading")
     drift = np.linalg.norm(np.asarray(res.tip_position) - np.asarray(start.tip_position), axis=-1)
-    # 3 nm measured (the statics' own tolerance); the band is 1.4 mm wide and a memoryless
-    # law would slide 0.68 mm to the frictionless equilibrium.
+    # 5e-14 m measured (nothing moves); the band is 1.4 mm wide and a memoryless law would
+    # slide 0.68 mm to the frictionless equilibrium.
     assert float(np.max(drift)) < 1e-8
     np.testing.assert_allclose(np.asarray(res.friction_factor[-1]) * ROBOT.contact_mask,
                                -1.0 * ROBOT.contact_mask, atol=1e-4)  # 4e-6 measured
@@ -299,6 +345,9 @@ def test_stiction_inputs_are_checked():
         )
     with pytest.raises(ValueError, match="presliding_length"):
         cr.paper_robot(presliding_length=0.0)
+    for value in (1.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match=r"Robot\.stick_fraction must"):
+            cr.paper_robot(stick_fraction=value)
 
 
 def _run_cli(capsys, *argv):

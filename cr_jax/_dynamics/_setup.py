@@ -68,8 +68,9 @@ def initial_vector(robot: Robot, q0, qd0, model: ModelOptions, tensions0=None,
                    initial_friction=None) -> jax.Array:
     """The scaled initial state y0, with zero energy accumulators.
 
-    With a presliding law ("stiction", "elastoplastic"), y0 holds the presliding states ζ0 that give the friction factors
-    `initial_friction` at (q0, applied tensions `tensions0` (C,) N): None or "none" —
+    With a presliding law ("stiction", or a user's `AbstractPresliding`), y0 holds the
+    presliding states ζ0 that give the friction factors `initial_friction` at (q0, applied
+    tensions `tensions0` (C,) N): None or "none" —
     unstressed contacts (s = 0); "loading" (-1) / "unloading" (+1), the statics' bounds; a
     number or an (N-1, C) array in [-1, 1] (e.g. `SimulationResult.friction_factor[-1]` to
     continue a run). Other laws take no `initial_friction` (a `ValueError`)."""
@@ -78,8 +79,7 @@ def initial_vector(robot: Robot, q0, qd0, model: ModelOptions, tensions0=None,
         parts.insert(0, initial_friction_state(robot, q0, tensions0, initial_friction).ravel())
     elif initial_friction is not None:
         raise ValueError(f"initial_friction is the start of a presliding friction law "
-                         f"('stiction', 'elastoplastic'); the friction law here is "
-                         f"{model.friction!r}")
+                         f"('stiction'); the friction law here is {model.friction!r}")
     return pack_state(robot, q0, qd0, jnp.concatenate(parts))
 
 

@@ -18,9 +18,6 @@ from ._cables import safe_norm as safe_norm
 from ._cables import segment_tensions as segment_tensions
 from ._cables import segment_tensions_exact as segment_tensions_exact
 from ._cables import segment_tensions_iterated as segment_tensions_iterated
-from ._elastoplastic import STICK_FRACTION as STICK_FRACTION
-from ._elastoplastic import ElastoPlastic as ElastoPlastic
-from ._elastoplastic import plastic_fraction as plastic_fraction
 from ._forces import ExternalLoad as ExternalLoad
 from ._forces import ForceTerms as ForceTerms
 from ._forces import cable_forces as cable_forces
@@ -88,6 +85,7 @@ from ._stiction import PreslidingCoupling as PreslidingCoupling
 from ._stiction import Stiction as Stiction
 from ._stiction import contact_angles_at as contact_angles_at
 from ._stiction import friction_state_from_factor as friction_state_from_factor
+from ._stiction import plastic_fraction as plastic_fraction
 from ._stiction import presliding_energy as presliding_energy
 from ._stiction import presliding_scale as presliding_scale
 from ._stiction import stiction_factor as stiction_factor

@@ -10,10 +10,9 @@ scaled by ḋ_sat:
 - `SmoothFriction` ("smooth"): the same with rounded corners (C¹), for implicit solvers and
   smooth derivatives;
 - `Stiction` ("stiction", in `_stiction`): s from a presliding state per contact that is part
-  of the ODE state: the contacts stick anywhere inside the capstan band at rest and slide at
-  its bounds (Dahl type);
-- `ElastoPlastic` ("elastoplastic", in `_elastoplastic`): the same with a true stick region,
-  in which a vibration does not move the state;
+  of the ODE state (an elasto-plastic law, `AbstractPresliding`): the contacts stick anywhere
+  inside the capstan band at rest, slide at its bounds, and a vibration inside its stick
+  region does not move the state;
 - `NoFriction` ("none"): s = 0.
 
 ḋ_dsk is negative while a cable is pulled in, which gives s < 0: the "loading" sign of the
@@ -31,7 +30,6 @@ import jax.numpy as jnp
 
 from ._cables import friction_tensions
 from ._robot import Robot
-
 
 # Half-width of the rounded corner of the "smooth" saturation, in units of ḋ_sat.
 SMOOTH_CORNER = 0.1

@@ -26,12 +26,12 @@ class ModelOptions(eqx.Module):
     - `friction`: the friction law, an `AbstractFrictionLaw` or its alias:
       `SaturatedFriction()` "sat" (default) — dynamic belt friction with sat(ḋ_dsk/ḋ_sat)
       (eq. 38); `SmoothFriction()` "smooth" — the same with the C¹ `smooth_saturation`;
-      `Stiction()` "stiction" — stick-slip friction: a presliding state per contact (Dahl
-      type, length `Robot.presliding_length`) integrated with the motion, which holds any
-      tension ratio inside the capstan band at rest (needs the exact friction fixed point,
-      `friction_iterations=None`); `ElastoPlastic()` "elastoplastic" — the same with a true
-      stick region (elastic below `stick_fraction` of the capstan limit), which the robot's
-      own vibration does not walk across the band; `NoFriction()` "none" — frictionless.
+      `Stiction()` "stiction" — stick-slip friction: an elasto-plastic presliding state per
+      contact (`Robot.presliding_length`, purely elastic below `Robot.stick_fraction` of the
+      capstan limit) integrated with the motion, which holds any tension ratio inside the
+      capstan band at rest and which the robot's own vibration does not walk across the band
+      (needs the exact friction fixed point, `friction_iterations=None`); `NoFriction()`
+      "none" — frictionless.
     - `damping`: Kelvin–Voigt damping of the robot (bool).
     - `friction_iterations`: None for the exact friction fixed point, or the paper's number of
       friction rounds (int >= 1).

@@ -31,6 +31,7 @@ _SCALARS = {
     "friction_coefficient": "1",
     "saturation_speed": "m/s",
     "presliding_length": "m",
+    "stick_fraction": "1",
     "bending_damping": "N m^2 s",
     "torsion_damping": "N m s",
 }
@@ -49,6 +50,8 @@ _POSITIVE = (
     "presliding_length",
 )
 _NON_NEGATIVE = ("friction_coefficient", "bending_damping", "torsion_damping")
+# Fields that must lie in [0, 1).
+_FRACTIONS = ("stick_fraction",)
 
 
 def _tendon_compliance(stiffness, c: int) -> jax.Array:
@@ -112,9 +115,10 @@ class Robot(eqx.Module):
     - `youngs_modulus`, `shear_modulus` (N,) Pa; `area_moment` (Jxx), `polar_moment` (Jzz) (N,) m⁴.
     - `hole_radius` (C,) m; `hole_angle` (C,) rad; `tie_disk` static tuple of C ints in 1..N.
     - `friction_coefficient` μ (); `saturation_speed` ḋ_sat () m/s (the paper's dynamic
-      friction law); `presliding_length` δ () m (the "stiction" and "elastoplastic" laws:
-      how far a cable slides over a disk before its friction nears the capstan limit, F_c/δ
-      the stiffness of a stuck contact; see `ModelOptions`).
+      friction law); `presliding_length` δ () m and `stick_fraction` r_ba () in [0, 1) (the
+      "stiction" law: F_c/δ is the stiffness of a stuck contact, δ the slide at which it
+      would carry the capstan limit F_c, and the contact is purely elastic up to r_ba F_c;
+      see `ModelOptions`).
     - `bending_damping` C_b () N m² s; `torsion_damping` C_t () N m s.
     - `gravity` (3,) m/s², base frame (default: 9.81 along −x0; the robot axis is +z0).
     - `tendon_compliance` (C,) 1/N: 1/(E_t A_t) of each cable, 0 for an inextensible one (the
@@ -138,6 +142,7 @@ class Robot(eqx.Module):
     friction_coefficient: jax.Array
     saturation_speed: jax.Array
     presliding_length: jax.Array
+    stick_fraction: jax.Array
     bending_damping: jax.Array
     torsion_damping: jax.Array
     gravity: jax.Array
@@ -162,6 +167,7 @@ class Robot(eqx.Module):
         friction_coefficient=0.0,
         saturation_speed=0.05,
         presliding_length=1e-4,
+        stick_fraction=0.97,
         bending_damping=0.0,
         torsion_damping=0.0,
         gravity=(-9.81, 0.0, 0.0),
@@ -209,7 +215,8 @@ class Robot(eqx.Module):
             if np.shape(getattr(self, name)) != shape:
                 raise ValueError(f"Robot.{name}: expected shape {shape}, got "
                                  f"{np.shape(getattr(self, name))}")
-        for name in _POSITIVE + _NON_NEGATIVE + ("hole_angle", "gravity", "tendon_compliance"):
+        for name in (_POSITIVE + _NON_NEGATIVE + _FRACTIONS
+                     + ("hole_angle", "gravity", "tendon_compliance")):
             value = getattr(self, name)
             if not _is_concrete(value):
                 continue
@@ -220,6 +227,8 @@ class Robot(eqx.Module):
                 raise ValueError(f"Robot.{name} must be > 0, got {v}")
             if name in _NON_NEGATIVE + ("tendon_compliance",) and np.any(v < 0):
                 raise ValueError(f"Robot.{name} must be >= 0, got {v}")
+            if name in _FRACTIONS and not np.all((v >= 0) & (v < 1)):
+                raise ValueError(f"Robot.{name} must lie in [0, 1), got {v}")
         return self
 
     # -- sizes and derived quantities -------------------------------------------------------

@@ -1,32 +1,46 @@
-"""Stick-slip belt friction ("stiction" law): a Dahl-type presliding state per cable-disk contact.
+"""Stick-slip belt friction ("stiction" law): an elasto-plastic presliding state per cable-disk
+contact, with a true stick region.
 
 The paper's law s = sat(ḋ_dsk/ḋ_sat) has no memory: at rest s = 0, so every dynamic run relaxes
-to the frictionless equilibrium. Here each contact (N-1, C) carries a dimensionless bristle
-deflection ζ in the ODE state, and
+to the frictionless equilibrium. Here each contact (N-1, C) carries a dimensionless presliding
+state ζ in the ODE state, and with r = ζ/β
 
-    s  = clip(ζ/β, -1, 1),                      β = sqrt(1 + 2 t T_app / F_0),
-    ΔT = T_{i+1} - T_i = s F_c,                 F_c = t (T_i + T_{i+1}),   t = tanh(μη/2),
-    δ F_0 ζ̇ = (F_c/β) (ḋ_dsk - |ḋ_dsk| ζ/β).
+    s  = clip(r, -1, 1),                      β = sqrt(1 + 2 t T_app / F_0),
+    ΔT = T_{i+1} - T_i = s F_c,               F_c = t (T_i + T_{i+1}),   t = tanh(μη/2),
+    δ F_0 ζ̇ = (F_c/β) ḋ_dsk (1 - w),           w = α(|r|) max(sign(ḋ_dsk) r, 0),
+    α(a) = 0 for a <= r_ba,  ½ - ½ cos(π (a - r_ba)/(1 - r_ba)) between,  1 for a >= 1:
 
-`presliding_length` δ (m, a `Robot` field) is how far a cable slides over a contact before the
-friction reaches ~63 % of the capstan limit F_c; F_0 (`PRESLIDING_REFERENCE_LOAD`, N) is a small
-load below which the presliding length grows (δ (1 + F_0/(2 t T_app)) instead of δ), which keeps
-every term smooth at the straight, unloaded robot (t = 0 or T_app = 0: F_c = 0 and ζ̇ = 0).
+the elasto-plastic law of Dupont, Hayward, Armstrong & Altpeter ("Single state elastoplastic
+friction models", IEEE TAC 47, 2002) on the capstan.
+
+`presliding_length` δ (m, a `Robot` field) is the elastic presliding length: inside the stick
+region |r| <= r_ba the contact is a spring of stiffness F_c/δ at loads above F_0 (ζ follows the
+sliding exactly, s = Δd/δ), so δ is the slide at which that spring would carry the whole
+capstan limit. `stick_fraction` r_ba (dimensionless, a `Robot` field, default 0.97) is the
+fraction of the limit up to which the contact is purely elastic (Dupont's z_ba/z_ss, the
+breakaway fraction): where the reversal of a slow tension-displacement loop leaves its
+straight line. F_0 (`PRESLIDING_REFERENCE_LOAD`, N) is a small load below which the presliding
+length grows (δ (1 + F_0/(2 t T_app)) instead of δ), which keeps every term smooth at the
+straight, unloaded robot (t = 0 or T_app = 0: F_c = 0 and ζ̇ = 0).
 
 Why this form (docs/model.md, "Stick-slip friction"):
-- steady sliding drives ζ/β to sign(ḋ_dsk): s = ±1, the capstan bounds of the statics exactly
-  (T_{i+1} = T_i (1 ± t)/(1 ∓ t) = T_i e^{±μη});
+- steady sliding drives r to sign(ḋ_dsk) (w -> 1 at |r| = 1): s = ±1, the capstan bounds of
+  the statics exactly (T_{i+1} = T_i (1 ± t)/(1 ∓ t) = T_i e^{±μη});
 - at rest ζ̇ = 0: any s in [-1, 1] holds (the contact sticks anywhere inside the band);
+- inside the stick region, and wherever the contact slides back toward the middle of the band,
+  w = 0: any motion of the state is elastic and undone by the reverse motion, so a vibration
+  about a held state does not move it. (A Dahl-type law, w = sign(ḋ) r, moves the state toward
+  r = 0 by ~2 |r| a/δ per cycle of sliding amplitude a, however small: it creeps under the
+  robot's own ringing.) Near a bound a vibration ratchets the state inward only until the
+  outward peaks of its cycles stay at |r| <= r_ba;
 - the stored presliding energy E_b = ½ δ F_0 Σ ζ² depends on the state alone, and the
-  dissipation D = -P_fric - Ė_b = Σ F_c (s ḋ - (ζ/β) ḋ + |ḋ| ζ²/β²) is >= 0 for every state,
-  also where the clip is active (after the load dropped below the held friction): friction
-  never generates energy, whatever the tensions and the shape do. A bristle force proportional
-  to the load at fixed ζ (the plain normalized Dahl model, dz/dt = (ḋ - |ḋ| z)/δ) is not
-  passive: deflect at a low load, raise the load while stuck, release, and friction returns
-  more work than it took;
+  dissipation D = -P_fric - Ė_b = Σ F_c ((s - r) ḋ + r ḋ w) is >= 0 for every state, also
+  where the clip is active (after the load dropped below the held friction): friction never
+  generates energy, whatever the tensions and the shape do (`AbstractPresliding`). A bristle
+  force proportional to the load at fixed ζ (the plain normalized Dahl model) is not passive;
+- α is C¹ (its slope is 0 at both ends of the transition) and 0 near r = 0, so w is smooth at
+  the unstressed state;
 - μ = 0 gives t = 0, F_c = 0: frictionless dynamics exactly, whatever ζ is.
-The law is Dahl's (P. R. Dahl, "Solid friction damping of mechanical vibrations", AIAA J. 14,
-1976) in the rate-independent form, with the load scaling chosen for passivity.
 """
 
 from __future__ import annotations
@@ -62,26 +76,27 @@ def stiction_factor(robot: Robot, zeta: jax.Array, beta: jax.Array) -> jax.Array
     return jnp.clip(zeta / beta, -1.0, 1.0) * robot.contact_mask
 
 
-def dahl_hardening(ratio: jax.Array, slide: jax.Array) -> jax.Array:
-    """w = sign(ḋ_dsk) ζ/β of the Dahl law, ζ̇ ∝ ḋ_dsk (1 - w): `ratio` ζ/β and `slide` ḋ_dsk
-    (N-1, C each)."""
-    return jnp.sign(slide) * ratio
+def plastic_fraction(magnitude: jax.Array, stick: jax.Array) -> jax.Array:
+    """α(|r|) (same shape as `magnitude` |r| >= 0) of the elasto-plastic law: 0 up to `stick`
+    r_ba (dimensionless, in [0, 1)), 1 from 1 on, a half cosine between (C¹)."""
+    u = jnp.clip((magnitude - stick) / (1.0 - stick), 0.0, 1.0)
+    return 0.5 - 0.5 * jnp.cos(jnp.pi * u)
 
 
 def stiction_rates(robot: Robot, zeta: jax.Array, beta: jax.Array, eta: jax.Array,
-                   tensions: jax.Array, slide: jax.Array,
-                   hardening=dahl_hardening) -> FrictionStateRates:
+                   tensions: jax.Array, slide: jax.Array, hardening) -> FrictionStateRates:
     """ζ̇ (N-1, C) 1/s, E_b and D of a presliding law δ F_0 ζ̇ = (F_c/β) ḋ_dsk (1 - w) (module
-    docstring; w = `hardening`(ζ/β, ḋ_dsk), the Dahl law's by default).
+    docstring; w = `hardening`(robot, ζ/β, ḋ_dsk), `AbstractPresliding.hardening`).
 
     `zeta`, `beta`, `eta` (N-1, C); `tensions` (N, C) N, the segment tensions made with
     `stiction_factor`; `slide` ḋ_dsk (N-1, C) m/s. D = Σ F_c ((s - ζ/β) ḋ + (ζ/β) ḋ w) >= 0
-    under the conditions of `AbstractPresliding`."""
+    under the conditions of `AbstractPresliding`. The rate is homogeneous of degree 1 in
+    `slide` (w depends on its sign only): for an increment Δd of the distal lengths it gives
+    the increment of ζ (`solve_statics_history`)."""
     limit = tension_ratio(robot, eta) * (tensions[:-1] + tensions[1:])  # F_c, 0 where no contact
     ratio = zeta / beta
     s = stiction_factor(robot, zeta, beta)
-    # slide·w is |ḋ| ζ/β for the Dahl law, bit for bit (a product with ±1 rounds symmetrically).
-    held = slide * hardening(ratio, slide)
+    held = slide * hardening(robot, ratio, slide)
     scale = robot.presliding_length * PRESLIDING_REFERENCE_LOAD
     rate = limit / (scale * beta) * (slide - held)
     stored = presliding_energy(robot, zeta)
@@ -112,7 +127,8 @@ def friction_state_from_factor(robot: Robot, s: jax.Array, q: jax.Array,
 class AbstractPresliding(AbstractFrictionLaw):
     """A presliding law: a state ζ per contact in the ODE state (module docstring),
     s = clip(ζ/β, -1, 1), δ F_0 ζ̇ = (F_c/β) ḋ_dsk (1 - w) with the law's `hardening` w; with the
-    exact friction fixed point only.
+    exact friction fixed point only. The base of `Stiction` and of a user's own presliding
+    law (docs/model.md, "Defining a friction law"), which gives `hardening` only.
 
     Passive (D >= 0, `stiction_rates`) when w ḋ ζ >= 0 everywhere and w >= 1 - β/|ζ| where
     the state lies beyond the band (|ζ| > β) and moves outward (ḋ ζ > 0): inside the band
@@ -124,9 +140,10 @@ class AbstractPresliding(AbstractFrictionLaw):
     exact_fixed_point: ClassVar[bool] = True
 
     @abc.abstractmethod
-    def hardening(self, ratio: jax.Array, slide: jax.Array) -> jax.Array:
-        """w (N-1, C) at the ratios ζ/β and sliding rates ḋ_dsk (N-1, C each): the fraction of
-        the sliding that does not deflect the state."""
+    def hardening(self, robot: Robot, ratio: jax.Array, slide: jax.Array) -> jax.Array:
+        """w (N-1, C) at the ratios ζ/β and sliding rates ḋ_dsk (N-1, C each) of `robot`'s
+        contacts: the fraction of the sliding that does not deflect the state. It may depend
+        on the sign of ḋ_dsk only (`stiction_rates`)."""
 
     def factor(self, robot, slide, eta, applied, state):
         return stiction_factor(robot, state, presliding_scale(robot, eta, applied))
@@ -142,14 +159,16 @@ class AbstractPresliding(AbstractFrictionLaw):
 
 
 class Stiction(AbstractPresliding):
-    """Stick-slip belt friction of the Dahl type ("stiction"): w = sign(ḋ) ζ/β (module
-    docstring). Every sliding displacement moves the state, also inside the band: under a
-    vibration the state ratchets toward the middle of the band (`ElastoPlastic` does not)."""
+    """Stick-slip belt friction with a true stick region ("stiction", the elasto-plastic law
+    of the module docstring): w = α(|r|) max(sign(ḋ) r, 0), purely elastic presliding below
+    `Robot.stick_fraction` r_ba of the capstan limit, the presliding length
+    `Robot.presliding_length` δ (m). A vibration about a held state does not move it."""
 
     alias: ClassVar[str] = "stiction"
 
-    def hardening(self, ratio, slide):
-        return dahl_hardening(ratio, slide)
+    def hardening(self, robot, ratio, slide):
+        outward = jnp.maximum(jnp.sign(slide) * ratio, 0.0)
+        return plastic_fraction(jnp.abs(ratio), robot.stick_fraction) * outward
 
 
 class PreslidingCoupling(eqx.Module):
@@ -192,10 +211,11 @@ class PreslidingCoupling(eqx.Module):
 
 
 def presliding_coupling(robot: Robot, kin: Kinematics, qd: jax.Array, applied: jax.Array,
-                        zeta: jax.Array, hardening=dahl_hardening) -> PreslidingCoupling:
+                        zeta: jax.Array, hardening) -> PreslidingCoupling:
     """`PreslidingCoupling` at the pose `kin`, rates q̇ (N, 3), applied tensions (C,) N >= 0 and
-    presliding states ζ (N-1, C) of a law with the `hardening` w (`stiction_rates`; w is
-    constant along a ray of ḋ_dsk, so ∂ζ̇/∂ḋ_dsk = (F_c/(δ F_0 β)) (1 - w))."""
+    presliding states ζ (N-1, C) of a law with the `hardening` w(robot, ζ/β, ḋ_dsk)
+    (`stiction_rates`; w is constant along a ray of ḋ_dsk, so ∂ζ̇/∂ḋ_dsk =
+    (F_c/(δ F_0 β)) (1 - w))."""
     n3 = 3 * robot.n_disks
     v, w = partial_velocities(kin)
     f, _ = cable_segments(robot, kin)
@@ -207,7 +227,7 @@ def presliding_coupling(robot: Robot, kin: Kinematics, qd: jax.Array, applied: j
     seg = friction_tensions(robot, applied, eta, s, None)
     limit = tension_ratio(robot, eta) * (seg[:-1] + seg[1:])
     scale = robot.presliding_length * PRESLIDING_REFERENCE_LOAD
-    gain = limit / (scale * beta) * (1.0 - hardening(zeta / beta, slide))
+    gain = limit / (scale * beta) * (1.0 - hardening(robot, zeta / beta, slide))
     inside = jnp.abs(zeta) < beta
     dsdz = jnp.where(inside, 1.0 / beta, 0.0) * robot.contact_mask
     return PreslidingCoupling(dmat=dmat, sensitivity=tension_sensitivity(robot, seg, eta, s),

@@ -140,8 +140,9 @@ def _stiction_row(summary: dict[str, Any]) -> Row:
         "With friction that holds at rest the robot can rest anywhere in the band, but a step "
         "still overshoots and rings (the damping is light), the contacts slide both ways, and "
         "the ring-down, not the loading, decides where the robot sticks. A slow ramp to 5 N "
-        "does end at the loading bound (docs/model.md §6.5). So neither friction law makes a "
-        "step settle at the loading bound: the paper's claim fits a quasi-static loading.")
+        "does end at the loading bound and stays there (docs/model.md §6.5). So neither "
+        "friction law makes a step settle at the loading bound: the paper's claim fits a "
+        "quasi-static loading.")
 
 
 def comparison_table(summary: dict[str, Any]) -> str:

@@ -4,17 +4,21 @@ contacts' friction state carried from one equilibrium to the next (`solve_static
 `solve_statics` takes the friction factor s of every contact as given (a bound or a value in
 [-1, 1]). Which s a real robot holds depends on how it got there: a contact that slid while the
 tension rose holds the loading bound, one that has not slid since keeps what it had. Here the
-friction state ζ of the "stiction" law (`_model._stiction`) is an unknown of each equilibrium,
-with the law's increment between two equilibria (the law is rate-independent, so its rate
-equation holds for increments, taken implicitly):
+friction state ζ of the "stiction" law (`_model._stiction`, the elasto-plastic law) is an
+unknown of each equilibrium, with the law's increment between two equilibria (the law is
+rate-independent, so its rate equation holds for increments, taken implicitly):
 
     Q(q_k; T_k, s(ζ_k)) = 0,
-    ζ_k − ζ_{k−1} = F_c/(δ F_0 β) (Δd − |Δd| ζ_k/β),    Δd = d_dsk(q_k) − d_dsk(q_{k−1}),
+    ζ_k − ζ_{k−1} = F_c/(δ F_0 β) Δd (1 − w(ζ_k/β, Δd)),    Δd = d_dsk(q_k) − d_dsk(q_{k−1}),
 
-with d_dsk the cable length distal of each disk. This is the quasi-static limit of the dynamics
+with d_dsk the cable length distal of each disk and w = α(|r|) max(sign(Δd) r, 0) the law's
+hardening (stick fraction `Robot.stick_fraction`): inside the stick region the increment is
+elastic, so an increment and its reverse cancel. This is the quasi-static limit of the dynamics
 with that law (no inertia, no damping), so a slow tension history gives the same rest states in
-both. Each equilibrium is a Newton solve in (q, ζ) from the previous one (its step limited);
-the whole sequence is one compiled `lax.scan`.
+both. Each equilibrium is a Newton solve in (q, ζ) from the previous one: its step limited, the
+states of every trial settled on their own increment law (a scalar solve per contact) and the
+step halved until the residual falls, because a contact that switches between sticking and
+sliding makes plain Newton cycle. The whole sequence is one compiled `lax.scan`.
 
 Derivatives (forward and reverse mode, with respect to the robot, the tensions and the start)
 are implicit row by row: with F(x_k; x_{k−1}, T_k, θ) = 0 the equations of row k,
@@ -35,6 +39,7 @@ import numpy as np
 
 from .._model import (
     Robot,
+    Stiction,
     cable_segments,
     check_robot,
     contact_angles,
@@ -49,8 +54,8 @@ from .._model import (
     stiction_rates,
 )
 from .._validation import any_tracer, check_positive_int, check_tension_batch
-from ._residual import angle_scale
 from ._entry import solve_statics
+from ._residual import angle_scale
 
 #: Newton iterations per equilibrium of `solve_statics_history`, and its tolerance on the
 #: residuals in state units (rad for the coordinates, via the elastic stiffness; ζ itself).
@@ -58,6 +63,12 @@ HISTORY_MAX_ITERATIONS = 40
 HISTORY_TOLERANCE = 1e-10
 #: Largest Newton step of the coordinates (rad) per iteration.
 HISTORY_MAX_STEP = 0.3
+#: Iterations of the contacts' own solve per Newton step (`_settle_states`), and the most
+#: halvings of a Newton step.
+HISTORY_STATE_ITERATIONS = 30
+HISTORY_HALVINGS = 8
+#: The law whose increments the history takes: the dynamics' "stiction".
+_LAW = Stiction()
 
 
 class HistorySolution(eqx.Module):
@@ -93,41 +104,106 @@ def _distal_lengths(robot: Robot, q: jax.Array) -> jax.Array:
     return sliding_rates(robot, d)
 
 
-def _residual(robot: Robot, x, previous, tensions):
-    """The equations of one equilibrium in state units: (Q·L0-scale/K, ζ increment law);
-    `previous` = (distal lengths (N-1, C) m, ζ) of the previous equilibrium."""
+def _contacts(robot: Robot, x, previous, tensions):
+    """(q (N, 3), ζ, generalized force (N, 3), segment tensions (N, C) N, η, β, Δd (N-1, C) m)
+    at the unknowns x of one equilibrium; `previous` = (distal lengths (N-1, C) m, ζ) of the
+    previous equilibrium."""
     n, c = robot.n_disks, robot.n_cables
-    scale = angle_scale(robot)
-    q = x[: 3 * n].reshape(n, 3) / scale
+    q = x[: 3 * n].reshape(n, 3) / angle_scale(robot)
     zeta = x[3 * n :].reshape(n - 1, c)
-    distal_prev, zeta_prev = previous
     # One kinematics pass for the contact angles and the distal lengths.
     f, d = cable_segments(robot, forward_kinematics(q, robot.segment_length))
     eta = contact_angles(f)
     beta = presliding_scale(robot, eta, tensions)
     force, seg = static_forces(robot, q, tensions, stiction_factor(robot, zeta, beta))
-    slid = sliding_rates(robot, d) - distal_prev
+    return q, zeta, force, seg, eta, beta, sliding_rates(robot, d) - previous[0]
+
+
+def _residual(robot: Robot, x, previous, tensions):
+    """The equations of one equilibrium in state units: (Q·L0-scale/K, ζ increment law);
+    `previous` = (distal lengths (N-1, C) m, ζ) of the previous equilibrium."""
+    _, zeta, force, seg, eta, beta, slid = _contacts(robot, x, previous, tensions)
     # The law's rate is homogeneous of degree 1 in the sliding rate: its "rate" for the
     # increment Δd is the increment of ζ.
-    increment = stiction_rates(robot, zeta, beta, eta, seg, slid).rate
-    r_q = force * scale / robot.stiffness  # the elastic displacement the residual would cause
-    return jnp.concatenate([r_q.reshape(-1), (zeta - zeta_prev - increment).reshape(-1)])
+    increment = stiction_rates(robot, zeta, beta, eta, seg, slid, _LAW.hardening).rate
+    r_q = force * angle_scale(robot) / robot.stiffness  # the elastic displacement it would cause
+    return jnp.concatenate([r_q.reshape(-1), (zeta - previous[1] - increment).reshape(-1)])
+
+
+def _elastic(robot, ratio, slide):
+    """The hardening w = 0 of a purely elastic increment (`_settle_states`)."""
+    return jnp.zeros_like(ratio)
+
+
+def _settle_states(robot: Robot, x, previous, tensions):
+    """x with every contact's ζ solved from its own increment law at x's coordinates (and at
+    the capstan limits of x's ζ), a scalar equation per contact in r = ζ/β:
+
+        f(r) = r - r_prev - K (1 - w(r)) = 0,    r_prev = ζ_prev/β,  K = F_c Δd/(δ F_0 β²),
+
+    increasing in r (f' = 1 + K w' >= 1) and with its root between r_prev and sign(Δd) (where
+    w = 1), found by Newton safeguarded by bisection on that bracket. Newton on the whole
+    system alone cycles: w bends sharply between the stick region and the bound (over
+    1 - r_ba of the band) while K is many presliding lengths, and a joint step lands on
+    either side of the bend in turn."""
+    _, zeta, _, seg, eta, beta, slid = _contacts(robot, x, previous, tensions)
+    gain = stiction_rates(robot, zeta, beta, eta, seg, slid, _elastic).rate / beta  # K
+    start = previous[1] / beta
+    lo = jnp.minimum(start, jnp.sign(slid))
+    hi = jnp.maximum(start, jnp.sign(slid))
+
+    def law(r):
+        return r - start - gain * (1.0 - _LAW.hardening(robot, r, slid))
+
+    def bisected_newton(_, bracket):
+        r, lo, hi = bracket
+        f, slope = jax.jvp(law, (r,), (jnp.ones_like(r),))
+        lo, hi = jnp.where(f <= 0.0, r, lo), jnp.where(f > 0.0, r, hi)
+        newton = r - f / slope
+        inside = (newton >= lo) & (newton <= hi)
+        return jnp.where(inside, newton, 0.5 * (lo + hi)), lo, hi
+
+    r0 = jnp.clip(zeta / beta, lo, hi)
+    r, _, _ = jax.lax.fori_loop(0, HISTORY_STATE_ITERATIONS, bisected_newton, (r0, lo, hi))
+    return jnp.concatenate([x[: 3 * robot.n_disks], (r * beta).reshape(-1)])
 
 
 def _newton(robot: Robot, x0, previous, tensions, max_iterations: int):
     """Newton on `_residual` from x0 (the previous equilibrium), its coordinate step limited
-    to `HISTORY_MAX_STEP` rad; returns (x, largest residual, iterations)."""
+    to `HISTORY_MAX_STEP` rad, each trial's states settled on their own increment law
+    (`_settle_states`) and the step halved (up to `HISTORY_HALVINGS` times) until the residual
+    falls; returns (x, largest residual, iterations)."""
     n3 = 3 * robot.n_disks
+
+    def settled(x):
+        x = _settle_states(robot, x, previous, tensions)
+        r = _residual(robot, x, previous, tensions)
+        return x, r, jnp.sum(r * r)
 
     def body(carry):
         x, r, k = carry
         jac = jax.jacfwd(lambda z: _residual(robot, z, previous, tensions))(x)
         step = jnp.linalg.solve(jac, -r)
-        # A merit-based line search would reject the first steps: |Δd| is not smooth where a
-        # contact starts to slide, and the ζ residual jumps there while Newton converges.
         largest = jnp.max(jnp.abs(step[:n3]))
-        x = x + step * jnp.minimum(1.0, HISTORY_MAX_STEP / jnp.maximum(largest, 1e-300))
-        return x, _residual(robot, x, previous, tensions), k + 1
+        step = step * jnp.minimum(1.0, HISTORY_MAX_STEP / jnp.maximum(largest, 1e-300))
+        # Where the contacts switch between sticking and sliding, or the clip of s starts or
+        # stops to act, the Jacobian of one side predicts the other badly (a full step can
+        # carry a stuck contact across its band and back on the next): the step is halved
+        # until the residual falls, else the smallest trial is taken.
+        merit = jnp.sum(r * r)
+
+        def shorter(trial):
+            fraction, _, _, _ = trial
+            return (fraction * 0.5, *settled(x + 0.5 * fraction * step))
+
+        def worse(trial):
+            fraction, _, _, trial_merit = trial
+            return (trial_merit >= merit) & (fraction > 0.5**HISTORY_HALVINGS)
+
+        # The first trial is the full step (fraction 2 halved; one trace of `settled`).
+        start = (jnp.asarray(2.0), x, r, jnp.asarray(jnp.inf))
+        _, x, r, _ = jax.lax.while_loop(worse, shorter, start)
+        return x, r, k + 1
 
     def going(carry):
         _, r, k = carry

@@ -60,8 +60,8 @@ def history_derivative_kernel(robot: Robot, tensions, initial_friction, leaves=(
                               ) -> HistoryDerivatives:
     """Disk positions along the tension sequence `tensions` (K, C) N (rows in the order they
     were applied) and their derivatives with respect to the robot leaves `leaves` (names,
-    e.g. "friction_coefficient", "presliding_length"); `initial_friction` is the first row's
-    friction factor (as `solve_statics_history`)."""
+    e.g. "friction_coefficient", "presliding_length", "stick_fraction"); `initial_friction` is
+    the first row's friction factor (as `solve_statics_history`)."""
     names = tuple(leaves)
     t = check_tension_batch(robot, tensions)
     pos, converged, d_pos = _positions_and_derivatives(robot, t, initial_friction, names)

@@ -77,8 +77,8 @@ class FitOptions(eqx.Module):
       out of the fit (default False: such data are refused).
     - `history`: the rows are one quasi-static sequence in time order (`solve_statics_history`:
       each contact's friction carried from row to row, the first row's friction label its
-      initial state); fits `mu`, `presliding_length` and stiffnesses (default False: the rows
-      are independent equilibria).
+      initial state); fits `mu`, `presliding_length`, `stick_fraction` and stiffnesses
+      (default False: the rows are independent equilibria).
     - `verbose`: print the cost after each step (LM) or every 25 steps (Adam).
 
     Invalid settings raise a one-line `ValueError` when it is made.

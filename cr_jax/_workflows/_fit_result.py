@@ -43,7 +43,8 @@ def parameter_estimates(specs, robot: Robot, fitted: Robot, linear: dict, cov_u,
                         pretension=(None, None)) -> dict:
     """The fitted values in physical units from the unknowns' covariance `cov_u` (P, P) and
     standard errors `std_u` (P,): positive parameters on the log scale (value = value0 exp(u),
-    so their intervals stay positive); the frame unknowns k linearly, `linear[k]` = (value,
+    so their intervals stay positive; fractions on the log scale of their margin 1 - value, so
+    theirs stay in [0, 1)); the frame unknowns k linearly, `linear[k]` = (value,
     initial value, d value / d u) (offset and translation in mm: 1e-3; the rotation vector
     with `cov_u` already transformed to it: 1). `pretension`: (start, fitted) (C,) N.
 
@@ -62,13 +63,20 @@ def parameter_estimates(specs, robot: Robot, fitted: Robot, linear: dict, cov_u,
         else:
             val = reported_value(fitted, name, spec, pretension[1])
             val0 = reported_value(robot, name, spec, pretension[0])
-            # d value / d u for value = value0 exp(power u) (a mean of such for a common factor)
-            d = spec.power * val
-            values.append(val)
-            std.append(val * std_u[k])
             spread = min(Z95 * std_u[k], 700.0)  # exp overflows past ~709
-            lo.append(val * math.exp(-spread))
-            hi.append(val * math.exp(spread) if np.isfinite(std_u[k]) else math.inf)
+            values.append(val)
+            if spec.kind == "margin":  # 1 - value = (1 - value0) exp(power u), value in [0, 1)
+                d = float(spec.slope(np.asarray(val)))
+                std.append(abs(d) * std_u[k])
+                lo.append(max(1.0 - (1.0 - val) * math.exp(spread), 0.0))
+                hi.append(1.0 - (1.0 - val) * math.exp(-spread))
+            else:
+                # d value / d u for value = value0 exp(power u) (a mean of such for a common
+                # factor)
+                d = spec.power * val
+                std.append(val * std_u[k])
+                lo.append(val * math.exp(-spread))
+                hi.append(val * math.exp(spread) if np.isfinite(std_u[k]) else math.inf)
         initial.append(val0)
         jac_value.append(d)
     dv = np.asarray(jac_value)

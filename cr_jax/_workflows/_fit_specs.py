@@ -1,6 +1,7 @@
 """The parameters `fit_parameters` can fit (`FIT_PARAMETERS`), how unknowns u map onto a robot
-(log-factors of positive leaves and of the pre-tension, the offset or the registration's
-translation in mm, the registration's rotation vector in rad), and the Jacobian columns of the
+(log-factors of positive leaves and of the pre-tension, of the margin 1 - r of a fraction r in
+[0, 1), the offset or the registration's translation in mm, the registration's rotation vector
+in rad), and the Jacobian columns of the
 physical parameters from a derivative kernel's output (`parameter_columns`)."""
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ from .._model import Robot
 class ParameterSpec:
     """One fitted unknown: the robot leaf it scales (or "pretension"; None: a frame unknown), its
     unit, and its kind: "scale" (all entries by one factor e^(power u)), "entry" (entry `index`),
-    "offset" or "translation" (axis `index`, in mm) or "rotation" (rotation-vector component
-    `index`, rad). `lower`: the smallest value of the unknown (a fit's steps stop there), e.g.
-    where a smooth non-negative map of it is 0 in effect and flat, so that Gauss-Newton would
-    step without bound."""
+    "margin" (a fraction r in [0, 1) whose margin 1 - r is scaled by e^(power u)), "offset" or
+    "translation" (axis `index`, in mm) or "rotation" (rotation-vector component `index`, rad).
+    `lower`, `upper`: the smallest and largest values of the unknown (a fit's steps stop there),
+    e.g. where a smooth non-negative map of it is 0 in effect and flat, so that Gauss-Newton
+    would step without bound, or where a fraction would leave [0, 1)."""
 
     leaf: str | None
     unit: str
@@ -31,10 +33,29 @@ class ParameterSpec:
     index: int | None = None
     power: float = 1.0
     lower: float = -math.inf
+    upper: float = math.inf
 
     @property
     def log_factor(self) -> bool:
-        return self.kind in ("scale", "entry")
+        """A log-factor of a robot leaf (or of the pre-tension, or of a fraction's margin)."""
+        return self.kind in ("scale", "entry", "margin")
+
+    def value(self, base: np.ndarray, u: float) -> np.ndarray:
+        """The leaf at the unknown u from its value `base` at u = 0 (kinds "scale", "margin";
+        "entry" scales entry `index` by e^u)."""
+        if self.kind == "margin":
+            return 1.0 - (1.0 - base) * math.exp(self.power * u)
+        if self.kind == "scale":
+            return base * math.exp(self.power * u)
+        factor = np.ones_like(base)
+        factor[self.index] = math.exp(u)
+        return base * factor
+
+    def slope(self, value: np.ndarray) -> np.ndarray:
+        """d leaf / d u at the leaf's `value` (the entry's for "entry")."""
+        if self.kind == "margin":
+            return -self.power * (1.0 - value)
+        return self.power * value
 
 
 #: Names accepted by `fit_parameters(params=...)`.
@@ -54,6 +75,8 @@ FIT_PARAMETERS = {
                   "displacement data; start from fit_parameters(pretension=...) > 0)",
     "presliding_length": "presliding length δ of the contacts' stiction law (m; history=True "
                          "only)",
+    "stick_fraction": "stick fraction r_ba of the contacts' stiction law (1, in [0, 1), fitted "
+                      "as log(1 - r_ba); history=True only)",
     "registration": "rigid transform from the base frame to the measurement frame: rotation "
                     "vector rotation_x/y/z (rad) and translation translation_x/y/z (m), "
                     "started from a Kabsch fit of the data",
@@ -65,6 +88,10 @@ _SCALED = {"E": ("youngs_modulus", "Pa"), "EJ": ("youngs_modulus", "N m^2"),
            "pretension": ("pretension", "N"), "presliding_length": ("presliding_length", "m")}
 #: The tendon stiffness k = 1/c is fitted as the compliance leaf c scaled by e^(-u).
 _INVERSE = {"tendon_stiffness": ("tendon_compliance", "N")}
+#: Fractions r in [0, 1) fitted as their margin 1 - r scaled by e^(-u): name -> (leaf, unit).
+_FRACTIONS = {"stick_fraction": ("stick_fraction", "1")}
+#: The smallest margin 1 - r of a fitted fraction (its unknown's upper bound).
+MIN_MARGIN = 1e-6
 #: Parameters that only the displacement model has (not leaves of the tension solve).
 DISPLACEMENT_ONLY = ("pretension", "tendon_stiffness")
 #: Parameters fitted entry by entry (one unknown per subsegment): name -> leaf.
@@ -114,6 +141,8 @@ def expand_parameters(params, robot: Robot, pretension=None) -> list[tuple[str, 
             specs.append((p, ParameterSpec(*_SCALED[p], "scale")))
         elif p in _INVERSE:
             specs.append((p, ParameterSpec(*_INVERSE[p], "scale", power=-1.0)))
+        elif p in _FRACTIONS:
+            specs.append((p, _fraction_spec(robot, *_FRACTIONS[p])))
         elif p in _PER_SEGMENT:
             specs += [(f"{p[0]}{i + 1}", ParameterSpec(_PER_SEGMENT[p], "Pa", "entry", i))
                       for i in range(robot.n_disks)]
@@ -127,7 +156,7 @@ def expand_parameters(params, robot: Robot, pretension=None) -> list[tuple[str, 
             v = leaf_value(robot, np.zeros(robot.n_cables) if pretension is None else pretension,
                            spec.leaf)
             v = v if spec.index is None else v[spec.index]
-            if np.any(v <= 0):
+            if spec.kind != "margin" and np.any(v <= 0):  # a margin: Robot checks r < 1
                 what = ("finite (a finite tendon_stiffness of the robot)"
                         if spec.power < 0 else "> 0")
                 shown = v if spec.power > 0 else "inf (inextensible)"
@@ -136,11 +165,21 @@ def expand_parameters(params, robot: Robot, pretension=None) -> list[tuple[str, 
     return specs
 
 
+def _fraction_spec(robot: Robot, leaf: str, unit: str) -> ParameterSpec:
+    """The unknown of a fraction r in [0, 1): u with 1 - r = (1 - r_0) e^(-u), bounded so that
+    r stays >= 0 (u >= log(1 - r_0)) and 1 - r >= `MIN_MARGIN`."""
+    margin = 1.0 - float(leaf_value(robot, None, leaf))
+    return ParameterSpec(leaf, unit, "margin", power=-1.0, lower=math.log(margin),
+                         upper=math.log(margin / MIN_MARGIN))
+
+
 def reported_value(robot: Robot, name: str, spec: ParameterSpec, pretension=None) -> float:
     """The physical value reported for a parameter of `robot` (and its pre-tension)."""
     if not spec.log_factor:
         raise AssertionError
     v = leaf_value(robot, pretension, spec.leaf)
+    if spec.kind == "margin":
+        return float(v)
     if spec.kind == "entry":
         return float(v[spec.index])
     if name == "EJ":
@@ -155,12 +194,13 @@ def log_factor_mask(specs) -> np.ndarray:
 
 
 def step_bounds(specs) -> tuple[np.ndarray, np.ndarray]:
-    """(P,) the smallest and largest values of the unknowns: ±`MAX_LOG_FACTOR` for log-factors,
-    each spec's `lower` (and no upper bound) for the others."""
+    """(P,) the smallest and largest values of the unknowns: each spec's `lower` and `upper`,
+    within ±`MAX_LOG_FACTOR` for log-factors."""
     log = log_factor_mask(specs)
     lower = np.array([spec.lower for _, spec in specs])
+    upper = np.array([spec.upper for _, spec in specs])
     return (np.where(log, np.maximum(lower, -MAX_LOG_FACTOR), lower),
-            np.where(log, MAX_LOG_FACTOR, math.inf))
+            np.where(log, np.minimum(upper, MAX_LOG_FACTOR), upper))
 
 
 def bounded_step(specs, u: np.ndarray, step: np.ndarray) -> np.ndarray:
@@ -215,12 +255,7 @@ def apply_unknowns(robot: Robot, specs, u: np.ndarray, pretension=None) -> Unkno
             rotation[spec.index] = uk
             continue
         base = leaves.get(spec.leaf, leaf_value(robot, pretension, spec.leaf))
-        factor = np.ones_like(base)
-        if spec.kind == "scale":
-            factor = factor * math.exp(spec.power * uk)
-        else:
-            factor[spec.index] = math.exp(uk)
-        leaves[spec.leaf] = base * factor
+        leaves[spec.leaf] = spec.value(base, uk)
     pretension = leaves.pop("pretension", pretension)
     out = robot
     for leaf, value in leaves.items():
@@ -240,11 +275,11 @@ def parameter_columns(robot: Robot, pretension, specs, derivatives: dict, select
             cols.append(np.zeros(shape))
             continue
         d = np.asarray(derivatives[spec.leaf])[:, select]
-        value = leaf_value(robot, pretension, spec.leaf)
-        if spec.kind == "scale":
-            axes = tuple(range(d.ndim - value.ndim, d.ndim))
-            col = spec.power * (np.sum(d * value, axis=axes) if axes else d * value)
+        slope = spec.slope(leaf_value(robot, pretension, spec.leaf))
+        if spec.kind == "entry":
+            col = d[..., spec.index] * slope[spec.index]
         else:
-            col = d[..., spec.index] * value[spec.index]
+            axes = tuple(range(d.ndim - slope.ndim, d.ndim))
+            col = np.sum(d * slope, axis=axes) if axes else d * slope
         cols.append(col)
     return np.stack(cols, axis=-1)

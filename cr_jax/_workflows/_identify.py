@@ -66,9 +66,10 @@ def _check_model_choice(data, specs, history, pretension):
     if history and (data.displacements is not None or data.tensions is None):
         raise ValueError("fit: FitOptions(history=True) fits a tension sequence (T columns, "
                          "no D columns)")
-    if "presliding_length" in leaves and not history:
-        raise ValueError("fit: presliding_length is identifiable only from a history "
-                         "(FitOptions(history=True))")
+    for leaf in ("presliding_length", "stick_fraction"):
+        if leaf in leaves and not history:
+            raise ValueError(f"fit: {leaf} is identifiable only from a history "
+                             "(FitOptions(history=True))")
 
 
 def _check_inputs(robot, data, params, options, pretension):

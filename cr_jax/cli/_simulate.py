@@ -2,7 +2,7 @@
 a step at t = 0.
 
     cr-jax simulate --tensions T1 T2 T3 --duration S [--initial equilibrium|straight]
-                    [--friction sat|smooth|stiction|elastoplastic|none | --no-friction]
+                    [--friction sat|smooth|stiction|none | --no-friction]
                     [--no-damping]
                     [--rtol R | --fixed-step H] [--solver NAME]
                     [--sample-rate HZ] [--max-steps N] [--robot FILE] [--json] [--plot FILE]
@@ -85,9 +85,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     laws = p.add_mutually_exclusive_group()
     laws.add_argument("--friction", choices=friction_aliases(), default="sat",
                       help="friction law of the cables (default sat, the paper's; stiction: "
-                           "stick-slip, the contacts hold inside the capstan band at rest "
-                           "(Dahl type); elastoplastic: the same with a true stick region, "
-                           "which a vibration does not walk)")
+                           "stick-slip, the contacts hold inside the capstan band at rest, "
+                           "with a true stick region that a vibration does not walk)")
     laws.add_argument("--no-friction", action="store_true",
                       help="frictionless cables (= --friction none)")
     p.add_argument("--no-damping", action="store_true", help="no Kelvin-Voigt damping")

@@ -1,4 +1,4 @@
-"""The "elastoplastic" friction law on the paper robot with its own light bending damping
+"""The "stiction" friction law on the paper robot with its own light bending damping
 (issue 30): a slow ramp and a hold rest at the loading bound and stay there, a quick step rests
 inside the band, a staircase 0 -> 5 -> 10 -> 5 -> 0 N follows the hysteresis loop of
 `solve_statics_history`, a dither at the first mode does not walk a held state, and the
@@ -11,13 +11,17 @@ rtol 1e-5, a `SampledTension` of `SAMPLES` samples over `DURATION` s in cable 1,
 (its damping is light), so a rest position is the mean tip x over a window of `WINDOW` s, ten
 periods of that mode. The numbers checked are the same to 5 digits at rtol 1e-4 and 1e-6 (the
 steps are set by the robot's fast modes, not by the tolerance). Cold (an empty compilation
-cache, one core) the module takes ~61 s: ~20 s compiling the simulation, ~12 s for
-`solve_statics_history`, ~3.5 s a run. Passivity on random states and the integrator's coupling
-of this law are checked beside the Dahl law's in tests/test_stiction.py.
+cache, one core, optimised XLA) the module takes ~60 s: ~20 s compiling the simulation, ~20 s
+for `solve_statics_history` with its row 0, ~3.5 s a run (135 s under the suite's
+`JAX_DISABLE_MOST_OPTIMIZATIONS`, the runs' machine code unoptimised). Passivity on random
+states, the integrator's coupling and the 4-disk checks of this law are in
+tests/test_stiction.py.
 
-The same checks for any law, with the numbers they measure (the docstrings' "measured"):
+The same checks for the law with another stick fraction, or for the Dahl-type law that
+"stiction" was before issue 30 (`Dahl` of tests/test_stiction.py, which creeps), with the
+numbers they measure (the docstrings' "measured"):
 
-    python tests/test_elastoplastic.py [stiction|elastoplastic|elastoplastic:R_BA] [--rtol R]
+    python tests/test_stiction_hold.py [stiction|stiction:R_BA|dahl] [--rtol R]
 """
 
 from __future__ import annotations
@@ -28,8 +32,10 @@ import pytest
 
 import cr_jax as cr
 
+pytestmark = pytest.mark.optimised  # long simulations (conftest.py)
+
 ROBOT = cr.paper_robot()
-MODEL = cr.ModelOptions(friction="elastoplastic")
+MODEL = cr.ModelOptions(friction="stiction")
 INTEGRATOR = cr.Integrator(rtol=1e-5)
 DURATION, SAMPLES, RATE = 22.0, 1101, 100.0  # s, profile samples (every 20 ms), output Hz
 TIMES = np.linspace(0.0, DURATION, SAMPLES)
@@ -182,7 +188,7 @@ def numbers() -> dict[str, float]:
 def test_slow_ramp_and_hold_rest_at_the_loading_bound(numbers):
     """After a 4 s ramp to 5 N and 10 s of hold the tip rests within 2 % of the band of the
     loading bound and moves less than 0.2 % of the band over the last 5 s. Measured: 0.72 %
-    and 0.11 % (the Dahl-type "stiction" law: 6.1 % and 2.2 %, still creeping)."""
+    and 0.11 % (the Dahl-type law: 6.1 % and 2.2 %, still creeping)."""
     assert abs(numbers["hold_from_loading"]) < 0.02, numbers["hold_from_loading"]
     assert abs(numbers["hold_moved_last_5s"]) < 0.002, numbers["hold_moved_last_5s"]
 
@@ -197,7 +203,7 @@ def test_step_rests_strictly_inside_the_band(numbers):
 def test_staircase_follows_the_loop_of_the_history_statics(numbers):
     """0 -> 5 -> 10 -> 5 -> 0 N with holds: the rest at the end of each hold is the one of
     `solve_statics_history`, to 2.5 % of the band at that tension (10 N's at 0 N).
-    Measured: 0.41, 0.07, -2.13, -0.01 % (the "stiction" law: 5.3, -0.02, -4.3, -0.01 %; the
+    Measured: 0.89, -0.03, -2.13, -0.01 % (the Dahl-type law: 5.7, -0.1, -4.3, -0.01 %; the
     -2 % is the rebound of the robot after the ramp, not creep)."""
     assert numbers["stairs_statics_converged"]
     assert np.all(np.abs(numbers["stairs_error"]) < 0.025), numbers["stairs_error"]
@@ -206,7 +212,7 @@ def test_staircase_follows_the_loop_of_the_history_statics(numbers):
 def test_dither_at_the_first_mode_does_not_walk_a_held_state(numbers):
     """A held state inside the band (5 N, then 4.8 N) under 20 cycles of a 1 mN dither at the
     first mode (the tip swings 1.3 mm peak to peak): its rest moves less than 0.5 % of the
-    band. Measured: -0.08 %, 0.004 % per cycle (the "stiction" law: +4.1 %, 0.2 % per
+    band. Measured: -0.08 %, 0.004 % per cycle (the Dahl-type law: +4.1 %, 0.2 % per
     cycle)."""
     assert 0.1 < numbers["dither_rest"] < 0.9, numbers["dither_rest"]
     assert abs(numbers["dither_walk"]) < 0.005, numbers["dither_walk"]
@@ -227,13 +233,20 @@ if __name__ == "__main__":
     import time
 
     p = argparse.ArgumentParser()
-    p.add_argument("law", nargs="?", default="elastoplastic")
+    p.add_argument("law", nargs="?", default="stiction")
     p.add_argument("--rtol", type=float, default=1e-5)
     p.add_argument("--only", default=",".join(PROFILES))
     p.add_argument("--dither", type=float, default=DITHER_AMPLITUDE)
     args = p.parse_args()
     name, _, stick = args.law.partition(":")
-    law = cr.ElastoPlastic(stick_fraction=float(stick)) if stick else name
+    if stick:  # the module's functions read ROBOT
+        ROBOT = cr.paper_robot(stick_fraction=float(stick))
+    if name == "dahl":  # the Dahl-type law, a user-defined law of tests/test_stiction.py
+        from test_stiction import Dahl
+
+        law = Dahl()
+    else:
+        law = name
     model, integrator = cr.ModelOptions(friction=law), cr.Integrator(rtol=args.rtol)
     results = {}
     for key in args.only.split(","):
@@ -244,4 +257,5 @@ if __name__ == "__main__":
         print(f"{key}: {int(results[key].num_steps)} steps, "
               f"{time.perf_counter() - start:.1f} s", flush=True)
     for key, value in measure(results).items():
-        print(f"{args.law} rtol {args.rtol:g}: {key} = {np.round(value, 5).tolist()}")
+        shown = value if isinstance(value, bool) else np.round(value, 5).tolist()
+        print(f"{args.law} rtol {args.rtol:g}: {key} = {shown}")
