@@ -64,13 +64,14 @@ def test_history_fit_recovers_friction_within_its_intervals(loop):
     assert fit.std[2] < 0.5 * (1.0 - TRUE["stick_fraction"])  # the margin 1 - r_ba
     assert 0.5 * NOISE < fit.sigma < 2.0 * NOISE
     # Without the history (each row at the bound of its tension's direction) the model cannot
-    # explain the same data to their noise (measured 2.5x): after the reversal the contacts
+    # explain the same data to their noise (measured 6.4x): after the reversal the contacts
     # stick, which is not a bound state.
     direction = np.sign(np.diff(PULL, prepend=PULL[0]))
     bounds = cr_jax.Measurements(tensions, np.where(direction < 0, 1.0, -1.0), noisy,
                                  (1, 2, 3))
-    memoryless = cr_jax.fit_parameters(start, bounds, ("mu",),
-                                       options=cr_jax.FitOptions(noise_std=NOISE))
+    with pytest.warns(UserWarning, match="does not explain the data"):  # and says so
+        memoryless = cr_jax.fit_parameters(start, bounds, ("mu",),
+                                           options=cr_jax.FitOptions(noise_std=NOISE))
     assert memoryless.sigma > 2.0 * NOISE
 
 
