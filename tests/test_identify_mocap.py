@@ -100,6 +100,10 @@ def test_robust_fit_recovers_parameters_and_transform_within_95_percent():
     np.testing.assert_allclose(fit.translation, fit.values[6:], rtol=1e-12)
     np.testing.assert_allclose(fit.rotation @ fit.rotation.T, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(fit.rotation_vector_std, fit.std[3:6])
+    # The covariance of the reported values: every value grows with its unknown (a stiffness
+    # fitted through its compliance too), so its signs are the correlations'.
+    np.testing.assert_allclose(fit.covariance, fit.correlation * np.outer(fit.std, fit.std),
+                               rtol=1e-9, atol=0)
     angle = math.degrees(np.linalg.norm(fit.rotation_vector))
     assert abs(angle - 4.0) < 0.3
     # Residuals are in the camera frame: predicted - residual = measured where present.

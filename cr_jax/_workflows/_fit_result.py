@@ -71,9 +71,10 @@ def parameter_estimates(specs, robot: Robot, fitted: Robot, linear: dict, cov_u,
                 lo.append(max(1.0 - (1.0 - val) * math.exp(spread), 0.0))
                 hi.append(1.0 - (1.0 - val) * math.exp(-spread))
             else:
-                # d value / d u for value = value0 exp(power u) (a mean of such for a common
-                # factor)
-                d = spec.power * val
+                # d value / d u: the leaf is leaf0 exp(power u) and the value reported is
+                # leaf**power (e.g. a stiffness for a compliance), so value = value0
+                # exp(power² u) (a mean of such for a common factor)
+                d = spec.power**2 * val
                 std.append(val * std_u[k])
                 lo.append(val * math.exp(-spread))
                 hi.append(val * math.exp(spread) if np.isfinite(std_u[k]) else math.inf)
