@@ -10,6 +10,10 @@
   library fusions, which on these tiny shapes cost more than the loops XLA emits itself: a
   batch of 1,000 statics solves ran at 13,300-19,000 equilibria/s without them against
   7,500-9,700 with them, single solves alike (`scripts/bench_xla_flags.py`, 2026-12-17).
+  And XLA:CPU's newer fusion emitters (MLIR-based, on by default in jaxlib 0.10) are turned
+  off for the older elemental emitters: cr_jax's programs are many small fusions inside
+  while loops, for which the newer emitters spend about twice the compile time for the same or
+  slower code (`scripts/bench_xla_flags.py --compare emitters`; numbers in the README).
 """
 
 from __future__ import annotations
@@ -21,8 +25,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-#: Added to `$XLA_FLAGS` at import (see the module docstring): no YNNPACK library fusions.
-XLA_CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=",)
+#: Added to `$XLA_FLAGS` at import (see the module docstring): no YNNPACK library fusions, and
+#: the elemental fusion emitters.
+XLA_CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=",
+                 "--xla_cpu_use_fusion_emitters=false")
 #: Environment variable that, set to "0", keeps cr_jax from touching `$XLA_FLAGS`.
 XLA_FLAGS_ENV = "CR_JAX_XLA_FLAGS"
 

@@ -1,6 +1,7 @@
 """Process-wide settings of JAX's CPU backend against their alternative, in one run:
 `--compare flags` (default), the XLA:CPU flags cr_jax adds at import (`cr.XLA_CPU_FLAGS`)
-against none; `--compare dispatch`, JAX's asynchronous dispatch of CPU programs (its default)
+against none; `--compare emitters`, those flags against the same with XLA's fusion emitters
+turned back on; `--compare dispatch`, JAX's asynchronous dispatch of CPU programs (its default)
 against synchronous (`jax_cpu_enable_async_dispatch=False`).
 
 Each setting runs in its own process (XLA reads `$XLA_FLAGS`, and JAX the dispatch setting,
@@ -99,8 +100,9 @@ def child() -> dict:
                           stepsize_controller=diffrax.ConstantStepSize())
     step = jnp.array([5.0, 0.0, 0.0])
     simulate = lambda: cr.simulate(robot, step, 1.0, integrator=fixed, throw=False).q  # noqa: E731
-    jax.block_until_ready(simulate())
+    first = median_time(simulate, repeats=1)
     out["simulate_ros_1ms_1s_wall_s"] = median_time(simulate, repeats=7)
+    out["simulate_compile_s"] = first - out["simulate_ros_1ms_1s_wall_s"]
     return out
 
 
@@ -111,6 +113,10 @@ SYNC_ENV = "CR_JAX_BENCH_SYNC_DISPATCH"
 COMPARISONS = {
     "flags": (("with the flags", {"CR_JAX_XLA_FLAGS": "1"}),
               ("without", {"CR_JAX_XLA_FLAGS": "0"})),
+    # cr_jax's flags, with XLA's newer fusion emitters turned back on (the user's setting wins).
+    "emitters": (("legacy emitters", {"CR_JAX_XLA_FLAGS": "1"}),
+                 ("fusion emitters", {"CR_JAX_XLA_FLAGS": "1",
+                                      "XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"})),
     "dispatch": (("async dispatch", {"CR_JAX_XLA_FLAGS": "1", SYNC_ENV: "0"}),
                  ("sync dispatch", {"CR_JAX_XLA_FLAGS": "1", SYNC_ENV: "1"})),
 }
@@ -120,7 +126,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--compare", choices=sorted(COMPARISONS), default="flags",
-                        help="flags: cr_jax's XLA flags against none; dispatch: JAX's "
+                        help="flags: cr_jax's XLA flags against none; emitters: cr_jax's flags "
+                             "against the same with XLA's fusion emitters on; dispatch: JAX's "
                              "asynchronous CPU dispatch (its default) against synchronous")
     parser.add_argument("--json")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -132,8 +139,9 @@ def main() -> int:
     runs = {label: [] for label, _ in settings}
     for _ in range(args.rounds):
         for label, extra in settings:
-            env = dict(os.environ, **extra)
+            env = dict(os.environ)
             env.pop("XLA_FLAGS", None)
+            env.update(extra)
             done = subprocess.run([sys.executable, __file__, "--child"], env=env, text=True,
                                   capture_output=True, check=True)
             runs[label].append(json.loads(done.stdout.strip().splitlines()[-1]))

@@ -27,6 +27,13 @@ matched in the dynamics alone (Tsit5 869 adaptive steps where the reference has 
 workflows, Kane's terms and derivatives bit for bit), the same for that commit as for the
 unified API: a different machine rounds the friction runs differently. The unified API then
 reproduced all 98 arrays bit for bit.
+It was saved a sixth time on 2026-12-25 (stop 34), when cr_jax began to turn off XLA:CPU's
+fusion emitters (`--xla_cpu_use_fusion_emitters=false` in `cr.XLA_CPU_FLAGS`): the same
+rounding-level change as the YNNPACK flag's. Against the fifth reference, Kane's terms, the
+statics and the workflows moved by at most 4e-12 relative (inverse statics took 9
+Levenberg-Marquardt steps for 8), the frictionless dynamics by 5e-12, and the friction runs
+by their adaptive steps (Tsit5 890 for 869, Kvaerno5 235 for 225, the batch 262/397/417 for
+243/409/420; tips within 1e-7 relative, states within 6e-5).
 It covers statics (three friction modes, iterated friction, an external load,
 a two-segment robot), sweeps, continuation, the tip and parameter Jacobians, inverse statics,
 identification, modal analysis, Kane's terms, the dynamics (explicit and implicit solvers,
