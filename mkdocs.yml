@@ -21,6 +21,7 @@ nav:
       - Dynamics: guide/dynamics.md
       - Sweeps: guide/sweeps.md
       - Derivatives and inverse statics: guide/derivatives.md
+      - Path following: guide/control.md
       - Identification: guide/identification.md
       - A real robot (OpenCR FTDCR v4): guide/real_robot.md
       - MuJoCo export: guide/mujoco.md

@@ -11,8 +11,9 @@ The layout, bottom to top (each layer imports only from the ones below it): `_in
 typed inputs `Tensions`, `Displacements`) and `_batching` (`Batching`), then
 `_model` (robot, kinematics, cables, forces, Kane's terms) -> `_statics` -> `_dynamics` ->
 `_io` -> `_workflows` (sweeps, derivatives, inverse statics, identification, modes) ->
-`_plots` -> `_paper` -> `cli`. This file is the whole public API, with `cr_jax.model` (the
-model's low-level functions) and `cr_jax.paper` (the paper's reproduction).
+`_sysid` (identification from recordings) -> `_control` (path following) -> `_plots` ->
+`_paper` -> `cli`. This file is the whole public API, with `cr_jax.model` (the model's
+low-level functions) and `cr_jax.paper` (the paper's reproduction).
 """
 
 from ._config import XLA_CPU_FLAGS as XLA_CPU_FLAGS
@@ -155,6 +156,11 @@ from ._sysid import (
     fit_recording as fit_recording,
     prediction_summary as prediction_summary,
 )
+
+# -- control: path following with hysteresis compensation ---------------------------------------
+from ._control import PathOptions as PathOptions
+from ._control import PathPlan as PathPlan
+from ._control import plan_path as plan_path
 
 # -- figures and the paper's reproduction ---------------------------------------------------------
 from . import _paper as paper  # noqa: F401 (the namespace cr_jax.paper: reproduction, analysis)

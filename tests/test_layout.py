@@ -31,6 +31,7 @@ LAYERS = (
     "_io",
     "_workflows",
     "_sysid",
+    "_control",
     "_plots",
     "_paper",
     "cli",

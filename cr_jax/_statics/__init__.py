@@ -20,7 +20,10 @@ from ._displacement import pretension_argument as pretension_argument
 from ._displacement import solve_displaced as solve_displaced
 from ._displacement import warn_if_overconstrained as warn_if_overconstrained
 from ._entry import solve_statics as solve_statics
+from ._history import HISTORY_MAX_ITERATIONS as HISTORY_MAX_ITERATIONS
+from ._history import HISTORY_TOLERANCE as HISTORY_TOLERANCE
 from ._history import HistorySolution as HistorySolution
+from ._history import march as march
 from ._history import solve_statics_history as solve_statics_history
 from ._options import StaticsSolver as StaticsSolver
 from ._options import resolve_solver as resolve_solver
