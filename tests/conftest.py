@@ -23,6 +23,9 @@
   running long fits or simulations are marked `pytestmark = pytest.mark.optimised` and compile
   optimised (test_sysid.py's quick fit: 29 s optimised, 194 s not). The benchmarks and
   `scripts/regression_values.py --check` run the optimised build.
+- Both builds use XLA's elemental fusion emitters (`cr.XLA_CPU_FLAGS`), which about halve the
+  compile time of every program: the cold suite went from 1,180 s to 406 s wall (2,169 s to
+  684 s of CPU) on 2026-12-25 (the numbers above were measured before that).
 """
 
 from __future__ import annotations
@@ -49,29 +52,29 @@ import cr_jax  # noqa: E402
 cr_jax.enable_compilation_cache()
 
 #: Test modules by their cost in a cold run, heaviest first (seconds summed over the module's
-#: tests, `--durations=0`, 2026-12-25, nothing else running: relative costs only); the rest follow
-#: in collection order.
+#: tests, `--durations`, 2026-12-25 after the switch to XLA's elemental emitters, a fresh clone,
+#: nothing else running: relative costs only); the rest follow in collection order.
 HEAVY_MODULES = (
-    "test_statics.py",  # 164 s
-    "test_sysid.py",  # ~90 s (new; not in the 2026-12-25 durations)
-    "test_displacement_statics.py",  # 119
-    "test_dynamics_batch.py",  # 118: reverse and forward mode through diffrax
-    "test_displacement_dynamics.py",  # 100
-    "test_identify_history.py",  # 99
-    "test_kane.py",  # 93
-    "test_compiled_statics.py",  # 89
-    "test_sharding.py",  # 82: one subprocess that compiles its programs anew
-    "test_stiction.py",  # 64
-    "test_stiction_hold.py",  # ~60 (new, issue 30; one fixture: 4 runs of 22 s)
-    "test_dynamics.py",  # 60
-    "test_cli_workflows.py",  # 59
-    "test_notebooks.py",  # 56
-    "test_displacement_sweep.py",  # 47
-    "test_rosenbrock.py",  # 43
-    "test_paper_dynamics.py",  # 39
-    "test_derivatives.py",  # 26
-    "test_cli.py",  # 24
-    "test_linalg.py",  # 22
+    "test_dynamics_batch.py",  # 61 s: reverse and forward mode through diffrax
+    "test_displacement_dynamics.py",  # 59
+    "test_notebooks.py",  # 54
+    "test_statics.py",  # 50
+    "test_sysid.py",  # 49
+    "test_stiction_hold.py",  # 49: one fixture, 4 runs of the paper robot
+    "test_sharding.py",  # 43: one subprocess that compiles its programs anew
+    "test_identify_history.py",  # 41
+    "test_cli_workflows.py",  # 37
+    "test_displacement_statics.py",  # 35
+    "test_dynamics.py",  # 31
+    "test_kane.py",  # 28
+    "test_stiction.py",  # 26
+    "test_paper_dynamics.py",  # 25
+    "test_compiled_statics.py",  # 21
+    "test_control.py",  # ~20 (new)
+    "test_rosenbrock.py",  # 20
+    "test_displacement_sweep.py",  # 13
+    "test_derivatives.py",  # 11
+    "test_cli.py",  # 11
 )
 
 
