@@ -6,9 +6,9 @@ Reports, in one run: compile time; median warm single-solve time (`solve_statics
 costs when no member needs it, and by `sweep_statics` in chunks of 256 with one worker and
 with one per core); a path of 1,000 tensions by `continuation` (warm starts) beside
 `sweep_statics`; the same for the tip Jacobian with respect to the tensions
-(implicit differentiation); displacement-controlled statics (`solve_statics_displacement`,
+(implicit differentiation); displacement-controlled statics (`solve_statics` of `Displacements`,
 tendons of E_t A_t = 2e4 N, displacements of -1..1 mm: a single solve through the public API,
-a call of `compile_statics_displacement`, a jitted single solve, batches) beside the tension
+a `compile_statics` call, a jitted single solve, batches) beside the tension
 solve; and, as the baseline, a plain Newton method that forms the dense
 autodiff Jacobian at every step (8 fixed steps, the same residual).
 
@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax import friction_sign
+from cr_jax.model import friction_sign
 
 #: Solves one after another in one compiled call (the "in sequence" row).
 SEQUENCE = 10

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cr_jax as cr
-from cr_jax import friction_sign
+from cr_jax.model import friction_sign
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
