@@ -33,8 +33,9 @@ class Batching(eqx.Module):
 
     **Arguments:**
     - `chunk_size`: members per compiled `vmap` call (memory ~ chunk_size; one compilation
-      serves any batch size); None: the entry point's default (256 equilibria in the statics,
-      32 runs in the dynamics). With several local devices each chunk is split evenly across
+      serves any batch size); None: the entry point's default (256 equilibria in tension
+      statics, 16 in displacement statics, 32 runs in the dynamics). With several local
+      devices each chunk is split evenly across
       them (rounded up to a multiple of the device count).
     - `workers`: chunks run at once on a single CPU device, one per core (None: the cores this
       process may use; 1 on GPUs and with several devices). The results do not depend on it:

@@ -133,10 +133,21 @@ def displacement_rows(sizes, repeats, rng, tension_single_s) -> dict:
         rows[f"batch_{n}"] = {"compile_s": t_first - t_med, "median_s": t_med,
                               "per_second": n / t_med,
                               "converged": float(np.mean(status == 0))}
+        # `sweep_statics` of the same rows with its default chunks (16 for displacements).
+        for workers in sorted({1, CORES}):
+
+            def sweep(b, workers=workers):
+                return cr.sweep_statics(robot, cr.Displacements(b), throw=False,
+                                        batching=cr.Batching(progress=False, workers=workers)).q
+
+            t_first = first_call(sweep, np.asarray(batch))
+            t_med = median_time(sweep, np.asarray(batch), repeats=3 if n >= 10000 else 5)
+            rows[f"sweep_{n}_workers_{workers}"] = {"compile_s": t_first - t_med,
+                                                    "per_second": n / t_med}
     return rows
 
 
-def print_displacement_rows(rows, sizes) -> None:
+def print_displacement_rows(rows, sizes, results) -> None:
     print(
         f"displacement statics (E_t A_t = {DISPLACEMENT_STIFFNESS:g} N, |Δ| <= "
         f"{1e3 * DISPLACEMENT_RANGE:g} mm), beside the jitted tension solve:"
@@ -153,6 +164,11 @@ def print_displacement_rows(rows, sizes) -> None:
         row = rows[f"batch_{n}"]
         print(f"  batch {n}: {row['per_second']:.0f} eq/s (compile {row['compile_s']:.1f} s); "
               f"converged {row['converged']:.1%}")
+        for workers in sorted({1, CORES}):
+            disp = rows[f"sweep_{n}_workers_{workers}"]["per_second"]
+            tens = results[f"batch_{n}"][f"sweep_workers_{workers}"]["per_second"]
+            print(f"  sweep_statics {n}, {workers} worker(s): {disp:.0f} eq/s, the tension "
+                  f"sweep {tens:.0f} eq/s: {tens / disp:.1f} x per member   [target <= 2 x]")
 
 
 #: The scaling study: disks at three cables, then cables at the paper's eight disks.
@@ -360,7 +376,7 @@ def main(argv=None) -> int:
         sweeps = ", ".join(f"{k.split('_')[-1]} worker(s) {v['per_second']:.0f} eq/s"
                            for k, v in row.items() if k.startswith("sweep_workers_"))
         print(f"  sweep_statics (chunks of 256): {sweeps}   [target >= 25000 eq/s]")
-    print_displacement_rows(results["displacement"], sizes)
+    print_displacement_rows(results["displacement"], sizes, results)
     pr = results["path_1000"]
     print(f"path of {path_length:,} tensions (cable 1, 0-10 N): continuation (warm starts) "
           f"{pr['continuation_per_s']:.0f} eq/s, {pr['continuation_mean_steps']:.1f} steps each; "

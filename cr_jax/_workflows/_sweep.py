@@ -40,7 +40,11 @@ from .._validation import (
 )
 from ._paths import tension_grid
 
-DEFAULT_CHUNK = 256
+#: Members per compiled call of a sweep (`Batching.chunk_size` None) of tensions, and of
+#: displacements. Under `vmap` a chunk's loop runs as long as its slowest member needs, and the
+#: displacement solve's Jacobian rebuilds and damped steps run for the whole chunk whenever
+#: one member takes them: small chunks confine both (docs/guide/performance.md).
+DEFAULT_CHUNK, DISPLACEMENT_CHUNK = 256, 16
 
 
 def _of_solutions(name: str, doc: str) -> property:
@@ -153,7 +157,7 @@ def _batch_solve(robot, inputs, s, options, check, batching):
     sol = chunked_map(
         lambda chunk: _solve_batch_compiled(robot, chunk, s_arr, *options, QUASI_NEWTON),
         x,
-        batching.chunk(DEFAULT_CHUNK),
+        batching.chunk(DEFAULT_CHUNK if options[3] is None else DISPLACEMENT_CHUNK),
         batching.progress,
         "sweep",
         batching.workers,
