@@ -85,7 +85,8 @@ def test_notebooks_exist():
     names = [p.name for p in NOTEBOOKS]
     assert names == ["01_sweep_hysteresis.ipynb", "02_tip_jacobian.ipynb",
                      "03_identification.ipynb", "04_inverse_statics.ipynb",
-                     "05_mocap_identification.ipynb", "06_real_robot.ipynb"]
+                     "05_mocap_identification.ipynb", "06_real_robot.ipynb",
+                     "07_path_following.ipynb"]
 
 
 def test_public_api_used_by_the_notebooks_is_exported():
