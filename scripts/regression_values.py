@@ -34,6 +34,11 @@ statics and the workflows moved by at most 4e-12 relative (inverse statics took 
 Levenberg-Marquardt steps for 8), the frictionless dynamics by 5e-12, and the friction runs
 by their adaptive steps (Tsit5 890 for 869, Kvaerno5 235 for 225, the batch 262/397/417 for
 243/409/420; tips within 1e-7 relative, states within 6e-5).
+It was saved a seventh time the same day, when `tip_trajectory_fn` was found to return the
+disk before the one asked for (the tip's neighbour by default: an index into the kinematics'
+positions, whose row 0 is the base): the three derivatives through the dynamics
+(`dynamics/grad_E`, `dynamics/grad_values`, `dynamics/jacfwd_tip`) changed to those of the
+tip; every other array stayed bit for bit.
 It covers statics (three friction modes, iterated friction, an external load,
 a two-segment robot), sweeps, continuation, the tip and parameter Jacobians, inverse statics,
 identification, modal analysis, Kane's terms, the dynamics (explicit and implicit solvers,

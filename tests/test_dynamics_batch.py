@@ -284,6 +284,22 @@ def test_reverse_mode_matches_central_differences(reverse_setup):
                                atol=FD_TOL * np.max(np.abs(fd_q)))
 
 
+def test_trajectory_fn_gives_the_simulated_disk_positions(robot2, reverse_setup):
+    """`fn` of `tip_trajectory_fn` is the tip of `simulate` with the same options (it once
+    returned the disk before the tip: an index into positions whose row 0 is the base), and
+    `disk=1` the first disk."""
+    forward, _, v, e, q0 = reverse_setup
+    ref = cr_jax.simulate(robot2, cr_jax.StepTension(v[1]), HORIZON,
+                          initial="straight", **DERIV_OPTIONS)
+    tip = np.asarray(forward(v, e, q0))[1]
+    np.testing.assert_allclose(tip, np.asarray(ref.tip_position)[-1], rtol=0, atol=1e-9)
+    fn, params = cr_jax.tip_trajectory_fn(robot2, cr_jax.StepTension(v[1]), HORIZON, disk=1,
+                                          initial="straight",
+                                          **DERIV_OPTIONS)
+    np.testing.assert_allclose(np.asarray(fn(params)), np.asarray(ref.disk_positions)[:, 0],
+                               rtol=0, atol=1e-9)
+
+
 @pytest.fixture(scope="module")
 def forward_setup(robot2):
     """Forward mode from the zero-tension equilibrium, which depends on E (solved inside the

@@ -10,10 +10,10 @@ import pathlib
 import pytest
 
 import cr_jax as cr
-import cr_jax.cli
+from cr_jax import cli
 
 SCRIPTS = sorted((pathlib.Path(__file__).resolve().parents[1] / "scripts").glob("*.py"))
-MODULES = {"cr_jax": cr, "cr_jax.model": cr.model, "cr_jax.cli": cr_jax.cli}
+MODULES = {"cr_jax": cr, "cr_jax.model": cr.model, "cr_jax.cli": cli}
 
 
 def _missing(tree: ast.AST) -> set[str]:

@@ -161,7 +161,7 @@ def tip_trajectory_fn(
 
     if start is None and not r_names and not any_tracer(initial):
         start = begin(robot)  # eager once: no statics solve inside fn
-    index = int(disk) - 1
+    index = int(disk)  # rows of `forward_kinematics(...).positions`: 0 is the base
 
     def fn(p):
         missing = set(wrt) - set(p)
