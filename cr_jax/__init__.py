@@ -157,10 +157,16 @@ from ._sysid import (
     prediction_summary as prediction_summary,
 )
 
-# -- control: path following with hysteresis compensation ---------------------------------------
+# -- control: path following with hysteresis compensation, trajectory optimisation -------------
+from ._control import TRAJECTORY_INTEGRATOR as TRAJECTORY_INTEGRATOR
 from ._control import PathOptions as PathOptions
 from ._control import PathPlan as PathPlan
+from ._control import TrajectoryObjective as TrajectoryObjective
+from ._control import TrajectoryOptions as TrajectoryOptions
+from ._control import TrajectoryPlan as TrajectoryPlan
+from ._control import optimise_trajectory as optimise_trajectory
 from ._control import plan_path as plan_path
+from ._control import trajectory_objective as trajectory_objective
 
 # -- figures and the paper's reproduction ---------------------------------------------------------
 from . import _paper as paper  # noqa: F401 (the namespace cr_jax.paper: reproduction, analysis)

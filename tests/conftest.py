@@ -70,6 +70,7 @@ HEAVY_MODULES = (
     "test_stiction.py",  # 26
     "test_paper_dynamics.py",  # 25
     "test_compiled_statics.py",  # 21
+    "test_trajectory_optimisation.py",  # ~30 (new): forward and reverse mode through diffrax
     "test_control.py",  # ~20 (new)
     "test_rosenbrock.py",  # 20
     "test_displacement_sweep.py",  # 13
