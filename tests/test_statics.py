@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 
-import helpers
 import equinox as eqx
+import helpers
 import jax
 import jax.numpy as jnp
 import numpy as np

@@ -12,6 +12,7 @@ import jax
 import numpy as np
 
 from .._status import CODES, StatusMixin, status_message
+
 #: Where the step budget is set, appended to diffrax's advice to raise `max_steps`.
 MAX_STEPS_HINT = " (`Integrator(max_steps=...)`; `cr-jax simulate --max-steps N`)"
 

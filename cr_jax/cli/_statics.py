@@ -22,9 +22,9 @@ import pathlib
 
 import numpy as np
 
+from .._inputs import Displacements
 from .._io import UNITS, solution_record
 from .._plots import save_figure, shape_figure
-from .._inputs import Displacements
 from .._statics import StaticsSolution, StaticsSolver, solve_statics
 from ._common import (
     PLOT_SUFFIXES,

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._inputs import Displacements
 from .._io import write_sweep_csv
 from .._plots import save_figure, sweep_figure
-from .._inputs import Displacements
 from .._workflows import sweep_statics
 from ._common import exit_code, print_json, write_or_fail
 from ._statics import DISPLACEMENT_UNITS, check_pretension
