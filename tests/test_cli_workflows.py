@@ -31,7 +31,7 @@ def run(capsys, *argv):
 def test_help_lists_every_subcommand(capsys):
     code, out, err = run(capsys, "--help")
     assert code == 0 and err == ""
-    for name in ("statics", "paper", "simulate", "sweep", "fit"):
+    for name in ("statics", "paper", "simulate", "sweep", "fit", "plan"):
         assert f"    {name} " in out, name
     code, out, _ = run(capsys, "sweep", "--help")
     assert code == 0 and "--dynamics DURATION" in out and "--friction-iterations K" in out

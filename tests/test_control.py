@@ -9,10 +9,13 @@ compiled replay of 9 rows, shared by the compensated and the memoryless plan and
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 import cr_jax as cr
+from cr_jax.cli import main
 
 ROBOT = cr.paper_robot()
 TOL = 1e-5  # m
@@ -141,3 +144,42 @@ def test_bad_options_raise_one_line(kwargs, match):
     with pytest.raises(ValueError, match=match) as err:
         cr.PathOptions(**kwargs)
     assert "\n" not in str(err.value)
+
+
+# ---------------------------------------------------------------------------------------------
+# `cr-jax plan` (the same target, so the same compiled programs)
+
+
+def test_cli_plan_writes_the_plan_of_plan_path(plans, tmp_path, capsys):
+    target = tmp_path / "path.csv"
+    target.write_text("x, y\n" + "\n".join(f"{x:.17g}, {y:.17g}" for x, y in TARGET) + "\n")
+    out = tmp_path / "plan.csv"
+    code = main(["plan", "--target", str(target), "--units", "m", "--compare", "--out", str(out),
+                 "--json"])
+    record = json.loads(capsys.readouterr().out)
+    assert code == 0 and record["success"] and record["rows"] == K
+    np.testing.assert_allclose(record["max_error_m"], plans[0].max_error, rtol=1e-12)
+    np.testing.assert_allclose(record["other_plan_max_error_m"], plans[1].max_error, rtol=1e-12)
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert table.shape == (K, 2 + 3 + 3 + 2)
+    np.testing.assert_allclose(table[:, :2], TARGET, rtol=1e-9)
+    np.testing.assert_allclose(table[:, 2:5], plans[0].tensions, rtol=1e-9, atol=1e-12)
+    assert np.all(table[:, -1] == 0)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--target", "missing.csv"], "cannot read"),
+    (["--target", "BAD"], "line 2: expected two numbers"),
+    (["--circle", "-1"], "radius > 0"),
+    (["--circle", "30", "--rows", "2"], "--rows"),
+    (["--circle", "30", "--tolerance", "0"], "--tolerance"),
+    (["--circle", "30", "--max-tension", "-1"], "max_tension"),
+])
+def test_cli_plan_bad_input_exits_2_with_one_line(argv, fragment, tmp_path, capsys,
+                                                  monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "BAD").write_text("x,y\n1,2,3\n")
+    code = main(["plan", *argv])
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert code == 2 and out == "" and len(lines) == 1 and fragment in lines[0], err

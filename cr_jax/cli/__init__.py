@@ -5,6 +5,7 @@
     cr-jax simulate --tensions ... --duration S [...]  step response           (cli/_simulate.py)
     cr-jax sweep    --cable J --to T1 --out F [...]    tension sweep           (cli/_sweep.py)
     cr-jax fit      DATA.csv --out F [...]             parameter fit           (cli/_fit.py)
+    cr-jax plan     --circle R | --target F [...]      path following          (cli/_plan.py)
 
 Exit codes: 0 success; 1 an internal error (a bug: one line `cr-jax: error: internal error:
 TYPE: MESSAGE` on stderr instead of a traceback; please report it); 2 bad input (one line
@@ -24,12 +25,12 @@ import warnings
 from collections.abc import Sequence
 
 from .._config import __version__, enable_compilation_cache
-from . import _fit, _paper, _simulate, _statics, _sweep
+from . import _fit, _paper, _plan, _simulate, _statics, _sweep
 from ._common import EXIT_INTERNAL, EXIT_USAGE, PROG, ArgumentParser, UsageError, error
 
 #: (name, module) of each subcommand, in the order of `cr-jax --help`.
 SUBCOMMANDS = (("statics", _statics), ("paper", _paper), ("simulate", _simulate),
-               ("sweep", _sweep), ("fit", _fit))
+               ("sweep", _sweep), ("fit", _fit), ("plan", _plan))
 
 
 def build_parser() -> ArgumentParser:
