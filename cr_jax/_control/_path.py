@@ -32,10 +32,20 @@ from ._kernel import STEP_LIMIT, plan_chunk
 CHUNK_ROWS = 8
 
 
-def _as_axes(axes):
-    """A list or array of axes as a tuple (anything else is left for the check)."""
+def as_axes(axes):
+    """A list or array of axes as a tuple (anything else is left for `check_axes`)."""
     return tuple(int(a) if isinstance(a, np.integer) else a for a in axes) if isinstance(
         axes, (list, tuple, np.ndarray)) else axes
+
+
+def check_axes(owner: str, axes) -> None:
+    """`axes`: a non-empty tuple of distinct tip coordinates in 0..2 (x, y, z), else a
+    one-line `ValueError` naming `owner`."""
+    if (not isinstance(axes, tuple) or not axes or len(set(axes)) != len(axes)
+            or not all(isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 2
+                       for a in axes)):
+        raise ValueError(f"{owner}: axes must be a tuple of distinct tip coordinates in 0..2 "
+                         f"(x, y, z), got {axes!r}")
 
 
 class PathOptions(eqx.Module):
@@ -58,7 +68,7 @@ class PathOptions(eqx.Module):
     tolerance: float = 1e-5
     max_steps: int = 30
     regularization: float = 1e-5
-    axes: tuple[int, ...] = eqx.field(default=(0, 1), converter=_as_axes)
+    axes: tuple[int, ...] = eqx.field(default=(0, 1), converter=as_axes)
     max_tension: float = 20.0
 
     def __check_init__(self):
@@ -69,12 +79,7 @@ class PathOptions(eqx.Module):
                 raise ValueError(f"PathOptions: {name} must be a finite number > 0, got {v!r}")
         if check_positive_int("PathOptions: max_steps", self.max_steps) < 3:
             raise ValueError(f"PathOptions: max_steps must be >= 3, got {self.max_steps}")
-        axes = self.axes
-        if (not isinstance(axes, tuple) or not axes or len(set(axes)) != len(axes)
-                or not all(isinstance(a, int) and not isinstance(a, bool) and 0 <= a <= 2
-                           for a in axes)):
-            raise ValueError(f"PathOptions: axes must be a tuple of distinct tip coordinates "
-                             f"in 0..2 (x, y, z), got {axes!r}")
+        check_axes("PathOptions", self.axes)
 
 
 class PathPlan(eqx.Module, StatusMixin):

@@ -36,7 +36,7 @@ from .._statics import solve_statics
 from .._status import StatusMixin
 from .._validation import as_float64, check_positive_int, check_tensions
 from ._optimisers import adam, levenberg_marquardt
-from ._path import PathOptions, plan_path
+from ._path import PathOptions, as_axes, check_axes, plan_path
 
 METHODS = ("levenberg-marquardt", "adam")
 
@@ -45,10 +45,6 @@ METHODS = ("levenberg-marquardt", "adam")
 #: derivatives, and they are exactly those of the discrete solution).
 TRAJECTORY_INTEGRATOR = Integrator(solver="ros34pw2", dt0=5e-4,
                                    stepsize_controller=diffrax.ConstantStepSize())
-
-
-def _as_axes(axes):
-    return tuple(int(a) for a in axes) if isinstance(axes, (list, tuple, np.ndarray)) else axes
 
 
 class TrajectoryOptions(eqx.Module):
@@ -75,7 +71,7 @@ class TrajectoryOptions(eqx.Module):
     knots: int = 11
     max_tension: float = 20.0
     rate_penalty: float = 1e-12
-    axes: tuple[int, ...] | None = eqx.field(default=None, converter=_as_axes)
+    axes: tuple[int, ...] | None = eqx.field(default=None, converter=as_axes)
     method: str = eqx.field(static=True, default="levenberg-marquardt")
     max_steps: int = 30
     tolerance: float = 1e-3
@@ -97,12 +93,8 @@ class TrajectoryOptions(eqx.Module):
         if self.method not in METHODS:
             raise ValueError(f"TrajectoryOptions: method must be one of {METHODS}, got "
                              f"{self.method!r}")
-        axes = self.axes
-        if axes is not None and (not isinstance(axes, tuple) or not axes
-                                 or len(set(axes)) != len(axes)
-                                 or not all(0 <= a <= 2 for a in axes)):
-            raise ValueError(f"TrajectoryOptions: axes must be None or distinct tip "
-                             f"coordinates in 0..2, got {axes!r}")
+        if self.axes is not None:
+            check_axes("TrajectoryOptions", self.axes)
         if not isinstance(self.integrator, Integrator):
             raise ValueError("TrajectoryOptions: integrator must be a cr_jax.Integrator")
 
